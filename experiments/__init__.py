@@ -1,0 +1,1 @@
+"""The quadfibs CLI, evaluation, metrics, statistics, plots and the paper reproduction."""

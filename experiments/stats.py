@@ -1,0 +1,308 @@
+"""Aggregate statistics over episodes (DESIGN §6): IQM, bootstrap CIs, paired comparisons.
+
+Pure numpy and seeded: the same inputs and seed always give the same numbers. Bootstrap
+intervals are percentile intervals over resamples drawn with replacement from the sample
+(vectorised as an index matrix shaped ``(n_boot, n)``, processed in memory-bounded chunks).
+
+Conventions:
+
+* Samples are 1-D and must be finite; NaN or inf raises ``ValueError`` (drop or impute them
+  first, e.g. metrics of episodes with no sample left after ``t_skip``).
+* With fewer than two samples a bootstrap interval is undefined and returned as
+  ``(nan, nan)``; point estimates are still computed (NaN for an empty sample).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Literal
+
+import numpy as np
+
+Statistic = Literal["mean", "iqm"] | Callable[..., Any]
+"""``"mean"``, ``"iqm"`` or a callable ``f(samples, axis=...)`` reducing along ``axis``."""
+
+_CHUNK_ELEMENTS = 1 << 22
+
+
+def iqm(x: Any, axis: int = -1) -> np.ndarray | float:
+    """Interquartile mean: the mean of the middle 50 % of the values along ``axis``.
+
+    Same rule as ``scipy.stats.trim_mean(x, 0.25)`` (used by rliable): ``floor(n / 4)`` values
+    are cut from each end of the sorted sample. Slices containing NaN give NaN, as do empty
+    slices.
+
+    Args:
+        x: Array-like of real numbers.
+        axis: Axis to reduce.
+
+    Returns:
+        A float for 1-D input, otherwise an array with ``axis`` removed.
+    """
+    arr = np.moveaxis(np.asarray(x, dtype=np.float64), axis, -1)
+    n = arr.shape[-1]
+    if n == 0:
+        out = np.full(arr.shape[:-1], np.nan)
+    else:
+        cut = int(0.25 * n)
+        out = np.sort(arr, axis=-1)[..., cut : n - cut].mean(axis=-1)
+        out = np.where(np.isnan(arr).any(axis=-1), np.nan, out)
+    return float(out) if out.ndim == 0 else out
+
+
+def _as_sample(x: Any, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a 1-D array of real numbers") from exc
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or inf ({int((~np.isfinite(arr)).sum())} values)")
+    return arr
+
+
+def _check_boot(n_boot: int, confidence: float) -> tuple[int, float]:
+    if isinstance(n_boot, bool) or not isinstance(n_boot, int | np.integer) or n_boot < 1:
+        raise ValueError(f"n_boot must be a positive integer, got {n_boot!r}")
+    conf = float(confidence)
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    return int(n_boot), conf
+
+
+def _resolve_statistic(statistic: Statistic) -> Callable[[np.ndarray, int], Any]:
+    if callable(statistic):
+        return lambda v, axis: statistic(v, axis=axis)
+    if statistic == "mean":
+        return lambda v, axis: np.mean(v, axis=axis)
+    if statistic == "iqm":
+        return lambda v, axis: iqm(v, axis=axis)
+    raise ValueError(f"statistic must be 'mean', 'iqm' or a callable, got {statistic!r}")
+
+
+def _percentile_interval(values: np.ndarray, confidence: float) -> tuple[float, float]:
+    alpha = 1.0 - confidence
+    low, high = np.quantile(values, [alpha / 2.0, 1.0 - alpha / 2.0])
+    return float(low), float(high)
+
+
+def _bootstrap_values(
+    x: np.ndarray, stat: Callable[[np.ndarray, int], Any], n_boot: int, rng: np.random.Generator
+) -> np.ndarray:
+    n = x.shape[0]
+    chunk = max(1, _CHUNK_ELEMENTS // n)
+    parts = []
+    for start in range(0, n_boot, chunk):
+        rows = min(chunk, n_boot - start)
+        idx = rng.integers(0, n, size=(rows, n))
+        values = np.asarray(stat(x[idx], 1), dtype=np.float64)
+        if values.shape != (rows,):
+            raise ValueError(
+                f"statistic must reduce (n_boot, n) resamples along axis=1 to shape ({rows},), "
+                f"got {values.shape}"
+            )
+        parts.append(values)
+    return np.concatenate(parts)
+
+
+def bootstrap_ci(
+    x: Any,
+    statistic: Statistic = "mean",
+    n_boot: int = 2000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of a statistic of a 1-D sample.
+
+    Args:
+        x: 1-D finite sample.
+        statistic: ``"mean"``, ``"iqm"`` or a callable called as ``f(resamples, axis=1)`` on
+            a ``(rows, n)`` matrix and returning ``(rows,)`` (``np.median`` works).
+        n_boot: Number of bootstrap resamples.
+        confidence: Coverage of the interval, in (0, 1).
+        seed: Seed (or generator) for the resampling.
+
+    Returns:
+        ``(low, high)``; ``(nan, nan)`` when ``x`` has fewer than two samples.
+
+    Raises:
+        ValueError: If ``x`` is not 1-D or holds NaN/inf, or on bad ``statistic``,
+            ``n_boot`` or ``confidence``.
+    """
+    arr = _as_sample(x, "x")
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    stat = _resolve_statistic(statistic)
+    if arr.shape[0] < 2:
+        return (float("nan"), float("nan"))
+    values = _bootstrap_values(arr, stat, n_boot, np.random.default_rng(seed))
+    return _percentile_interval(values, confidence)
+
+
+def paired_difference(
+    a: Any,
+    b: Any,
+    statistic: Statistic = "mean",
+    n_boot: int = 2000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+) -> dict[str, Any]:
+    """Statistic of the paired differences ``a - b`` with a bootstrap CI over the pairs.
+
+    ``a[i]`` and ``b[i]`` must come from the same episode conditions (same scenario and seed).
+    Note that the IQM of the differences is not the difference of the IQMs.
+
+    Args:
+        a: 1-D finite sample of method A.
+        b: 1-D finite sample of method B, same length as ``a``.
+        statistic: ``"mean"``, ``"iqm"`` or a callable, as in :func:`bootstrap_ci`.
+        n_boot: Number of bootstrap resamples.
+        confidence: Coverage of the interval, in (0, 1).
+        seed: Seed (or generator) for the resampling.
+
+    Returns:
+        ``{"estimate": float, "ci95": (low, high), "confidence": float, "n": int}``; ``ci95``
+        holds the interval at ``confidence`` (named after the default), ``(nan, nan)`` for
+        fewer than two pairs.
+
+    Raises:
+        ValueError: On length mismatch, non-1-D or non-finite input, or bad options.
+    """
+    a_arr = _as_sample(a, "a")
+    b_arr = _as_sample(b, "b")
+    if a_arr.shape != b_arr.shape:
+        raise ValueError(
+            f"a and b must be paired samples of equal length, got {a_arr.size} and {b_arr.size}"
+        )
+    diff = a_arr - b_arr
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    stat = _resolve_statistic(statistic)
+    estimate = float(stat(diff, 0)) if diff.size else float("nan")
+    ci = bootstrap_ci(diff, statistic, n_boot=n_boot, confidence=confidence, seed=seed)
+    return {"estimate": estimate, "ci95": ci, "confidence": confidence, "n": int(diff.size)}
+
+
+def _improvement_matrix(a: np.ndarray, b: np.ndarray, lower_is_better: bool) -> np.ndarray:
+    better = a[:, None] < b[None, :] if lower_is_better else a[:, None] > b[None, :]
+    return better.astype(np.float64) + 0.5 * (a[:, None] == b[None, :])
+
+
+def probability_of_improvement(a: Any, b: Any, lower_is_better: bool = True) -> float:
+    """Probability that a random episode of A beats a random episode of B.
+
+    The rliable / Mann-Whitney definition: the mean over all pairs ``(a_i, b_j)`` of
+    ``1`` if ``a_i`` is better, ``0.5`` on a tie and ``0`` otherwise, i.e. ``U / (n_a n_b)``.
+    Works for paired or unpaired samples (the pairing is not used).
+
+    Args:
+        a: 1-D finite, non-empty sample of method A.
+        b: 1-D finite, non-empty sample of method B.
+        lower_is_better: True for costs such as RMSE, False for rewards.
+
+    Returns:
+        P(A better than B) in [0, 1].
+
+    Raises:
+        ValueError: On empty, non-1-D or non-finite input.
+    """
+    a_arr = _as_sample(a, "a")
+    b_arr = _as_sample(b, "b")
+    if a_arr.size == 0 or b_arr.size == 0:
+        raise ValueError("a and b must be non-empty")
+    b_sorted = np.sort(b_arr)
+    below = np.searchsorted(b_sorted, a_arr, side="left")
+    not_above = np.searchsorted(b_sorted, a_arr, side="right")
+    ties = not_above - below
+    wins = (b_arr.size - not_above) if lower_is_better else below
+    return float((wins.sum() + 0.5 * ties.sum()) / (a_arr.size * b_arr.size))
+
+
+def probability_of_improvement_ci(
+    a: Any,
+    b: Any,
+    lower_is_better: bool = True,
+    n_boot: int = 2000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+    paired: bool = False,
+) -> dict[str, Any]:
+    """Probability of improvement with a percentile bootstrap CI.
+
+    By default ``a`` and ``b`` are resampled independently (rliable-style). With
+    ``paired=True`` the same indices are drawn for both (requires equal lengths), which keeps
+    the common-random-number pairing.
+
+    Args:
+        a: 1-D finite, non-empty sample of method A.
+        b: 1-D finite, non-empty sample of method B.
+        lower_is_better: True for costs such as RMSE, False for rewards.
+        n_boot: Number of bootstrap resamples.
+        confidence: Coverage of the interval, in (0, 1).
+        seed: Seed (or generator) for the resampling.
+        paired: Resample pairs ``(a_i, b_i)`` instead of each sample on its own.
+
+    Returns:
+        ``{"estimate": float, "ci95": (low, high), "confidence": float}``; ``ci95`` holds the
+        interval at ``confidence``, ``(nan, nan)`` if either sample has fewer than two values.
+
+    Raises:
+        ValueError: On bad input, bad options, or unequal lengths with ``paired=True``.
+    """
+    estimate = probability_of_improvement(a, b, lower_is_better)
+    a_arr = _as_sample(a, "a")
+    b_arr = _as_sample(b, "b")
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    if paired and a_arr.shape != b_arr.shape:
+        raise ValueError(f"paired=True needs equal lengths, got {a_arr.size} and {b_arr.size}")
+    result: dict[str, Any] = {"estimate": estimate, "confidence": confidence}
+    n_a, n_b = a_arr.size, b_arr.size
+    if n_a < 2 or n_b < 2:
+        result["ci95"] = (float("nan"), float("nan"))
+        return result
+
+    score = _improvement_matrix(a_arr, b_arr, lower_is_better)
+    rng = np.random.default_rng(seed)
+    chunk = max(1, _CHUNK_ELEMENTS // max(n_a, n_b))
+    parts = []
+    for start in range(0, n_boot, chunk):
+        rows = min(chunk, n_boot - start)
+        count_a = rng.multinomial(n_a, np.full(n_a, 1.0 / n_a), size=rows).astype(np.float64)
+        if paired:
+            count_b = count_a
+        else:
+            count_b = rng.multinomial(n_b, np.full(n_b, 1.0 / n_b), size=rows).astype(np.float64)
+        parts.append(((count_a @ score) * count_b).sum(axis=1) / (n_a * n_b))
+    result["ci95"] = _percentile_interval(np.concatenate(parts), confidence)
+    return result
+
+
+def summarize(x: Any, n_boot: int = 2000, seed: int | np.random.Generator = 0) -> dict[str, Any]:
+    """Mean and IQM with 95 % bootstrap CIs, standard deviation and count (JSON-friendly).
+
+    Args:
+        x: 1-D finite sample (may be empty).
+        n_boot: Number of bootstrap resamples per interval.
+        seed: Seed for the resampling (the same one for both intervals).
+
+    Returns:
+        ``{"mean", "mean_ci95": [low, high], "iqm", "iqm_ci95": [low, high], "std", "n"}``
+        with plain floats; ``std`` is the sample standard deviation (ddof = 1). Undefined
+        entries (empty sample; std and CIs for one value) are NaN.
+
+    Raises:
+        ValueError: If ``x`` is not 1-D or holds NaN/inf, or ``n_boot`` is bad.
+    """
+    arr = _as_sample(x, "x")
+    n = int(arr.size)
+    if isinstance(seed, np.random.Generator):
+        seed = int(seed.integers(2**63))
+    mean_ci = bootstrap_ci(arr, "mean", n_boot=n_boot, seed=seed)
+    iqm_ci = bootstrap_ci(arr, "iqm", n_boot=n_boot, seed=seed)
+    return {
+        "mean": float(arr.mean()) if n else float("nan"),
+        "mean_ci95": list(mean_ci),
+        "iqm": float(iqm(arr)),
+        "iqm_ci95": list(iqm_ci),
+        "std": float(arr.std(ddof=1)) if n > 1 else float("nan"),
+        "n": n,
+    }

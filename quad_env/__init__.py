@@ -1,0 +1,1 @@
+"""QuadFIBS: the paper's quadrotor plant, IBS controller, scenarios and Gymnasium envs."""

@@ -1,0 +1,195 @@
+"""Integral back-stepping (IBS) base controller, paper §3 as corrected in DESIGN §2.
+
+The controller knows only the nominal design model (:func:`quad_env.params.pack_nominal`),
+never the plant's true parameters. Per loop (c, c′, λ) the error dynamics have the
+characteristic polynomial s³ + (c + c′)s² + (cc′ + 1 + λ)s + λc′.
+
+Outer loop (eqs. 19–23 corrected): desired accelerations a_x*, a_y*, a_z*, then the desired
+force F* = m(a_x*, a_y*, g + a_z*) + ΔF (compensation slot), with a floor on its vertical part
+(guard for U1 → 0) and a tilt limit on its direction. Exact inversion for any ψ (erratum 6):
+n = F*/|F*|, φ_d = asin(n_x sψ − n_y cψ), θ_d = atan2(n_x cψ + n_y sψ, n_z), and
+U1 = F*_z / (cφ cθ) as eq. (20). Inner loop: eqs. (16)–(18) corrected, U4 += ΔMψ.
+Desired angle rates and accelerations are taken as zero (unit-DC-gain attitude loop, as OS4).
+Anti-windup: conditional integration — the integrators hold while any rotor is saturated
+(the paper has none).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import astuple, dataclass
+
+import numba as nb
+import numpy as np
+
+from quad_env.mixer import mix_row
+from quad_env.params import N_G, N_IXX, N_IYY, N_IZZ, N_JTP, N_MASS
+from quad_env.references import reference_row
+
+N_INTEGRATORS = 6
+"""Integrator states X1..X6 = ∫e1, ∫e3, ∫e5, ∫e7, ∫e9, ∫e11."""
+
+
+@dataclass(frozen=True)
+class IBSGains:
+    """IBS gains (paper §3; c9–c12, λ5, λ6 are our choice, DESIGN §2) and output limits."""
+
+    c1: float = 10.0
+    c2: float = 2.0
+    c3: float = 10.0
+    c4: float = 2.0
+    c5: float = 2.0
+    c6: float = 2.0
+    c7: float = 3.5
+    c8: float = 1.5
+    c9: float = 2.0
+    c10: float = 0.5
+    c11: float = 2.0
+    c12: float = 0.5
+    lam1: float = 1000.0
+    lam2: float = 1000.0
+    lam3: float = 0.01
+    lam4: float = 0.1
+    lam5: float = 1.0
+    lam6: float = 1.0
+    max_tilt: float = math.radians(40.0)
+    """Largest commanded tilt of the thrust direction [rad]."""
+    min_thrust_fraction: float = 0.1
+    """Floor on the vertical desired force as a fraction of the nominal weight [-]."""
+
+    def __post_init__(self) -> None:
+        for name, value in zip(self.__dataclass_fields__, astuple(self), strict=True):
+            if name == "max_tilt":
+                ok = math.isfinite(value) and 0.0 < value < math.pi / 2
+                valid = "(0, π/2) rad"
+            elif name == "min_thrust_fraction":
+                ok = math.isfinite(value) and 0.0 < value < 1.0
+                valid = "(0, 1)"
+            else:
+                ok = math.isfinite(value) and value > 0.0
+                valid = "(0, inf)"
+            if not ok:
+                raise ValueError(f"IBSGains.{name} = {value!r} is invalid; valid range is {valid}")
+
+    def pack(self) -> np.ndarray:
+        """The gains as a float64 vector in field order (read by the compiled core)."""
+        return np.array(astuple(self), dtype=np.float64)
+
+    def loop(self, index: int) -> tuple[float, float, float]:
+        """(c, c′, λ) of loop ``index``: 0 roll, 1 pitch, 2 yaw, 3 altitude, 4 x, 5 y."""
+        g = self.pack()
+        return float(g[2 * index]), float(g[2 * index + 1]), float(g[12 + index])
+
+
+PAPER_GAINS = IBSGains()
+"""The paper's attitude and altitude gains with our position gains (2, 0.5, 1)."""
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@nb.njit(cache=True, error_model="numpy")
+def ibs_row(
+    x: np.ndarray,
+    t: float,
+    ref_coeffs: np.ndarray,
+    nominal: np.ndarray,
+    gains: np.ndarray,
+    integ: np.ndarray,
+    comp: np.ndarray,
+    dt: float,
+    ref_buf: np.ndarray,
+    u_cmd: np.ndarray,
+    omega_cmd: np.ndarray,
+    u_applied: np.ndarray,
+) -> bool:
+    """One IBS evaluation for one vehicle; updates the integrators ``integ (6,)`` in place.
+
+    Args:
+        x: plant state ``(16,)`` (see :mod:`quad_env.dynamics`).
+        t: time [s].
+        ref_coeffs: reference ``(4, REF_SIZE)``.
+        nominal: nominal design-model vector ``(NOMINAL_SIZE,)``.
+        gains: :meth:`IBSGains.pack` vector.
+        integ: integrators X1..X6, advanced by forward Euler over ``dt`` unless saturated.
+        comp: compensation (ΔFx, ΔFy, ΔFz [N, world], ΔMψ [N·m]).
+        dt: the period the command is held for [s].
+        ref_buf: scratch ``(3, 4)``.
+        u_cmd: output U requested ``(4,)``; omega_cmd: output Ω ``(4,)`` [rad/s];
+        u_applied: output U after rotor-speed clipping ``(4,)``.
+
+    Returns:
+        True if any rotor speed was clipped.
+    """
+    c1, c2, c3, c4, c5, c6 = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
+    c7, c8, c9, c10, c11, c12 = gains[6], gains[7], gains[8], gains[9], gains[10], gains[11]
+    lam1, lam2, lam3, lam4, lam5, lam6 = (gains[12], gains[13], gains[14], gains[15],
+                                          gains[16], gains[17])
+    max_tilt = gains[18]
+    min_thrust = gains[19]
+    m = nominal[N_MASS]
+    ixx, iyy, izz, jtp, g = nominal[N_IXX], nominal[N_IYY], nominal[N_IZZ], nominal[N_JTP], nominal[N_G]
+    a1 = (iyy - izz) / ixx
+    a2 = jtp / ixx
+    a3 = (izz - ixx) / iyy
+    a4 = jtp / iyy
+    a5 = (ixx - iyy) / izz
+
+    reference_row(ref_coeffs, t, ref_buf)
+    phi, dphi, theta, dtheta, psi, dpsi = x[0], x[1], x[2], x[3], x[4], x[5]
+    z, dz, px, dpx, py, dpy = x[6], x[7], x[8], x[9], x[10], x[11]
+    omega_r = x[12] - x[13] + x[14] - x[15]
+
+    # Position and altitude loops (eqs. 19–23 with the missing feed-forward restored).
+    e9 = ref_buf[0, 0] - px
+    e10 = c9 * e9 + ref_buf[1, 0] + lam5 * integ[4] - dpx
+    ax = (1.0 - c9 * c9 + lam5) * e9 + (c9 + c10) * e10 - c9 * lam5 * integ[4] + ref_buf[2, 0]
+    e11 = ref_buf[0, 1] - py
+    e12 = c11 * e11 + ref_buf[1, 1] + lam6 * integ[5] - dpy
+    ay = (1.0 - c11 * c11 + lam6) * e11 + (c11 + c12) * e12 - c11 * lam6 * integ[5] + ref_buf[2, 1]
+    e7 = ref_buf[0, 2] - z
+    e8 = c7 * e7 + ref_buf[1, 2] + lam4 * integ[3] - dz
+    az = (1.0 - c7 * c7 + lam4) * e7 + (c7 + c8) * e8 - c7 * lam4 * integ[3] + ref_buf[2, 2]
+
+    # Desired force with the compensation added before the inversion (DESIGN §4).
+    fx = m * ax + comp[0]
+    fy = m * ay + comp[1]
+    fz = max(m * (g + az) + comp[2], min_thrust * m * g)
+    fh = math.sqrt(fx * fx + fy * fy)
+    fh_max = fz * math.tan(max_tilt)
+    if fh > fh_max:
+        fx *= fh_max / fh
+        fy *= fh_max / fh
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    nx, ny, nz = fx / norm, fy / norm, fz / norm
+    sp, cp = math.sin(psi), math.cos(psi)
+    phi_d = math.asin(min(max(nx * sp - ny * cp, -1.0), 1.0))
+    theta_d = math.atan2(nx * cp + ny * sp, nz)
+    tilt = max(math.cos(phi) * math.cos(theta), math.cos(max_tilt))
+    u_cmd[0] = fz / tilt
+
+    # Attitude loops (eqs. 16–18 corrected, erratum 3); desired rates are zero.
+    e1 = phi_d - phi
+    e2 = c1 * e1 + lam1 * integ[0] - dphi
+    u_cmd[1] = ixx * ((1.0 - c1 * c1 + lam1) * e1 + (c1 + c2) * e2 - c1 * lam1 * integ[0]
+                      - dtheta * dpsi * a1 + dtheta * a2 * omega_r)
+    e3 = theta_d - theta
+    e4 = c3 * e3 + lam2 * integ[1] - dtheta
+    u_cmd[2] = iyy * ((1.0 - c3 * c3 + lam2) * e3 + (c3 + c4) * e4 - c3 * lam2 * integ[1]
+                      - dphi * dpsi * a3 - dphi * a4 * omega_r)
+    e5 = _wrap(ref_buf[0, 3] - psi)
+    e6 = c5 * e5 + ref_buf[1, 3] + lam3 * integ[2] - dpsi
+    u_cmd[3] = izz * ((1.0 - c5 * c5 + lam3) * e5 + (c5 + c6) * e6 - c5 * lam3 * integ[2]
+                      + ref_buf[2, 3] - dtheta * dphi * a5) + comp[3]
+
+    clipped = mix_row(u_cmd, nominal, omega_cmd, u_applied)
+    if not clipped:
+        integ[0] += e1 * dt
+        integ[1] += e3 * dt
+        integ[2] += e5 * dt
+        integ[3] += e7 * dt
+        integ[4] += e9 * dt
+        integ[5] += e11 * dt
+    return clipped

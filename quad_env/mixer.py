@@ -1,0 +1,98 @@
+"""The rotor map U ↔ Ω² of the paper (§2.3, with erratum 2) and its clipped inverse.
+
+U1 = b ΣΩᵢ² [N], U2 = bl(Ω4² − Ω2²), U3 = bl(Ω1² − Ω3²), U4 = d(−Ω1² + Ω2² − Ω3² + Ω4²) [N·m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from quad_env.params import N_ARM, N_B, N_D, N_OMEGA_MAX, N_OMEGA_MIN, NOMINAL_SIZE
+
+_jit = nb.njit(cache=True, error_model="numpy")
+
+
+@_jit
+def rotor_map(w1: float, w2: float, w3: float, w4: float, b: float, arm: float, d: float):
+    """(U1, U2, U3, U4) from squared rotor speeds wᵢ = Ωᵢ² [rad²/s²]."""
+    return (
+        b * (w1 + w2 + w3 + w4),
+        b * arm * (w4 - w2),
+        b * arm * (w1 - w3),
+        d * (-w1 + w2 - w3 + w4),
+    )
+
+
+@_jit
+def mix_row(u: np.ndarray, nominal: np.ndarray, omega_out: np.ndarray, u_out: np.ndarray) -> bool:
+    """Rotor speeds for the command ``u (4,)``, clipped to the limits; returns True if clipped.
+
+    ``omega_out (4,)`` gets Ω [rad/s]; ``u_out (4,)`` the command actually applied.
+    """
+    b = nominal[N_B]
+    d = nominal[N_D]
+    arm = nominal[N_ARM]
+    lo = nominal[N_OMEGA_MIN] ** 2
+    hi = nominal[N_OMEGA_MAX] ** 2
+    base = u[0] / (4.0 * b)
+    roll = u[1] / (2.0 * b * arm)
+    pitch = u[2] / (2.0 * b * arm)
+    yaw = u[3] / (4.0 * d)
+    w1 = base + pitch - yaw
+    w2 = base - roll + yaw
+    w3 = base - pitch - yaw
+    w4 = base + roll + yaw
+    clipped = False
+    ws = (w1, w2, w3, w4)
+    for i in range(4):
+        w = ws[i]
+        if w < lo:
+            w = lo
+            clipped = True
+        elif w > hi:
+            w = hi
+            clipped = True
+        omega_out[i] = math.sqrt(w)
+    a1, a2, a3, a4 = rotor_map(omega_out[0] ** 2, omega_out[1] ** 2, omega_out[2] ** 2,
+                               omega_out[3] ** 2, b, arm, d)
+    u_out[0] = a1
+    u_out[1] = a2
+    u_out[2] = a3
+    u_out[3] = a4
+    return clipped
+
+
+@_jit
+def _mix_batch(u, nominal, omega, u_applied, clipped):
+    for r in range(u.shape[0]):
+        clipped[r] = mix_row(u[r], nominal, omega[r], u_applied[r])
+
+
+def mix(u: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched mixer: U ``(n, 4)`` → Ω ``(n, 4)`` [rad/s], applied U ``(n, 4)``, clipped ``(n,)``."""
+    arr = np.ascontiguousarray(np.atleast_2d(np.asarray(u, dtype=np.float64)))
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"U must be shaped (4,) or (n, 4); got {np.shape(u)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("U contains NaN or infinite values")
+    nom = np.ascontiguousarray(nominal, dtype=np.float64)
+    if nom.shape != (NOMINAL_SIZE,):
+        raise ValueError(f"nominal must be shaped ({NOMINAL_SIZE},); got {nom.shape}")
+    omega = np.empty_like(arr)
+    applied = np.empty_like(arr)
+    clipped = np.empty(arr.shape[0], dtype=np.bool_)
+    _mix_batch(arr, nom, omega, applied, clipped)
+    return omega, applied, clipped
+
+
+def speeds_to_u(omega: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """Batched forward rotor map: Ω ``(n, 4)`` [rad/s] → U ``(n, 4)``."""
+    w = np.asarray(omega, dtype=np.float64) ** 2
+    nom = np.asarray(nominal, dtype=np.float64)
+    return np.stack(
+        rotor_map(w[..., 0], w[..., 1], w[..., 2], w[..., 3], nom[N_B], nom[N_ARM], nom[N_D]),
+        axis=-1,
+    )

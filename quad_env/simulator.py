@@ -1,0 +1,246 @@
+"""Batched closed-loop simulator: plant + IBS + the compensation slot (DESIGN §1, §4).
+
+One compiled kernel advances every vehicle by one control period: at each physics step the
+IBS computes U from the state, the reference and the held compensation, the mixer turns it
+into rotor commands, and RK4 integrates the plant under the disturbances. The single env, the
+vector env, the evaluator and the paper reproduction all drive this one kernel through
+:class:`ClosedLoop`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from quad_env import references
+from quad_env.dynamics import STATE_SIZE, rk4_row
+from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
+from quad_env.params import DEFAULT_PARAMS, PLANT_SIZE, QuadParams, pack_nominal, pack_plant
+
+# Disturbance vector layout (per vehicle).
+D_WIND = 0
+"""World-frame constant wind force (3,) [N]."""
+D_WIND_ON, D_WIND_OFF = 3, 4
+"""Window [s) in which wind and gusts act."""
+D_MASS_TIME, D_MASS_SCALE, D_INERTIA_SCALE = 5, 6, 7
+"""From D_MASS_TIME [s] on, mass and inertia are multiplied by these factors."""
+D_GUST = 8
+"""Gust coefficients: per axis, N_GUST_SINES (amplitude [N], frequency [rad/s], phase)."""
+N_GUST_SINES = 4
+DIST_SIZE = D_GUST + 3 * 3 * N_GUST_SINES
+
+STATUS_OK, STATUS_CRASHED, STATUS_NONFINITE = 0, 1, 2
+
+
+def no_disturbance(n: int) -> np.ndarray:
+    """Disturbance rows ``(n, DIST_SIZE)`` that do nothing."""
+    d = np.zeros((n, DIST_SIZE))
+    d[:, D_WIND_ON] = 0.0
+    d[:, D_WIND_OFF] = np.inf
+    d[:, D_MASS_TIME] = np.inf
+    d[:, D_MASS_SCALE] = 1.0
+    d[:, D_INERTIA_SCALE] = 1.0
+    return d
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _external_force(dist: np.ndarray, t: float, out: np.ndarray) -> None:
+    if dist[D_WIND_ON] <= t < dist[D_WIND_OFF]:
+        for a in range(3):
+            f = dist[D_WIND + a]
+            for k in range(N_GUST_SINES):
+                j = D_GUST + (a * N_GUST_SINES + k) * 3
+                if dist[j] != 0.0:
+                    f += dist[j] * math.sin(dist[j + 1] * t + dist[j + 2])
+            out[a] = f
+    else:
+        out[0] = 0.0
+        out[1] = 0.0
+        out[2] = 0.0
+
+
+def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
+             n_sub, u_out, sat_out):
+    for r in nb.prange(state.shape[0]):
+        if status[r] != STATUS_OK:
+            continue
+        work = np.empty((5, STATE_SIZE))
+        ref_buf = np.empty((3, 4))
+        u_cmd = np.empty(4)
+        omega_cmd = np.empty(4)
+        u_app = np.empty(4)
+        force = np.empty(3)
+        x = state[r]
+        d = dist[r]
+        # Gusts and wind are held over the control period.
+        _external_force(d, step[r] * dt, force)
+        n_sat = 0
+        for _ in range(n_sub):
+            t = step[r] * dt
+            if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
+                       omega_cmd, u_app):
+                n_sat += 1
+            ms = 1.0
+            js = 1.0
+            if t >= d[D_MASS_TIME]:
+                ms = d[D_MASS_SCALE]
+                js = d[D_INERTIA_SCALE]
+            crashed = rk4_row(x, omega_cmd, plant[r], force, ms, js, dt, work)
+            step[r] += 1
+            finite = True
+            for j in range(STATE_SIZE):
+                if not math.isfinite(x[j]):
+                    finite = False
+            if not finite:
+                status[r] = STATUS_NONFINITE
+                break
+            if crashed:
+                status[r] = STATUS_CRASHED
+                break
+        for i in range(4):
+            u_out[r, i] = u_app[i]
+        sat_out[r] = n_sat / n_sub
+
+
+_advance_serial = nb.njit(cache=True, error_model="numpy")(_advance)
+_advance_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(_advance)
+
+PARALLEL_MIN_BATCH = 32
+"""Batches at least this large use all cores."""
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Simulation rates."""
+
+    physics_dt: float = 0.002
+    """Physics (RK4) and IBS step [s]; chosen by the step-halving measurement (docs/model.md)."""
+    substeps: int = 10
+    """Physics steps per control period (the compensation slot's rate = 1/(dt·substeps))."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.physics_dt) and 0.0 < self.physics_dt <= 0.05):
+            raise ValueError(
+                f"Rates.physics_dt = {self.physics_dt!r} is invalid; valid range is (0, 0.05] s"
+            )
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f"Rates.substeps = {self.substeps!r} is invalid; valid: integer >= 1")
+
+    @property
+    def control_dt(self) -> float:
+        """Control (env step) period [s]."""
+        return self.physics_dt * self.substeps
+
+
+@dataclass
+class EpisodeSpec:
+    """Per-vehicle episode description: arrays batched on the leading axis.
+
+    Attributes:
+        ref: reference coefficients ``(n, 4, REF_SIZE)``.
+        plant: packed true plant ``(n, PLANT_SIZE)``.
+        dist: disturbances ``(n, DIST_SIZE)``.
+        state0: initial state ``(n, 20)``.
+    """
+
+    ref: np.ndarray
+    plant: np.ndarray
+    dist: np.ndarray
+    state0: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.ref.shape[0]
+
+    def row(self, i: int) -> EpisodeSpec:
+        """The ``i``-th vehicle as a batch of one."""
+        s = slice(i, i + 1)
+        return EpisodeSpec(self.ref[s], self.plant[s], self.dist[s], self.state0[s])
+
+
+class ClosedLoop:
+    """State of ``n`` closed loops and the compiled step that advances them.
+
+    Args:
+        n: number of vehicles.
+        params: nominal parameters (what the IBS knows; also the default plant).
+        gains: IBS gains.
+        rates: physics and control rates.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        params: QuadParams = DEFAULT_PARAMS,
+        gains: IBSGains = PAPER_GAINS,
+        rates: Rates | None = None,
+    ) -> None:
+        if int(n) != n or n < 1:
+            raise ValueError(f"n = {n!r} is invalid; valid: integer >= 1")
+        self.n = int(n)
+        self.params = params
+        self.gains = gains
+        self.rates = rates or Rates()
+        self.nominal = pack_nominal(params)
+        self._gains = gains.pack()
+        self.state = np.zeros((n, STATE_SIZE))
+        self.integ = np.zeros((n, N_INTEGRATORS))
+        self.step_count = np.zeros(n, dtype=np.int64)
+        self.status = np.zeros(n, dtype=np.int64)
+        self.ref = references.hover(n)
+        self.plant = np.tile(pack_plant(params), (n, 1))
+        self.dist = no_disturbance(n)
+        self.u_applied = np.zeros((n, 4))
+        self.saturation = np.zeros(n)
+        self._kernel = _advance_parallel if n >= PARALLEL_MIN_BATCH else _advance_serial
+
+    @property
+    def time(self) -> np.ndarray:
+        """Simulated time of each vehicle ``(n,)`` [s]."""
+        return self.step_count * self.rates.physics_dt
+
+    def reset(self, spec: EpisodeSpec, rows: np.ndarray | None = None) -> None:
+        """Start new episodes on ``rows`` (all by default) from ``spec`` (one row per reset)."""
+        idx = np.arange(self.n) if rows is None else np.asarray(rows)
+        if spec.n != idx.size:
+            raise ValueError(f"spec has {spec.n} rows for {idx.size} vehicles to reset")
+        if spec.plant.shape[1:] != (PLANT_SIZE,):
+            raise ValueError(f"spec.plant must be shaped (n, {PLANT_SIZE}); got {spec.plant.shape}")
+        self.ref[idx] = spec.ref
+        self.plant[idx] = spec.plant
+        self.dist[idx] = spec.dist
+        self.state[idx] = spec.state0
+        self.integ[idx] = 0.0
+        self.step_count[idx] = 0
+        self.status[idx] = STATUS_OK
+        self.u_applied[idx] = 0.0
+        self.saturation[idx] = 0.0
+
+    def advance(self, compensation: np.ndarray) -> None:
+        """Advance every running vehicle by one control period under ``compensation (n, 4)``.
+
+        ``compensation`` is physical: (ΔFx, ΔFy, ΔFz) [N, world frame], ΔMψ [N·m].
+        """
+        comp = np.ascontiguousarray(compensation, dtype=np.float64)
+        if comp.shape != (self.n, 4):
+            raise ValueError(f"compensation must be shaped ({self.n}, 4); got {comp.shape}")
+        self._kernel(self.state, self.integ, self.step_count, self.status, comp,
+                     self.plant, self.dist, self.ref, self.nominal, self._gains,
+                     self.rates.physics_dt, self.rates.substeps, self.u_applied, self.saturation)
+
+    def reference(self) -> np.ndarray:
+        """Reference at the current time ``(n, 3, 4)``: position, velocity, acceleration."""
+        return references.evaluate(self.ref, self.time)
+
+    def tracking_error(self, ref: np.ndarray | None = None) -> np.ndarray:
+        """e = q − q_d and ė ``(n, 8)`` for (x, y, z, ψ) — the paper's sign, ψ wrapped."""
+        r = self.reference() if ref is None else ref
+        s = self.state
+        pos = np.stack([s[:, 8], s[:, 10], s[:, 6], s[:, 4]], axis=1)
+        vel = np.stack([s[:, 9], s[:, 11], s[:, 7], s[:, 5]], axis=1)
+        e = pos - r[:, 0]
+        e[:, 3] = (e[:, 3] + np.pi) % (2 * np.pi) - np.pi
+        return np.concatenate([e, vel - r[:, 1]], axis=1)

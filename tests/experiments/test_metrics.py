@@ -1,0 +1,181 @@
+import math
+
+import numpy as np
+import pytest
+
+from experiments.metrics import METRIC_NAMES, METRIC_UNITS, episode_metrics
+
+DT = 0.5  # sample times t_k = 0.5, 1.0, 1.5, 2.0
+
+# Row 0: all four samples valid. Row 1: same first two samples, then NaN padding.
+ERRORS = np.array(
+    [
+        [
+            [3.0, 4.0, 0.0, 0.1],  # |e_xyz| = 5
+            [0.0, 0.0, -2.0, 0.2],  # |e_xyz| = 2
+            [1.0, 2.0, 2.0, -0.3],  # |e_xyz| = 3
+            [-2.0, 0.0, 0.0, 0.4],  # |e_xyz| = 2
+        ],
+        [
+            [3.0, 4.0, 0.0, 0.1],
+            [0.0, 0.0, -2.0, 0.2],
+            [np.nan] * 4,
+            [np.nan] * 4,
+        ],
+    ]
+)
+COMP = np.array(
+    [
+        [[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.5], [1.0, 1.0, 1.0, 1.0]],
+        [[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0], [np.nan] * 4, [np.nan] * 4],
+    ]
+)
+SAT = np.array([[0.0, 0.5, 1.0, 0.5], [0.0, 0.5, np.nan, np.nan]])
+VALID = np.array([[True, True, True, True], [True, True, False, False]])
+
+
+def _metrics(**kwargs):
+    args = dict(valid=VALID, compensation=COMP, saturation=SAT)
+    args.update(kwargs)
+    return episode_metrics(ERRORS, DT, **args)
+
+
+def test_keys_units_and_dtypes():
+    m = _metrics()
+    assert tuple(m) == METRIC_NAMES
+    assert set(METRIC_UNITS) == set(METRIC_NAMES)
+    assert METRIC_UNITS["itae"] == "m·s²"
+    assert METRIC_UNITS["rmse_psi"] == "rad"
+    for value in m.values():
+        assert value.shape == (2,)
+        assert value.dtype == np.float64
+
+
+def test_hand_computed_full_row():
+    m = _metrics()
+    # ex² = 9, 0, 1, 4 -> mean 3.5; ey² = 16, 0, 4, 0 -> 5; ez² = 0, 4, 4, 0 -> 2
+    assert m["rmse_x"][0] == pytest.approx(math.sqrt(3.5))
+    assert m["rmse_y"][0] == pytest.approx(math.sqrt(5.0))
+    assert m["rmse_z"][0] == pytest.approx(math.sqrt(2.0))
+    # eψ² = 0.01, 0.04, 0.09, 0.16 -> mean 0.075
+    assert m["rmse_psi"][0] == pytest.approx(math.sqrt(0.075))
+    assert m["rmse_3d"][0] == pytest.approx(math.sqrt(10.5))
+    assert m["max_abs_error_xyz"][0] == pytest.approx(4.0)
+    # (0.5·5 + 1.0·2 + 1.5·3 + 2.0·2) · 0.5 = 13 · 0.5
+    assert m["itae"][0] == pytest.approx(6.5)
+    # (1 + 4 + 0.25 + 4) · 0.5
+    assert m["control_effort"][0] == pytest.approx(4.625)
+    assert m["saturation_fraction"][0] == pytest.approx(0.5)
+    assert m["duration"][0] == pytest.approx(2.0)
+
+
+def test_valid_mask_ignores_padding():
+    m = _metrics()
+    assert m["rmse_x"][1] == pytest.approx(math.sqrt(4.5))
+    assert m["rmse_y"][1] == pytest.approx(math.sqrt(8.0))
+    assert m["rmse_z"][1] == pytest.approx(math.sqrt(2.0))
+    assert m["rmse_psi"][1] == pytest.approx(math.sqrt(0.025))
+    assert m["rmse_3d"][1] == pytest.approx(math.sqrt(14.5))
+    assert m["max_abs_error_xyz"][1] == pytest.approx(4.0)
+    assert m["itae"][1] == pytest.approx(2.25)
+    assert m["control_effort"][1] == pytest.approx(2.5)
+    assert m["saturation_fraction"][1] == pytest.approx(0.25)
+    assert m["duration"][1] == pytest.approx(1.0)
+
+
+def test_padding_values_do_not_matter():
+    errors = np.nan_to_num(ERRORS, nan=1e6)
+    comp = np.nan_to_num(COMP, nan=1e6)
+    sat = np.nan_to_num(SAT, nan=1.0)
+    a = episode_metrics(errors, DT, valid=VALID, compensation=comp, saturation=sat)
+    b = _metrics()
+    for name in METRIC_NAMES:
+        np.testing.assert_allclose(a[name], b[name])
+
+
+def test_defaults():
+    m = episode_metrics(ERRORS[:1], DT)
+    assert m["control_effort"][0] == 0.0
+    assert m["saturation_fraction"][0] == 0.0
+    assert m["rmse_3d"][0] == pytest.approx(math.sqrt(10.5))
+    assert m["duration"][0] == pytest.approx(2.0)
+
+
+def test_t_skip_excludes_early_samples():
+    m = _metrics(t_skip=1.0)  # keeps t = 1.5, 2.0 of row 0; nothing of row 1
+    assert m["rmse_x"][0] == pytest.approx(math.sqrt(2.5))
+    assert m["rmse_3d"][0] == pytest.approx(math.sqrt(6.5))
+    assert m["max_abs_error_xyz"][0] == pytest.approx(2.0)
+    assert m["itae"][0] == pytest.approx(4.25)
+    # effort, saturation and duration ignore t_skip
+    assert m["control_effort"][0] == pytest.approx(4.625)
+    assert m["saturation_fraction"][0] == pytest.approx(0.5)
+    assert m["duration"][0] == pytest.approx(2.0)
+
+
+def test_t_skip_boundary_is_robust_to_rounding():
+    # 3 · 0.1 = 0.30000000000000004 > 0.3 in floating point, yet sample t = 0.3 is skipped.
+    errors = np.zeros((1, 5, 4))
+    errors[0, :, 0] = [100.0, 100.0, 100.0, 1.0, 1.0]
+    m = episode_metrics(errors, 0.1, t_skip=0.3)
+    assert m["rmse_x"][0] == pytest.approx(1.0)
+    assert m["max_abs_error_xyz"][0] == pytest.approx(1.0)
+
+
+def test_nan_row_when_nothing_remains():
+    m = _metrics(t_skip=2.0)
+    for name in ("rmse_x", "rmse_y", "rmse_z", "rmse_psi", "rmse_3d", "max_abs_error_xyz", "itae"):
+        assert np.isnan(m[name]).all(), name
+    assert m["control_effort"][0] == pytest.approx(4.625)
+    assert m["duration"][1] == pytest.approx(1.0)
+
+
+def test_row_without_valid_samples():
+    valid = VALID.copy()
+    valid[1] = False
+    m = _metrics(valid=valid)
+    assert np.isnan(m["rmse_3d"][1])
+    assert np.isnan(m["saturation_fraction"][1])
+    assert m["control_effort"][1] == 0.0
+    assert m["duration"][1] == 0.0
+    assert m["rmse_3d"][0] == pytest.approx(math.sqrt(10.5))
+
+
+def test_integer_valid_mask_accepted():
+    m = _metrics(valid=VALID.astype(int))
+    assert m["duration"][1] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(errors=np.zeros((4, 4))), "errors"),
+        (dict(errors=np.zeros((1, 4, 3))), "errors"),
+        (dict(valid=np.ones((1, 4), dtype=bool)), "valid"),
+        (dict(valid=np.full((2, 4), 2)), "valid"),
+        (dict(compensation=np.zeros((2, 4, 3))), "compensation"),
+        (dict(saturation=np.zeros((2, 3))), "saturation"),
+        (dict(saturation=np.full((2, 4), 1.5)), "saturation"),
+        (dict(dt=0.0), "dt"),
+        (dict(dt=-0.1), "dt"),
+        (dict(dt=float("nan")), "dt"),
+        (dict(dt=float("inf")), "dt"),
+        (dict(t_skip=-1.0), "t_skip"),
+    ],
+)
+def test_bad_inputs_raise(kwargs, match):
+    args = dict(errors=ERRORS, dt=DT, valid=VALID, compensation=COMP, saturation=SAT)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        episode_metrics(**args)
+
+
+def test_nan_in_errors_at_valid_sample_raises():
+    errors = ERRORS.copy()
+    errors[0, 2, 1] = np.nan
+    with pytest.raises(ValueError, match="errors"):
+        episode_metrics(errors, DT, valid=VALID)
+    comp = COMP.copy()
+    comp[0, 0, 3] = np.nan
+    with pytest.raises(ValueError, match="compensation"):
+        episode_metrics(ERRORS, DT, valid=VALID, compensation=comp)

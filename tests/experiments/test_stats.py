@@ -1,0 +1,198 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from experiments.stats import (
+    bootstrap_ci,
+    iqm,
+    paired_difference,
+    probability_of_improvement,
+    probability_of_improvement_ci,
+    summarize,
+)
+
+
+def test_iqm_hand_computed():
+    assert iqm(np.arange(1, 9)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert iqm([8, 1, 7, 2, 6, 3, 5, 4]) == pytest.approx(4.5)
+    assert iqm([0, 0, 0, 0, 1, 2, 3, 100]) == pytest.approx(0.75)  # mean of 0, 0, 1, 2
+    assert iqm([1, 2, 3, 4, 100]) == pytest.approx(3.0)  # floor(5/4) = 1 cut per end
+
+
+def test_iqm_axis_and_scipy_agreement():
+    x = np.stack([np.arange(1, 9), 10 * np.arange(1, 9)]).astype(float)
+    np.testing.assert_allclose(iqm(x, axis=1), [4.5, 45.0])
+    np.testing.assert_allclose(iqm(x.T, axis=0), [4.5, 45.0])
+    rng = np.random.default_rng(1)
+    for n in (4, 5, 7, 13, 50):
+        y = rng.standard_exponential((3, n))
+        np.testing.assert_allclose(iqm(y, axis=1), sps.trim_mean(y, 0.25, axis=1))
+
+
+def test_iqm_nan_slice_gives_nan():
+    out = iqm(np.array([[1.0, 2.0, np.nan, 4.0], [1.0, 2.0, 3.0, 4.0]]), axis=1)
+    assert np.isnan(out[0])
+    assert out[1] == pytest.approx(2.5)
+
+
+def test_bootstrap_ci_coverage_of_the_mean():
+    rng = np.random.default_rng(12345)
+    mu, hits, trials = 1.0, 0, 300
+    for i in range(trials):
+        x = rng.normal(mu, 1.0, size=50)
+        low, high = bootstrap_ci(x, "mean", n_boot=500, seed=i)
+        hits += low <= mu <= high
+    assert 0.90 <= hits / trials <= 0.99
+
+
+def test_bootstrap_ci_brackets_estimate_and_shrinks_with_confidence():
+    x = np.random.default_rng(0).normal(size=40)
+    for stat, value in (("mean", x.mean()), ("iqm", iqm(x))):
+        low95, high95 = bootstrap_ci(x, stat, n_boot=1000)
+        low50, high50 = bootstrap_ci(x, stat, n_boot=1000, confidence=0.5)
+        assert low95 < low50 < value < high50 < high95
+
+
+def test_bootstrap_ci_deterministic():
+    x = np.random.default_rng(3).normal(size=30)
+    assert bootstrap_ci(x, seed=7) == bootstrap_ci(x, seed=7)
+    assert bootstrap_ci(x, "iqm", seed=7) == bootstrap_ci(x, "iqm", seed=7)
+    assert bootstrap_ci(x, seed=7) != bootstrap_ci(x, seed=8)
+
+
+def test_bootstrap_ci_callable_and_degenerate_cases():
+    x = np.random.default_rng(4).normal(size=25)
+    low, high = bootstrap_ci(x, np.median, n_boot=500)
+    assert low < np.median(x) < high
+    assert bootstrap_ci(np.full(10, 2.5)) == (2.5, 2.5)
+    assert all(math.isnan(v) for v in bootstrap_ci([1.0]))
+    assert all(math.isnan(v) for v in bootstrap_ci([]))
+
+
+@pytest.mark.parametrize(
+    "x, kwargs",
+    [
+        ([1.0, np.nan, 2.0], {}),
+        ([1.0, np.inf, 2.0], {}),
+        (np.ones((3, 3)), {}),
+        ([1.0, 2.0, 3.0], {"statistic": "median"}),
+        ([1.0, 2.0, 3.0], {"statistic": lambda v, axis: v}),
+        ([1.0, 2.0, 3.0], {"n_boot": 0}),
+        ([1.0, 2.0, 3.0], {"confidence": 1.0}),
+        ([1.0, 2.0, 3.0], {"confidence": 0.0}),
+    ],
+)
+def test_bootstrap_ci_bad_inputs(x, kwargs):
+    with pytest.raises(ValueError):
+        bootstrap_ci(x, **kwargs)
+
+
+def test_paired_difference_known_shift():
+    rng = np.random.default_rng(5)
+    base = rng.normal(0.0, 10.0, size=60)  # large between-episode spread, shared by a and b
+    b = base
+    a = base + 0.5 + rng.normal(0.0, 0.05, size=60)
+    for stat in ("mean", "iqm"):
+        out = paired_difference(a, b, statistic=stat, n_boot=1000)
+        assert out["estimate"] == pytest.approx(0.5, abs=0.03)
+        low, high = out["ci95"]
+        assert low < 0.5 < high
+        assert high - low < 0.1  # pairing removes the between-episode spread
+        assert out["n"] == 60
+    exact = paired_difference(base + 2.0, base, n_boot=200)
+    assert exact["estimate"] == pytest.approx(2.0)
+    assert exact["ci95"] == pytest.approx((2.0, 2.0))
+    assert paired_difference(a, b, seed=1) == paired_difference(a, b, seed=1)
+
+
+def test_paired_difference_bad_inputs():
+    with pytest.raises(ValueError, match="length"):
+        paired_difference([1.0, 2.0, 3.0], [1.0, 2.0])
+    with pytest.raises(ValueError):
+        paired_difference([1.0, np.nan], [1.0, 2.0])
+
+
+def test_probability_of_improvement_literals():
+    assert probability_of_improvement([1, 2, 3], [10, 11]) == 1.0
+    assert probability_of_improvement([1, 2, 3], [10, 11], lower_is_better=False) == 0.0
+    assert probability_of_improvement([10, 11], [1, 2, 3]) == 0.0
+    same = [1.0, 2.0, 3.0, 4.0]
+    assert probability_of_improvement(same, same) == 0.5
+    assert probability_of_improvement([2.0, 2.0], [2.0, 2.0, 2.0]) == 0.5
+    # pairs won (1 = win, 0.5 = tie): a=1 -> 3; a=2 -> 2.5; a=3 -> 1.5; total 7 of 9
+    assert probability_of_improvement([1, 2, 3], [2, 3, 4]) == pytest.approx(7 / 9)
+
+
+def test_probability_of_improvement_matches_mann_whitney():
+    rng = np.random.default_rng(6)
+    a = rng.integers(0, 10, size=23).astype(float)  # many ties
+    b = rng.integers(0, 10, size=17).astype(float)
+    u_b_greater = sps.mannwhitneyu(b, a).statistic  # counts b > a, ties 0.5
+    assert probability_of_improvement(a, b) == pytest.approx(u_b_greater / (23 * 17))
+    u_a_greater = sps.mannwhitneyu(a, b).statistic
+    assert probability_of_improvement(a, b, lower_is_better=False) == pytest.approx(
+        u_a_greater / (23 * 17)
+    )
+
+
+def test_probability_of_improvement_bad_inputs():
+    with pytest.raises(ValueError):
+        probability_of_improvement([], [1.0])
+    with pytest.raises(ValueError):
+        probability_of_improvement([1.0, np.nan], [1.0])
+    with pytest.raises(ValueError):
+        probability_of_improvement_ci([1.0, 2.0, 3.0], [1.0, 2.0], paired=True)
+
+
+def test_probability_of_improvement_ci():
+    sep = probability_of_improvement_ci([1.0, 2.0, 3.0], [10.0, 11.0, 12.0], n_boot=200)
+    assert sep["estimate"] == 1.0
+    assert sep["ci95"] == (1.0, 1.0)
+    x = np.random.default_rng(7).normal(size=20)
+    same = probability_of_improvement_ci(x, x, n_boot=200, paired=True)
+    assert same["estimate"] == 0.5
+    assert same["ci95"] == pytest.approx((0.5, 0.5))
+    rng = np.random.default_rng(8)
+    a = rng.normal(0.0, 1.0, size=30)
+    b = rng.normal(0.7, 1.0, size=30)
+    out = probability_of_improvement_ci(a, b, n_boot=2000, seed=3)
+    assert out == probability_of_improvement_ci(a, b, n_boot=2000, seed=3)
+    low, high = out["ci95"]
+    assert low < out["estimate"] < high
+    # same interval, within Monte-Carlo error, as a plain loop over independent resamples
+    brute_rng = np.random.default_rng(99)
+    brute = [
+        probability_of_improvement(
+            a[brute_rng.integers(0, 30, 30)], b[brute_rng.integers(0, 30, 30)]
+        )
+        for _ in range(2000)
+    ]
+    np.testing.assert_allclose(out["ci95"], np.quantile(brute, [0.025, 0.975]), atol=0.04)
+    assert all(math.isnan(v) for v in probability_of_improvement_ci([1.0], [2.0, 3.0])["ci95"])
+
+
+def test_summarize():
+    out = summarize([1.0, 2.0, 3.0, 4.0], n_boot=500)
+    assert set(out) == {"mean", "mean_ci95", "iqm", "iqm_ci95", "std", "n"}
+    assert out["n"] == 4
+    assert out["mean"] == pytest.approx(2.5)
+    assert out["iqm"] == pytest.approx(2.5)  # mean of 2, 3
+    assert out["std"] == pytest.approx(math.sqrt(5 / 3))  # ddof = 1
+    assert isinstance(out["mean_ci95"], list) and len(out["mean_ci95"]) == 2
+    assert out["mean_ci95"][0] <= 2.5 <= out["mean_ci95"][1]
+    assert out["iqm_ci95"][0] <= 2.5 <= out["iqm_ci95"][1]
+    json.dumps(out)
+    assert summarize([1.0, 5.0, 2.0], seed=4) == summarize([1.0, 5.0, 2.0], seed=4)
+
+
+def test_summarize_small_and_bad():
+    one = summarize([3.0])
+    assert one["mean"] == 3.0 and one["iqm"] == 3.0 and one["n"] == 1
+    assert math.isnan(one["std"]) and all(math.isnan(v) for v in one["mean_ci95"])
+    empty = summarize([])
+    assert empty["n"] == 0 and math.isnan(empty["mean"]) and math.isnan(empty["iqm"])
+    with pytest.raises(ValueError):
+        summarize([1.0, np.nan])
