@@ -236,7 +236,7 @@ class ClosedLoop:
         return references.evaluate(self.ref, self.time)
 
     def tracking_error(self, ref: np.ndarray | None = None) -> np.ndarray:
-        """e = q − q_d and ė ``(n, 8)`` for (x, y, z, ψ) — the paper's sign, ψ wrapped."""
+        """E = q − q_d and ė ``(n, 8)`` for (x, y, z, ψ) — the paper's sign, ψ wrapped."""
         r = self.reference() if ref is None else ref
         s = self.state
         pos = np.stack([s[:, 8], s[:, 10], s[:, 6], s[:, 4]], axis=1)

@@ -1,0 +1,307 @@
+"""The paper's fuzzy compensator (Shraim et al. 2017, §4; DESIGN §4).
+
+Four independent zero-order Sugeno fuzzy logic controllers, one per channel (x, y, z, ψ). Each
+takes the scaled error e′ = G1·e and its scaled derivative Δe′ = G2·ė, fuzzifies both with three
+memberships N/Z/P on [−1, 1] (inputs saturated), fires the nine rules of the paper's Table 1
+with product AND, defuzzifies by the weighted average of the singletons N = −1, Z = 0, P = +1,
+and returns u = G3·u′.
+
+Inside the unit square the rule base reduces exactly to
+
+    u′ = e′ + Δe′ + μN(e′)·μN(Δe′) − μP(e′)·μP(Δe′),
+
+i.e. u′ = e′ + Δe′ when the inputs have opposite signs and u′ = e′ + Δe′ ∓ e′·Δe′ when both are
+positive (−) or both negative (+). Near zero the controller is therefore a PD with
+Kp = G1·G3 and Kd = G2·G3 (see :attr:`FuzzyGains.kp`, :attr:`FuzzyGains.kd`).
+
+Figure 5 of the paper (the membership functions) is missing from the available text; the
+shoulder/triangle shapes here are our reading of it (DESIGN §4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from baselines.compensator import ACTION_DIM, check_obs, resolve_action_scale
+
+RULE_TABLE = np.array(
+    [
+        [-1.0, -1.0, 0.0],
+        [-1.0, 0.0, 1.0],
+        [0.0, 1.0, 1.0],
+    ]
+)
+"""Paper Table 1 as singleton values: rows e′ ∈ (N, Z, P), columns Δe′ ∈ (N, Z, P)."""
+RULE_TABLE.flags.writeable = False
+
+_RULE_MATRIX = np.stack([RULE_TABLE.reshape(9), np.ones(9)])
+"""(2, 9): rows (singletons, ones); times flattened firing strengths gives (Σ w·c, Σ w)."""
+_RULE_MATRIX.flags.writeable = False
+
+
+_BASIS = np.array(
+    [
+        [0.0, -0.5, 0.5],
+        [1.0, 0.0, -1.0],
+        [0.0, 0.5, 0.5],
+    ]
+)
+"""(N, Z, P) from (1, v, |v|) for v in [−1, 1]: N = (|v| − v)/2, Z = 1 − |v|, P = (|v| + v)/2."""
+_BASIS.flags.writeable = False
+
+
+def _positive_quad(name: str, value: Any) -> tuple[float, float, float, float]:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"FuzzyGains.{name} must be 4 finite numbers in (0, inf) for (x, y, z, ψ); "
+            f"got {value!r}"
+        ) from exc
+    if arr.shape != (ACTION_DIM,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ValueError(
+            f"FuzzyGains.{name} must be 4 finite numbers in (0, inf) for (x, y, z, ψ); "
+            f"got {value!r}"
+        )
+    return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
+
+
+@dataclass(frozen=True)
+class FuzzyGains:
+    """Input and output gains of the four FLCs, each ordered (x, y, z, ψ).
+
+    Attributes:
+        g1: Error gains G1 [1/m, 1/m, 1/m, 1/rad]; e′ = G1·e.
+        g2: Error-rate gains G2 [s/m, s/m, s/m, s/rad]; Δe′ = G2·ė.
+        g3: Output gains G3 [N, N, N, N·m]; u = G3·u′.
+
+    Raises:
+        ValueError: if a field is not four finite numbers in (0, inf).
+    """
+
+    g1: tuple[float, float, float, float]
+    g2: tuple[float, float, float, float]
+    g3: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        for name in ("g1", "g2", "g3"):
+            object.__setattr__(self, name, _positive_quad(name, getattr(self, name)))
+
+    @property
+    def kp(self) -> np.ndarray:
+        """Near-zero proportional gains Kp = G1·G3, shape (4,) [N/m, N/m, N/m, N·m/rad]."""
+        return np.multiply(self.g1, self.g3)
+
+    @property
+    def kd(self) -> np.ndarray:
+        """Near-zero derivative gains Kd = G2·G3, shape (4,) [N·s/m, …, N·m·s/rad]."""
+        return np.multiply(self.g2, self.g3)
+
+
+PAPER_FUZZY_GAINS = FuzzyGains(g1=(30, 25, 1, 1), g2=(8, 5, 1, 1), g3=(0.6, 5, 2, 1))
+"""The paper's gains (§4.1): G1 = (30, 25, 1, 1), G2 = (8, 5, 1, 1), G3 = (0.6, 5, 2, 1).
+
+Near zero these give Kp = (18, 125, 2, 1) and Kd = (4.8, 25, 2, 1) for (x, y, z, ψ).
+They destabilise the loop at the default 50 Hz slot (measured: every paper scenario ends in a
+tilt beyond 80° within 0.4 s, also with the ψ gains alone reduced); at a 250 Hz slot
+(``Rates(substeps=2)``) they fly. Select them with ``gains=PAPER_FUZZY_GAINS``.
+"""
+
+RETUNED_FUZZY_GAINS = FuzzyGains(g1=(3, 3, 1, 1), g2=(0.8, 0.8, 0.8, 1), g3=(5, 5, 5, 0.01))
+"""Our default at the 50 Hz slot: Kp = (15, 15, 5, 0.01), Kd = (4, 4, 4, 0.01).
+
+A deviation from the paper forced by the measurement above: near-zero Kd ≥ 5 N·s/m on x/y
+(or the paper's ψ gains, Kd/Izz ≈ 70 s⁻¹ against a 20 ms hold) excite the lightly damped
+attitude loop. Chosen from a grid on the three paper scenarios (docs/model.md): x and y share
+gains, the output limit G3 stays the paper's 5 N, and ψ is nearly off.
+"""
+
+
+def _new_features(shape: tuple[int, ...]) -> np.ndarray:
+    """Workspace (3, *shape) for (1, v, |v|): row 0 set to one, rows 1–2 to be filled."""
+    x = np.empty((3,) + shape)
+    x[0] = 1.0
+    return x
+
+
+def _memberships_from_features(x: np.ndarray) -> np.ndarray:
+    """Memberships (3, …) for (N, Z, P), given ``x[1]`` holding inputs already in [−1, 1].
+
+    Fills ``x[2] = |v|`` and applies ``_BASIS``; every term is exact in floating point.
+    """
+    np.abs(x[1, ...], out=x[2, ...])
+    return np.dot(_BASIS, x.reshape(3, -1)).reshape(x.shape)
+
+
+def _saturate(v: np.ndarray) -> None:
+    """Clip ``v`` to [−1, 1] in place."""
+    np.maximum(v, -1.0, out=v)
+    np.minimum(v, 1.0, out=v)
+
+
+def memberships(v: np.ndarray) -> np.ndarray:
+    """Membership degrees of N, Z and P for inputs saturated to [−1, 1].
+
+    N is the left shoulder clip(−v, 0, 1), Z the triangle 1 − |v| and P the right shoulder
+    clip(v, 0, 1); the three sum to one.
+
+    Args:
+        v: Scaled inputs (e′ or Δe′), any shape, dimensionless.
+
+    Returns:
+        Array shaped ``v.shape + (3,)`` with the degrees of (N, Z, P) in [0, 1].
+    """
+    v = np.asarray(v, dtype=np.float64)
+    x = _new_features(v.shape)
+    x[1] = v
+    _saturate(x[1, ...])
+    return np.ascontiguousarray(np.moveaxis(_memberships_from_features(x), 0, -1))
+
+
+def _defuzzify(ma: np.ndarray, mb: np.ndarray) -> np.ndarray:
+    """Weighted-average output u′ from memberships ``ma`` (of e′) and ``mb`` (of Δe′).
+
+    Both are shaped (3, …) alike; the firing strength of rule (i, j) is ``ma[i] * mb[j]``.
+    """
+    w = ma[:, None] * mb[None, :]
+    r = np.dot(_RULE_MATRIX, w.reshape(9, -1))
+    return np.divide(r[0], r[1]).reshape(ma.shape[1:])
+
+
+def sugeno(e_prime: np.ndarray, de_prime: np.ndarray) -> np.ndarray:
+    """Zero-order Sugeno inference of one FLC (Table 1), element-wise.
+
+    Args:
+        e_prime: Scaled error e′ = G1·e, dimensionless; saturated to [−1, 1].
+        de_prime: Scaled error rate Δe′ = G2·ė, dimensionless, broadcastable with ``e_prime``.
+
+    Returns:
+        u′ in [−1, 1], shaped like the broadcast of the two inputs.
+    """
+    a = np.asarray(e_prime, dtype=np.float64)
+    b = np.asarray(de_prime, dtype=np.float64)
+    x = _new_features((2,) + np.broadcast_shapes(a.shape, b.shape))
+    x[1, 0] = a
+    x[1, 1] = b
+    _saturate(x[1])
+    m = _memberships_from_features(x)
+    return _defuzzify(m[:, 0], m[:, 1])
+
+
+def fuzzy_output(
+    e: np.ndarray, de: np.ndarray, gains: FuzzyGains = PAPER_FUZZY_GAINS
+) -> np.ndarray:
+    """The four FLC outputs u = G3·sugeno(G1·e, G2·ė).
+
+    Args:
+        e: Tracking errors q − q_d for (x, y, z, ψ) [m, m, m, rad], shape (n, 4) or (4,).
+        de: Their time derivatives [m/s, m/s, m/s, rad/s], same shape as ``e``.
+        gains: The FLC gains.
+
+    Returns:
+        u shaped like ``e``: (N, N, N) world-frame forces for x, y, z and N·m for ψ.
+
+    Raises:
+        ValueError: if ``e`` and ``de`` are not both shaped (4,) or (n, 4).
+    """
+    e = np.asarray(e, dtype=np.float64)
+    de = np.asarray(de, dtype=np.float64)
+    if e.shape != de.shape or e.ndim not in (1, 2) or e.shape[-1] != ACTION_DIM:
+        raise ValueError(
+            "e and de must both be shaped (4,) or (n, 4) for (x, y, z, ψ); "
+            f"got {e.shape} and {de.shape}"
+        )
+    g1 = np.asarray(gains.g1)
+    g2 = np.asarray(gains.g2)
+    g3 = np.asarray(gains.g3)
+    return g3 * sugeno(g1 * e, g2 * de)
+
+
+class FuzzyCompensator:
+    """The paper's fuzzy compensator in the compensation slot.
+
+    Maps observations (whose first 8 entries are e = q − q_d and ė) to actions
+    ``clip(−u / action_scale, −1, 1)``: the paper's output is subtracted because e = q − q_d,
+    and a positive action pushes toward +x, +y, +z, +ψ.
+
+    Args:
+        env_or_scale: An env (or vector env) with ``action_scale`` (directly or on
+            ``.unwrapped``), or the scale itself.
+        gains: The FLC gains; defaults to :data:`RETUNED_FUZZY_GAINS` (the paper's
+            :data:`PAPER_FUZZY_GAINS` destabilise the default 50 Hz slot).
+        action_scale: Explicit scale (4,) [N, N, N, N·m], instead of ``env_or_scale``.
+
+    Raises:
+        ValueError: if neither or both scale sources are given, or the scale is invalid.
+        TypeError: if ``gains`` is not a :class:`FuzzyGains`.
+    """
+
+    name = "fuzzy"
+
+    def __init__(
+        self,
+        env_or_scale: Any = None,
+        gains: FuzzyGains | None = None,
+        *,
+        action_scale: Sequence[float] | np.ndarray | None = None,
+    ) -> None:
+        gains = RETUNED_FUZZY_GAINS if gains is None else gains
+        if env_or_scale is None and action_scale is None:
+            raise ValueError(
+                "FuzzyCompensator needs the physical action scale to turn its force/moment "
+                "output into actions: pass an env with `action_scale` or "
+                "action_scale=(ΔFx, ΔFy, ΔFz [N], ΔMψ [N·m])"
+            )
+        if env_or_scale is not None and action_scale is not None:
+            raise ValueError("pass either env_or_scale or action_scale, not both")
+        if not isinstance(gains, FuzzyGains):
+            raise TypeError(f"gains must be a FuzzyGains; got {type(gains).__name__}")
+        source = env_or_scale if action_scale is None else action_scale
+        scale = resolve_action_scale(source).copy()
+        scale.flags.writeable = False
+        with np.errstate(over="ignore"):
+            out_gain = -np.asarray(gains.g3) / scale
+        if not np.all(np.isfinite(out_gain)):
+            raise ValueError(f"G3 / action_scale overflows; got action scale {scale.tolist()}")
+        self.gains = gains
+        self.action_scale = scale
+        self._g12 = np.concatenate([gains.g1, gains.g2])
+        self._out_gain = out_gain
+
+    def reset(self) -> None:
+        """Nothing to reset: the compensator is static."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions for observations.
+
+        Args:
+            obs: Observations shaped (n, obs_dim) or (obs_dim,), obs_dim >= 8, physical units.
+
+        Returns:
+            float32 actions in [−1, 1], shaped (n, 4) or (4,).
+
+        Raises:
+            ValueError: for a wrong shape or NaN/infinite entries.
+        """
+        arr, single = check_obs(obs)
+        n = arr.shape[0]
+        # The steps of memberships/sugeno fused for one (n, 8) block (e′ columns, then Δe′).
+        x = np.empty((3, n, 8))
+        x[0] = 1.0
+        v = x[1]
+        np.multiply(arr[:, :8], self._g12, out=v)
+        np.maximum(v, -1.0, out=v)
+        np.minimum(v, 1.0, out=v)
+        np.abs(v, out=x[2])
+        m = np.dot(_BASIS, x.reshape(3, -1)).reshape(3, n, 8)
+        w = m[:, None, :, :4] * m[None, :, :, 4:]
+        r = np.dot(_RULE_MATRIX, w.reshape(9, -1))
+        action = np.empty((n, ACTION_DIM), dtype=np.float32)
+        np.multiply(np.divide(r[0], r[1]).reshape(n, ACTION_DIM), self._out_gain, out=action)
+        np.maximum(action, -1.0, out=action)
+        np.minimum(action, 1.0, out=action)
+        return action[0] if single else action

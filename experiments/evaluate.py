@@ -1,0 +1,148 @@
+"""Batched, paired evaluation of compensators (DESIGN §6).
+
+Episode ``i`` of a run with seeds ``s`` is drawn exactly as ``env.reset(seed=s[i])`` draws it,
+so every compensator meets the same episodes (common random numbers) and a single
+``QuadFIBS-v0`` env can replay any of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from experiments.metrics import episode_metrics
+from quad_env.scenarios import Scenario, get_scenario
+from quad_env.task import DEFAULT_ACTION_SCALE, TERMINATION_REASONS, TrackingTask
+
+FAILURE_REASONS = ("crash", "nonfinite", "tilt", "tracking_error")
+
+
+@dataclass
+class Rollout:
+    """Time series of a batch of episodes, samples at the end of each control period.
+
+    Attributes:
+        errors: e = q − q_ref for (x, y, z, ψ) ``(n, T, 4)`` [m, m, m, rad].
+        valid: sample taken before the episode ended ``(n, T)``.
+        compensation: physical compensation ``(n, T, 4)`` [N, N, N, N·m].
+        saturation: fraction of physics steps with a rotor at its limit ``(n, T)``.
+        code: termination code per episode ``(n,)`` (index into TERMINATION_REASONS).
+        position, reference: ``(n, T, 3)`` [m] when recorded, else None.
+    """
+
+    scenario: str
+    compensator: str
+    seeds: np.ndarray
+    dt: float
+    errors: np.ndarray
+    valid: np.ndarray
+    compensation: np.ndarray
+    saturation: np.ndarray
+    code: np.ndarray
+    position: np.ndarray | None = None
+    reference: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times ``(T,)`` [s]."""
+        return (np.arange(self.errors.shape[1]) + 1) * self.dt
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Episode ended early (crash, non-finite state, tilt or divergence) ``(n,)``."""
+        return self.code != 0
+
+    @property
+    def reasons(self) -> list[str]:
+        return [TERMINATION_REASONS[c] for c in self.code]
+
+    def metrics(self, t_skip: float = 0.0) -> dict[str, np.ndarray]:
+        """Per-episode metrics (see :func:`experiments.metrics.episode_metrics`)."""
+        m = episode_metrics(self.errors, self.dt, valid=self.valid,
+                            compensation=self.compensation, saturation=self.saturation,
+                            t_skip=t_skip)
+        m["crashed"] = self.failed.astype(np.float64)
+        return m
+
+
+def rollout(
+    compensator: Callable[[np.ndarray], np.ndarray],
+    scenario: str | Scenario,
+    seeds: Sequence[int],
+    *,
+    name: str | None = None,
+    record: bool = False,
+    batch_size: int = 512,
+    progress: Callable[[int], None] | None = None,
+    **task_kwargs,
+) -> Rollout:
+    """Run ``compensator`` on the episodes ``seeds`` of ``scenario``; returns a :class:`Rollout`.
+
+    The observation mode and action scale come from the compensator's ``observation`` and
+    ``action_scale`` attributes when it has them. ``progress`` is called with the number of
+    episodes finished after each batch.
+    """
+    scen = get_scenario(scenario)
+    seeds = np.asarray(list(seeds), dtype=np.int64)
+    if seeds.size < 1:
+        raise ValueError("need at least one seed (episodes >= 1)")
+    observation = getattr(compensator, "observation", "full")
+    action_scale = getattr(compensator, "action_scale", DEFAULT_ACTION_SCALE)
+    parts = []
+    for start in range(0, seeds.size, batch_size):
+        chunk = seeds[start:start + batch_size]
+        parts.append(_rollout_batch(compensator, scen, chunk, observation, action_scale, record,
+                                    task_kwargs))
+        if progress is not None:
+            progress(int(chunk.size))
+    cat = {k: np.concatenate([p[k] for p in parts]) if parts[0][k] is not None else None
+           for k in parts[0] if k != "dt"}
+    return Rollout(
+        scenario=scen.name,
+        compensator=name or getattr(compensator, "name", type(compensator).__name__),
+        seeds=seeds,
+        dt=parts[0]["dt"],
+        **cat,
+    )
+
+
+def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, task_kwargs):
+    n = seeds.size
+    task = TrackingTask(n, scen, observation, action_scale, **task_kwargs)
+    rngs = [seeding.np_random(int(s))[0] for s in seeds]
+    task.reset_rows(np.arange(n), [task.sample(rng) for rng in rngs])
+    rows = np.arange(n)
+    steps = task.max_episode_steps
+    errors = np.zeros((n, steps, 4))
+    valid = np.zeros((n, steps), dtype=bool)
+    comp = np.zeros((n, steps, 4))
+    sat = np.zeros((n, steps))
+    position = np.zeros((n, steps, 3)) if record else None
+    reference = np.zeros((n, steps, 3)) if record else None
+    alive = np.ones(n, dtype=bool)
+    code = np.zeros(n, dtype=np.int64)
+    if hasattr(compensator, "reset"):
+        compensator.reset()
+    for k in range(steps):
+        obs = task.noisy_obs(rows, rngs).astype(np.float32)
+        action = compensator(obs)
+        task.step(action)
+        errors[:, k] = task.error[:, :4]
+        valid[:, k] = alive
+        comp[:, k] = task.prev_action * task.action_scale
+        sat[:, k] = task.loop.saturation
+        if record:
+            s = task.loop.state
+            position[:, k] = s[:, [8, 10, 6]]
+            reference[:, k] = position[:, k] - task.error[:, :3]
+        ended = alive & task.terminated
+        code[ended] = task.code[ended]
+        alive &= ~task.terminated
+        if not alive.any():
+            break
+    return dict(errors=errors, valid=valid, compensation=comp, saturation=sat, code=code,
+                position=position, reference=reference, dt=task.dt)

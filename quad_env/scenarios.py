@@ -1,0 +1,267 @@
+"""Named, versioned disturbance scenarios (DESIGN §5).
+
+A :class:`Scenario` is a frozen description of the distributions an episode is drawn from;
+:meth:`Scenario.sample` turns a seeded generator into an :class:`~quad_env.simulator.EpisodeSpec`.
+Ranges are ``(low, high)`` tuples drawn uniformly; a fixed value is ``(v, v)``. The IBS always
+uses the nominal parameters: the scenario changes only the true plant and the world.
+
+Choices the paper leaves open (stated here and in docs/model.md):
+
+* ``paper-wind``: a constant world-frame force (+10, +10, −10) N — 10 N per axis, z pushing
+  down — acting from 10 s to 40 s of the 50 s run.
+* ``paper-mass``: a payload that adds 30 % mass (and 15 % inertia) at t = 20 s.
+* All paper scenarios start at rest, hovering at the reference's initial point (1, 0, 6) m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quad_env import references
+from quad_env.dynamics import INFLOW, OMEGA, hover_state, static_inflow
+from quad_env.params import (
+    DEFAULT_PARAMS,
+    P_TAU1,
+    P_THRUST_SCALE,
+    P_TORQUE_SCALE,
+    QuadParams,
+    pack_plant,
+)
+from quad_env.simulator import (
+    D_GUST,
+    D_INERTIA_SCALE,
+    D_MASS_SCALE,
+    D_MASS_TIME,
+    D_WIND,
+    D_WIND_OFF,
+    D_WIND_ON,
+    N_GUST_SINES,
+    EpisodeSpec,
+    no_disturbance,
+)
+
+TRAJECTORIES = ("paper", "hover", "circle", "helix", "figure8", "random")
+"""Trajectory families a scenario can draw from."""
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Distribution of episodes: trajectory, wind, payload, parameter errors, sensor noise."""
+
+    name: str
+    duration: float = 20.0
+    """Episode length [s]."""
+    trajectories: tuple[str, ...] = ("circle",)
+    """Families drawn uniformly (see :data:`TRAJECTORIES`)."""
+    wind: tuple[float, float, float] | None = None
+    """Fixed world-frame wind force (N); None draws a random direction with ``wind_magnitude``."""
+    wind_magnitude: Range = (0.0, 0.0)
+    """Random-direction wind force magnitude [N] (vertical part scaled by 0.5)."""
+    wind_on: Range = (0.0, 0.0)
+    """Wind start time [s]."""
+    wind_duration: Range = (math.inf, math.inf)
+    """How long the wind blows [s]."""
+    gust_std: Range = (0.0, 0.0)
+    """Standard deviation of the gust force per axis [N] (sum of random sinusoids)."""
+    gust_frequency: Range = (0.2, 3.0)
+    """Gust sinusoid frequencies, drawn log-uniformly [rad/s]."""
+    mass_scale: Range = (1.0, 1.0)
+    """Mass multiplier after the payload change [-]."""
+    inertia_scale: Range = (1.0, 1.0)
+    """Inertia multiplier after the payload change [-]."""
+    mass_time: Range = (math.inf, math.inf)
+    """Time of the payload change [s]."""
+    thrust_scale: Range = (1.0, 1.0)
+    """True thrust / nominal thrust (coefficient error) [-]."""
+    torque_scale: Range = (1.0, 1.0)
+    """True drag torque / nominal [-]."""
+    motor_time_constant: Range | None = None
+    """Per-rotor motor lag range [s]; None keeps the nominal value."""
+    sensor_noise: float = 0.0
+    """Std of the observation noise on e [m, rad] (ė gets 5× that per second)."""
+    start_offset: float = 0.0
+    """Largest random start offset from the reference's initial point, per axis [m]."""
+    yaw_offset: Range = (0.0, 0.0)
+    """Constant yaw reference offset [rad]."""
+    max_error: float = 5.0
+    """Position error beyond which the episode terminates [m]."""
+    version: int = 0
+    """Bumped whenever the distribution changes."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_error) and self.max_error > 0):
+            raise ValueError(
+                f"Scenario.max_error = {self.max_error!r} is invalid; valid: finite > 0 m"
+            )
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(
+                f"Scenario.duration = {self.duration!r} is invalid; valid: finite > 0 s"
+            )
+        bad = [t for t in self.trajectories if t not in TRAJECTORIES]
+        if bad or not self.trajectories:
+            raise ValueError(
+                f"Scenario.trajectories {self.trajectories!r} invalid; valid: {TRAJECTORIES}"
+            )
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, tuple) and len(value) == 2 and f.name != "trajectories":
+                lo, hi = value
+                if not (lo <= hi) or math.isnan(lo) or math.isnan(hi):
+                    raise ValueError(f"Scenario.{f.name} = {value!r}: need low <= high")
+
+    def sample(
+        self, rng: np.random.Generator, n: int = 1, params: QuadParams = DEFAULT_PARAMS
+    ) -> EpisodeSpec:
+        """Draw ``n`` episodes from ``rng`` (always in the same order, so seeds reproduce)."""
+        ref = _sample_trajectories(self, rng, n)
+        plant = np.tile(pack_plant(params), (n, 1))
+        plant[:, P_THRUST_SCALE] = rng.uniform(*self.thrust_scale, size=n)
+        plant[:, P_TORQUE_SCALE] = rng.uniform(*self.torque_scale, size=n)
+        if self.motor_time_constant is not None:
+            plant[:, P_TAU1:P_TAU1 + 4] = rng.uniform(*self.motor_time_constant, size=(n, 4))
+        dist = no_disturbance(n)
+        if self.wind is not None:
+            dist[:, D_WIND:D_WIND + 3] = np.asarray(self.wind, dtype=np.float64)
+        else:
+            direction = rng.normal(size=(n, 3))
+            direction[:, 2] *= 0.5
+            direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
+            dist[:, D_WIND:D_WIND + 3] = direction * rng.uniform(*self.wind_magnitude, size=(n, 1))
+        on = rng.uniform(*self.wind_on, size=n)
+        dist[:, D_WIND_ON] = on
+        dist[:, D_WIND_OFF] = on + _uniform(rng, self.wind_duration, n)
+        gust = rng.uniform(*self.gust_std, size=(n, 1, 1))
+        k = (n, 3, N_GUST_SINES)
+        amp = gust * math.sqrt(2.0 / N_GUST_SINES) * np.ones(k)
+        freq = np.exp(rng.uniform(*np.log(self.gust_frequency), size=k))
+        phase = rng.uniform(0.0, 2 * math.pi, size=k)
+        dist[:, D_GUST:] = np.stack([amp, freq, phase], axis=-1).reshape(n, -1)
+        dist[:, D_MASS_TIME] = _uniform(rng, self.mass_time, n)
+        dist[:, D_MASS_SCALE] = rng.uniform(*self.mass_scale, size=n)
+        dist[:, D_INERTIA_SCALE] = rng.uniform(*self.inertia_scale, size=n)
+        start = references.evaluate(ref, 0.0)[:, 0]
+        state0 = hover_state(n, pack_plant(params), z=0.0)
+        offset = rng.uniform(-self.start_offset, self.start_offset, size=(n, 3))
+        state0[:, 8] = start[:, 0] + offset[:, 0]
+        state0[:, 10] = start[:, 1] + offset[:, 1]
+        z0 = np.maximum(start[:, 2] + offset[:, 2], 0.5)
+        state0[:, 6] = z0
+        state0[:, 4] = start[:, 3]
+        if params.model != 0:
+            p = pack_plant(params)
+            state0[:, INFLOW] = np.stack([static_inflow(state0[i, OMEGA], p, z0[i])
+                                          for i in range(n)])
+        return EpisodeSpec(ref=ref, plant=plant, dist=dist, state0=state0)
+
+    @property
+    def noise_std(self) -> np.ndarray:
+        """Observation noise std for the 8 error entries ``(8,)``."""
+        s = self.sensor_noise
+        return np.array([s, s, s, s, 5 * s, 5 * s, 5 * s, 5 * s])
+
+
+def _uniform(rng: np.random.Generator, r: Range, n: int) -> np.ndarray:
+    lo, hi = r
+    if math.isinf(lo) and lo == hi:
+        rng.uniform(size=n)  # keep the draw order independent of the values
+        return np.full(n, lo)
+    return rng.uniform(lo, hi, size=n)
+
+
+def _sample_trajectories(s: Scenario, rng: np.random.Generator, n: int) -> np.ndarray:
+    family = rng.integers(0, len(s.trajectories), size=n)
+    yaw = rng.uniform(*s.yaw_offset, size=n)
+    out = references.empty(n)
+    for i in range(n):
+        kind = s.trajectories[family[i]]
+        if kind == "paper":
+            c = references.paper(1)
+        elif kind == "hover":
+            c = references.hover(1, position=(rng.uniform(-1, 1), rng.uniform(-1, 1),
+                                              rng.uniform(2, 8)))
+        elif kind in ("circle", "helix"):
+            omega = rng.uniform(0.3, 0.8)
+            radius = min(rng.uniform(0.5, 2.0), 1.5 / omega**2)
+            c = references.circle(
+                1, radius=radius, omega=omega, height=rng.uniform(3.0, 8.0),
+                phase=rng.uniform(0, 2 * math.pi), z_amplitude=rng.uniform(0.0, 0.5),
+                climb_rate=rng.uniform(-0.15, 0.3) if kind == "helix" else 0.0,
+            )
+        elif kind == "figure8":
+            c = references.figure_eight(1, amplitude=rng.uniform(0.8, 2.0),
+                                        omega=rng.uniform(0.3, 0.6),
+                                        height=rng.uniform(3.0, 8.0),
+                                        phase=rng.uniform(0, 2 * math.pi))
+        else:
+            c = references.smooth_random(rng, 1, height=rng.uniform(3.0, 8.0))
+        out[i] = c[0]
+    out[:, 3, references.R_OFFSET] += yaw
+    return out
+
+
+# The paper's 10 m altitude step is itself a 10 m error: terminate only well beyond it.
+_PAPER = dict(duration=50.0, trajectories=("paper",), max_error=15.0)
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("paper-nominal", **_PAPER),
+        Scenario("paper-wind", wind=(10.0, 10.0, -10.0), wind_on=(10.0, 10.0),
+                 wind_duration=(30.0, 30.0), **_PAPER),
+        Scenario("paper-mass", mass_scale=(1.3, 1.3), inertia_scale=(1.15, 1.15),
+                 mass_time=(20.0, 20.0), **_PAPER),
+        Scenario(
+            "train",
+            duration=20.0,
+            trajectories=("circle", "helix", "figure8", "random", "hover"),
+            wind_magnitude=(0.0, 10.0),
+            wind_on=(0.0, 10.0),
+            gust_std=(0.0, 1.5),
+            mass_scale=(0.85, 1.3),
+            inertia_scale=(0.9, 1.2),
+            mass_time=(0.0, 15.0),
+            thrust_scale=(0.92, 1.08),
+            torque_scale=(0.85, 1.15),
+            motor_time_constant=(0.003, 0.007),
+            start_offset=0.3,
+            yaw_offset=(-0.5, 0.5),
+        ),
+        Scenario("hover", duration=10.0, trajectories=("hover",)),
+        # Evaluation families the training distribution never contains.
+        Scenario("eval-storm", duration=20.0, trajectories=("circle", "figure8"),
+                 wind_magnitude=(11.0, 14.0), gust_std=(2.0, 3.0)),
+        Scenario("eval-heavy", duration=20.0, trajectories=("circle", "figure8"),
+                 mass_scale=(1.35, 1.5), inertia_scale=(1.2, 1.3), mass_time=(2.0, 8.0)),
+        Scenario("eval-mismatch", duration=20.0, trajectories=("paper",),
+                 wind_magnitude=(4.0, 8.0), gust_std=(0.5, 1.5), thrust_scale=(0.85, 0.9),
+                 torque_scale=(1.15, 1.25), motor_time_constant=(0.007, 0.009)),
+    )
+}
+"""The named scenarios: ``paper-*`` (the paper's runs), ``train`` (the default, randomised),
+``hover`` and the held-out ``eval-*`` families."""
+
+PAPER_SCENARIOS = ("paper-nominal", "paper-wind", "paper-mass")
+EVAL_SCENARIOS = ("eval-storm", "eval-heavy", "eval-mismatch")
+TRAIN_SCENARIO = "train"
+
+
+def get_scenario(name: str | Scenario) -> Scenario:
+    """The scenario called ``name`` (a :class:`Scenario` passes through).
+
+    Raises:
+        ValueError: for an unknown name, listing the valid ones.
+    """
+    if isinstance(name, Scenario):
+        return name
+    try:
+        return SCENARIOS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown scenario {name!r}; valid: {', '.join(sorted(SCENARIOS))}"
+        ) from None

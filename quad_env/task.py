@@ -1,0 +1,301 @@
+"""The tracking task shared by the single env, the vector env and the evaluator.
+
+:class:`TrackingTask` wraps a batched :class:`~quad_env.simulator.ClosedLoop` with what turns
+it into an MDP: the action → compensation map, observations, reward and termination. The
+Gymnasium envs are thin shells around it; the evaluator drives it directly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from quad_env.ibs import PAPER_GAINS, IBSGains
+from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
+from quad_env.references import reference_row
+from quad_env.scenarios import Scenario, get_scenario
+from quad_env.simulator import STATUS_CRASHED, STATUS_NONFINITE, ClosedLoop, EpisodeSpec, Rates
+
+DEFAULT_ACTION_SCALE = (5.0, 5.0, 5.0, 0.1)
+"""Physical compensation at action ±1: ΔFx, ΔFy, ΔFz [N, world frame], ΔMψ [N·m]."""
+
+OBS_NAMES = (
+    "e_x", "e_y", "e_z", "e_psi", "de_x", "de_y", "de_z", "de_psi",
+    "phi", "theta", "dphi", "dtheta", "dpsi",
+    "ref_ddx", "ref_ddy", "ref_ddz",
+    "ibs_thrust_minus_weight", "ibs_roll_torque", "ibs_pitch_torque", "ibs_yaw_torque",
+    "prev_action_x", "prev_action_y", "prev_action_z", "prev_action_psi",
+)
+"""Observation entries in order (units in :data:`OBS_UNITS`)."""
+OBS_UNITS = (
+    "m", "m", "m", "rad", "m/s", "m/s", "m/s", "rad/s",
+    "rad", "rad", "rad/s", "rad/s", "rad/s",
+    "m/s²", "m/s²", "m/s²",
+    "N", "N·m", "N·m", "N·m",
+    "-", "-", "-", "-",
+)
+OBS_FULL = len(OBS_NAMES)
+OBS_ERRORS = 8
+OBSERVATION_MODES = {"full": OBS_FULL, "errors": OBS_ERRORS}
+"""``full``: all 24 entries; ``errors``: only e and ė — the fuzzy compensator's inputs."""
+
+TERMINATION_REASONS = ("", "crash", "nonfinite", "tilt", "tracking_error")
+T_NONE, T_CRASH, T_NONFINITE, T_TILT, T_ERROR = range(5)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """r = 1 − min(q, 2), q = (‖e_xyz‖/s)² + w_ψ(e_ψ/s)² + w_a‖a‖²; minus a penalty on termination."""
+
+    error_scale: float = 0.5
+    """Position error s at which the tracking term costs 1 [m]."""
+    yaw_weight: float = 0.25
+    """Weight w_ψ of the yaw error term (e_ψ in rad, scaled by s) [-]."""
+    effort_weight: float = 0.01
+    """Weight w_a of the squared action norm [-]."""
+    termination_penalty: float = 10.0
+    """Subtracted on a crash, excessive tilt or tracking error [-]."""
+    max_tilt: float = math.radians(80.0)
+    """Tilt beyond which the episode terminates [rad]."""
+
+    def __post_init__(self) -> None:
+        for name in ("error_scale",):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"RewardConfig.{name} must be finite and > 0")
+        for name in ("yaw_weight", "effort_weight", "termination_penalty"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"RewardConfig.{name} must be finite and >= 0")
+        if not 0 < self.max_tilt < math.pi:
+            raise ValueError("RewardConfig.max_tilt must be in (0, π) rad")
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, obs, err, reward,
+             code):
+    ref_buf = np.empty((3, 4))
+    for r in range(state.shape[0]):
+        x = state[r]
+        reference_row(ref[r], step[r] * dt, ref_buf)
+        e = err[r]
+        e[0] = x[8] - ref_buf[0, 0]
+        e[1] = x[10] - ref_buf[0, 1]
+        e[2] = x[6] - ref_buf[0, 2]
+        e[3] = (x[4] - ref_buf[0, 3] + math.pi) % (2.0 * math.pi) - math.pi
+        e[4] = x[9] - ref_buf[1, 0]
+        e[5] = x[11] - ref_buf[1, 1]
+        e[6] = x[7] - ref_buf[1, 2]
+        e[7] = x[5] - ref_buf[1, 3]
+        o = obs[r]
+        for j in range(8):
+            o[j] = e[j]
+        if o.shape[0] > 8:
+            o[8] = x[0]
+            o[9] = x[2]
+            o[10] = x[1]
+            o[11] = x[3]
+            o[12] = x[5]
+            o[13] = ref_buf[2, 0]
+            o[14] = ref_buf[2, 1]
+            o[15] = ref_buf[2, 2]
+            o[16] = u_applied[r, 0] - weight
+            o[17] = u_applied[r, 1]
+            o[18] = u_applied[r, 2]
+            o[19] = u_applied[r, 3]
+            for j in range(4):
+                o[20 + j] = prev_action[r, j]
+        scale = cfg[0]
+        pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        a2 = 0.0
+        for j in range(4):
+            a2 += prev_action[r, j] * prev_action[r, j]
+        q = pos2 / (scale * scale) + cfg[1] * e[3] * e[3] / (scale * scale) + cfg[2] * a2
+        rew = 1.0 - min(q, 2.0)
+        c = 0
+        if status[r] == STATUS_CRASHED:
+            c = 1
+        elif status[r] == STATUS_NONFINITE:
+            c = 2
+        elif math.cos(x[0]) * math.cos(x[2]) < math.cos(cfg[4]):
+            c = 3
+        elif math.sqrt(pos2) > cfg[5]:
+            c = 4
+        if c == 2:
+            # Never let a NaN state travel into an observation.
+            for j in range(o.shape[0]):
+                o[j] = 0.0
+            rew = 0.0
+        if c != 0:
+            rew -= cfg[3]
+        reward[r] = rew
+        code[r] = c
+
+
+@nb.njit(cache=True)
+def _clip_finite(a, out):
+    for r in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            v = a[r, j]
+            if not math.isfinite(v):
+                return False
+            out[r, j] = min(max(v, -1.0), 1.0)
+    return True
+
+
+class TrackingTask:
+    """``n`` episodes of the tracking task, advanced in lock step.
+
+    Args:
+        n: batch size.
+        scenario: scenario name or :class:`Scenario`.
+        observation: ``"full"`` (24 entries) or ``"errors"`` (8).
+        action_scale: physical compensation at action ±1 ``(4,)`` (N, N, N, N·m).
+        params: nominal parameters (the IBS's model and the plant before randomisation).
+        gains: IBS gains.
+        rates: physics and control rates.
+        reward: reward and termination settings.
+        max_episode_steps: truncation length in control steps (default: scenario duration).
+    """
+
+    def __init__(
+        self,
+        n: int = 1,
+        scenario: str | Scenario = "train",
+        observation: str = "full",
+        action_scale=DEFAULT_ACTION_SCALE,
+        params: QuadParams = DEFAULT_PARAMS,
+        gains: IBSGains = PAPER_GAINS,
+        rates: Rates | None = None,
+        reward: RewardConfig | None = None,
+        max_episode_steps: int | None = None,
+    ) -> None:
+        self.scenario = get_scenario(scenario)
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(
+                f"unknown observation mode {observation!r}; valid: {', '.join(OBSERVATION_MODES)}"
+            )
+        self.observation = observation
+        self.obs_dim = OBSERVATION_MODES[observation]
+        scale = np.asarray(action_scale, dtype=np.float64)
+        if scale.shape != (4,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ValueError(
+                "action_scale must be four positive finite numbers (ΔFx, ΔFy, ΔFz in N, ΔMψ in "
+                f"N·m); got {action_scale!r}"
+            )
+        self.action_scale = scale
+        self.params = params
+        self.loop = ClosedLoop(n, params, gains, rates)
+        self.rates = self.loop.rates
+        self.dt = self.rates.control_dt
+        self.reward_config = reward or RewardConfig()
+        default_steps = int(round(self.scenario.duration / self.dt))
+        if max_episode_steps is None:
+            max_episode_steps = default_steps
+        if not isinstance(max_episode_steps, int | np.integer) or max_episode_steps < 1:
+            raise ValueError(
+                f"max_episode_steps = {max_episode_steps!r} is invalid; valid: an integer >= 1 "
+                f"(default {default_steps} = scenario duration / control period)"
+            )
+        self.max_episode_steps = int(max_episode_steps)
+        self.n = n
+        self._cfg = np.array([
+            self.reward_config.error_scale, self.reward_config.yaw_weight,
+            self.reward_config.effort_weight, self.reward_config.termination_penalty,
+            self.reward_config.max_tilt, self.scenario.max_error,
+        ])
+        self._weight = float(self.loop.nominal[N_MASS] * self.loop.nominal[N_G])
+        self.prev_action = np.zeros((n, 4))
+        self.elapsed = np.zeros(n, dtype=np.int64)
+        self.obs = np.zeros((n, self.obs_dim), dtype=np.float64)
+        self.error = np.zeros((n, 8))
+        self.reward = np.zeros(n)
+        self.code = np.zeros(n, dtype=np.int64)
+        self.noise_std = self.scenario.noise_std
+
+    def reset_rows(self, rows: np.ndarray, specs: list[EpisodeSpec]) -> None:
+        """Start new episodes on ``rows`` with one single-row spec each."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if len(specs) == 1:
+            spec = specs[0]
+        else:
+            spec = EpisodeSpec(
+                ref=np.concatenate([s.ref for s in specs]),
+                plant=np.concatenate([s.plant for s in specs]),
+                dist=np.concatenate([s.dist for s in specs]),
+                state0=np.concatenate([s.state0 for s in specs]),
+            )
+        self.loop.reset(spec, rows)
+        self.prev_action[rows] = 0.0
+        self.elapsed[rows] = 0
+        self._evaluate()
+
+    def sample(self, rng: np.random.Generator) -> EpisodeSpec:
+        """One episode of the scenario drawn from ``rng``."""
+        return self.scenario.sample(rng, 1, self.params)
+
+    def check_action(self, action: np.ndarray) -> np.ndarray:
+        """Validate ``action (n, 4)``; finite values are clipped to [-1, 1].
+
+        Raises:
+            ValueError: for a wrong shape or NaN/inf entries.
+        """
+        a = np.asarray(action)
+        if a.shape != (self.n, 4):
+            if self.n == 1 and a.shape == (4,):
+                a = a.reshape(1, 4)
+            else:
+                raise ValueError(
+                    f"action must be shaped {(4,) if self.n == 1 else (self.n, 4)} "
+                    f"(ΔFx, ΔFy, ΔFz, ΔMψ in [-1, 1]); got {a.shape}"
+                )
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"action must be numeric; got dtype {a.dtype}")
+        out = np.empty((self.n, 4))
+        if not _clip_finite(a.astype(np.float64, copy=False), out):
+            raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
+        return out
+
+    def step(self, action: np.ndarray) -> None:
+        """Advance every row by one control period under ``action (n, 4)`` in [-1, 1]."""
+        a = self.check_action(action)
+        self.loop.advance(a * self.action_scale)
+        self.prev_action = a
+        self.elapsed += 1
+        self._evaluate()
+
+    def _evaluate(self) -> None:
+        loop = self.loop
+        _observe(loop.state, loop.ref, loop.step_count, self.rates.physics_dt, loop.u_applied,
+                 self.prev_action, self._weight, loop.status, self._cfg, self.obs, self.error,
+                 self.reward, self.code)
+
+    @property
+    def terminated(self) -> np.ndarray:
+        return self.code != T_NONE
+
+    @property
+    def truncated(self) -> np.ndarray:
+        return (self.elapsed >= self.max_episode_steps) & ~self.terminated
+
+    def noisy_obs(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+        """Observations of ``rows`` with the scenario's sensor noise drawn from ``rngs``."""
+        obs = self.obs[rows]
+        if self.scenario.sensor_noise > 0:
+            for k, rng in enumerate(rngs):
+                obs[k, :8] += self.noise_std * rng.standard_normal(8)
+        return obs
+
+    def info_row(self, r: int) -> dict:
+        """Per-step diagnostics of row ``r`` for the metrics."""
+        info = {
+            "tracking_error": self.error[r].copy(),
+            "ibs_command": self.loop.u_applied[r].copy(),
+            "compensation": self.prev_action[r] * self.action_scale,
+            "saturation": float(self.loop.saturation[r]),
+            "time": float(self.loop.step_count[r] * self.rates.physics_dt),
+        }
+        if self.code[r] != T_NONE:
+            info["termination_reason"] = TERMINATION_REASONS[self.code[r]]
+        return info

@@ -1,0 +1,155 @@
+"""Native batched ``QuadFIBS-v0``: one compiled kernel steps every sub-environment.
+
+Each sub-env has its own generator (seeded ``seed + i`` on ``reset(seed=seed)``, as Gymnasium's
+vector envs do), so sub-env ``i`` reproduces the single env reset with ``seed + i`` exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from quad_env.task import DEFAULT_ACTION_SCALE, TERMINATION_REASONS, TrackingTask
+
+
+class QuadFIBSVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~quad_env.env.QuadFIBSEnv` in lock step (same arguments).
+
+    ``autoreset_mode`` is ``"next_step"`` (default, Gymnasium's) or ``"same_step"`` (finished
+    sub-envs reset within the step; their last observation and info go to
+    ``info["final_obs"]`` / ``info["final_info"]`` with the masks ``info["_final_obs"]``).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: Any = "train",
+        observation: str = "full",
+        action_scale=DEFAULT_ACTION_SCALE,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        **task_kwargs: Any,
+    ) -> None:
+        if not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs = {num_envs!r} is invalid; valid: an integer >= 1")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode {autoreset_mode!r} is invalid; valid: "
+                f"{', '.join(m.value for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP))}"
+            ) from None
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode {mode.value!r} is not supported; use next_step or "
+                             "same_step")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; render a single QuadFIBS-v0 env")
+        self.num_envs = int(num_envs)
+        self.task = TrackingTask(self.num_envs, scenario, observation, action_scale,
+                                 max_episode_steps=max_episode_steps, **task_kwargs)
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.render_mode = None
+        self.action_scale = self.task.action_scale
+        self.dt = self.task.dt
+        self.single_action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.task.obs_dim,),
+                                                   np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._all = np.arange(self.num_envs)
+
+    @property
+    def scenario(self):
+        return self.task.scenario
+
+    @property
+    def np_random_generators(self) -> list[np.random.Generator]:
+        """The sub-envs' generators."""
+        return self._rngs
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset got {len(seeds)} seeds for {self.num_envs} envs")
+        if seed is not None or not hasattr(self, "_seeded"):
+            for i, s in enumerate(seeds):
+                self._rngs[i], _ = seeding.np_random(s)
+            self._seeded = True
+        self._reset_rows(self._all)
+        self._needs_reset[:] = False
+        return self._obs(self._all), self._info(self._all)
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        self.task.reset_rows(rows, [self.task.sample(self._rngs[i]) for i in rows])
+
+    def _obs(self, rows: np.ndarray) -> np.ndarray:
+        return self.task.noisy_obs(rows, [self._rngs[i] for i in rows]).astype(np.float32)
+
+    def step(self, actions):
+        task = self.task
+        a = task.check_action(actions)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._needs_reset.any():
+            rows = np.flatnonzero(self._needs_reset)
+            # Those rows are reset now; the kernel skips nothing, so zero their action.
+            a = a.copy()
+            a[rows] = 0.0
+        else:
+            rows = np.zeros(0, dtype=np.int64)
+        task.step(a)
+        if rows.size:
+            self._reset_rows(rows)
+        reward = task.reward.copy()
+        terminated = task.terminated.copy()
+        truncated = task.truncated.copy()
+        if rows.size:
+            reward[rows] = 0.0
+            terminated[rows] = False
+            truncated[rows] = False
+        done = terminated | truncated
+        info = self._info(self._all, terminated)
+        obs = self._obs(self._all)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+        elif done.any():
+            finished = np.flatnonzero(done)
+            info["final_obs"] = np.array([None] * self.num_envs, dtype=object)
+            info["final_info"] = np.array([None] * self.num_envs, dtype=object)
+            for i in finished:
+                info["final_obs"][i] = obs[i].copy()
+                info["final_info"][i] = task.info_row(i)
+            info["_final_obs"] = done.copy()
+            info["_final_info"] = done.copy()
+            self._reset_rows(finished)
+            obs[finished] = self._obs(finished)
+        return obs, reward, terminated, truncated, info
+
+    def _info(self, rows: np.ndarray, terminated: np.ndarray | None = None) -> dict:
+        task = self.task
+        info = {
+            "tracking_error": task.error[rows].copy(),
+            "ibs_command": task.loop.u_applied[rows].copy(),
+            "compensation": task.prev_action[rows] * task.action_scale,
+            "saturation": task.loop.saturation[rows].copy(),
+            "time": task.loop.time[rows],
+        }
+        if terminated is not None and terminated.any():
+            reasons = np.array([TERMINATION_REASONS[c] for c in task.code[rows]], dtype=object)
+            info["termination_reason"] = reasons
+            info["_termination_reason"] = terminated.copy()
+        return info
