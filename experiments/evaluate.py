@@ -83,8 +83,8 @@ def rollout(
     """Run ``compensator`` on the episodes ``seeds`` of ``scenario``; returns a :class:`Rollout`.
 
     The observation mode and action scale come from the compensator's ``observation`` and
-    ``action_scale`` attributes when it has them. ``progress`` is called with the number of
-    episodes finished after each batch.
+    ``action_scale`` attributes when it has them. ``progress`` is called after every control
+    step with the (fractional) number of episodes it completed.
     """
     scen = get_scenario(scenario)
     seeds = np.asarray(list(seeds), dtype=np.int64)
@@ -96,9 +96,7 @@ def rollout(
     for start in range(0, seeds.size, batch_size):
         chunk = seeds[start:start + batch_size]
         parts.append(_rollout_batch(compensator, scen, chunk, observation, action_scale, record,
-                                    task_kwargs))
-        if progress is not None:
-            progress(int(chunk.size))
+                                    task_kwargs, progress))
     cat = {k: np.concatenate([p[k] for p in parts]) if parts[0][k] is not None else None
            for k in parts[0] if k != "dt"}
     return Rollout(
@@ -110,7 +108,8 @@ def rollout(
     )
 
 
-def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, task_kwargs):
+def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, task_kwargs,
+                   progress):
     n = seeds.size
     task = TrackingTask(n, scen, observation, action_scale, **task_kwargs)
     rngs = [seeding.np_random(int(s))[0] for s in seeds]
@@ -142,6 +141,8 @@ def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, 
         ended = alive & task.terminated
         code[ended] = task.code[ended]
         alive &= ~task.terminated
+        if progress is not None:
+            progress(n / steps if alive.any() else n * (steps - k) / steps)
         if not alive.any():
             break
     return dict(errors=errors, valid=valid, compensation=comp, saturation=sat, code=code,

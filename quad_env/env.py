@@ -53,8 +53,9 @@ class QuadFIBSEnv(gym.Env):
     entries 0–7.
 
     ## Rewards
-    r = 1 − min(q, 2) with q = (‖e_xyz‖/0.5 m)² + 0.25 (e_ψ/0.5)² + 0.01 ‖a‖², so r ∈ [−1, 1]
-    and perfect tracking earns 1 per step; a termination subtracts 10 (see ``RewardConfig``).
+    r = exp(−‖e_xyz‖ / 1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking term is 1 for perfect
+    tracking and keeps a slope at metre-size errors; a termination subtracts 10 (see
+    ``RewardConfig``).
 
     ## Starting State
     At rest, hovering at the reference's initial point (plus a uniform offset of up to

@@ -10,7 +10,9 @@ Choices the paper leaves open (stated here and in docs/model.md):
 * ``paper-wind``: a constant world-frame force (+10, +10, −10) N — 10 N per axis, z pushing
   down — acting from 10 s to 40 s of the 50 s run.
 * ``paper-mass``: a payload that adds 30 % mass (and 15 % inertia) at t = 20 s.
-* All paper scenarios start at rest, hovering at the reference's initial point (1, 0, 6) m.
+* The paper gives no initial state: paper scenarios start at rest, hovering at the
+  reference's initial point (1, 0, 6) m. They hold no randomness: every seed is the same
+  episode, so statistics over seeds on them are degenerate (reported as such).
 """
 
 from __future__ import annotations

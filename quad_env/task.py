@@ -48,12 +48,17 @@ T_NONE, T_CRASH, T_NONFINITE, T_TILT, T_ERROR = range(5)
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """r = 1 − min(q, 2), q = (‖e_xyz‖/s)² + w_ψ(e_ψ/s)² + w_a‖a‖²; minus a penalty on termination."""
+    """r = exp(−‖e_xyz‖/s) − w_ψ|e_ψ| − w_a‖a‖², minus a penalty on termination.
 
-    error_scale: float = 0.5
-    """Position error s at which the tracking term costs 1 [m]."""
-    yaw_weight: float = 0.25
-    """Weight w_ψ of the yaw error term (e_ψ in rad, scaled by s) [-]."""
+    The tracking term lies in (0, 1] and keeps a slope at metre-size errors (a clipped
+    quadratic would go flat exactly where wind pushes the vehicle); being positive, it makes
+    ending an episode early never pay.
+    """
+
+    error_scale: float = 1.0
+    """Position error s of the exponential tracking term [m]."""
+    yaw_weight: float = 0.1
+    """Weight w_ψ of |e_ψ| [1/rad]."""
     effort_weight: float = 0.01
     """Weight w_a of the squared action norm [-]."""
     termination_penalty: float = 10.0
@@ -106,13 +111,11 @@ def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, 
             o[19] = u_applied[r, 3]
             for j in range(4):
                 o[20 + j] = prev_action[r, j]
-        scale = cfg[0]
         pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         a2 = 0.0
         for j in range(4):
             a2 += prev_action[r, j] * prev_action[r, j]
-        q = pos2 / (scale * scale) + cfg[1] * e[3] * e[3] / (scale * scale) + cfg[2] * a2
-        rew = 1.0 - min(q, 2.0)
+        rew = math.exp(-math.sqrt(pos2) / cfg[0]) - cfg[1] * abs(e[3]) - cfg[2] * a2
         c = 0
         if status[r] == STATUS_CRASHED:
             c = 1

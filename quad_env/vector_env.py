@@ -16,6 +16,27 @@ from gymnasium.vector.utils import batch_space
 
 from quad_env.task import DEFAULT_ACTION_SCALE, TERMINATION_REASONS, TrackingTask
 
+_MODES = {
+    "next_step": AutoresetMode.NEXT_STEP,
+    "nextstep": AutoresetMode.NEXT_STEP,
+    "same_step": AutoresetMode.SAME_STEP,
+    "samestep": AutoresetMode.SAME_STEP,
+}
+
+
+def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
+    """Accept the enum, its value ('NextStep') or the snake_case name ('next_step')."""
+    if isinstance(mode, AutoresetMode):
+        key = mode.value.lower()
+    else:
+        key = str(mode).lower()
+    if key not in _MODES:
+        raise ValueError(
+            f"autoreset_mode {mode!r} is invalid; valid: 'next_step' (default) or 'same_step' "
+            "(or the AutoresetMode enum)"
+        )
+    return _MODES[key]
+
 
 class QuadFIBSVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~quad_env.env.QuadFIBSEnv` in lock step (same arguments).
@@ -40,16 +61,7 @@ class QuadFIBSVectorEnv(VectorEnv):
     ) -> None:
         if not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} is invalid; valid: an integer >= 1")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(
-                f"autoreset_mode {autoreset_mode!r} is invalid; valid: "
-                f"{', '.join(m.value for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP))}"
-            ) from None
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode {mode.value!r} is not supported; use next_step or "
-                             "same_step")
+        mode = _autoreset_mode(autoreset_mode)
         if render_mode is not None:
             raise ValueError("the vector env does not render; render a single QuadFIBS-v0 env")
         self.num_envs = int(num_envs)

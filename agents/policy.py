@@ -1,0 +1,243 @@
+"""A trained PPO residual in the compensation slot, loaded from a checkpoint.
+
+Two checkpoint forms load here:
+
+* **SB3 zips** (``rl_model_{steps}_steps.zip`` with ``rl_model_vecnormalize_{steps}_steps.pkl``
+  beside it): stable-baselines3 *unpickles* parts of these files, which can run arbitrary
+  code — load only checkpoints you made or trust.
+* **Weights-only** (``policy.pt`` + ``policy.json``): the actor's tensors read with
+  ``torch.load(weights_only=True)`` and a JSON config holding the observation normalisation,
+  the network shape, the observation mode and the action scale. Nothing is unpickled; the
+  shipped policy uses this form.
+
+Both run the same deterministic forward pass: normalise and clip the observation with the
+training statistics, the tanh MLP, the mean action head, clip to [-1, 1].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.compensator import check_obs
+
+WEIGHTS_FORMAT = "quadfibs-ppo-weights/1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupted or does not fit the environment."""
+
+
+def _activation(name: str):
+    if name == "tanh":
+        return np.tanh
+    if name == "relu":
+        return lambda v: np.maximum(v, 0.0)
+    raise CheckpointError(f"unsupported activation {name!r}; valid: tanh, relu")
+
+
+class PPOCompensator:
+    """Deterministic PPO policy as a :class:`~baselines.compensator.Compensator`.
+
+    Build it with :meth:`load`. Attributes: ``observation`` (mode the policy was trained
+    with), ``action_scale`` ``(4,)``, ``obs_dim``, ``config`` (the JSON config).
+    """
+
+    name = "ppo"
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], config: dict[str, Any]):
+        self.layers = layers
+        self.config = config
+        self.obs_dim = int(config["obs_dim"])
+        self.observation = str(config["observation"])
+        self.action_scale = np.asarray(config["action_scale"], dtype=np.float64)
+        self._mean = np.asarray(config["obs_mean"], dtype=np.float64)
+        self._std = np.sqrt(np.asarray(config["obs_var"], dtype=np.float64) + config["epsilon"])
+        self._clip = float(config["clip_obs"])
+        self._act = _activation(config.get("activation", "tanh"))
+        if self._mean.shape != (self.obs_dim,) or self._std.shape != (self.obs_dim,):
+            raise CheckpointError("observation statistics do not match obs_dim in the config")
+        if layers[0][0].shape[1] != self.obs_dim or layers[-1][0].shape[0] != 4:
+            raise CheckpointError(
+                f"network shape {[w.shape for w, _ in layers]} does not map obs_dim "
+                f"{self.obs_dim} to 4 actions"
+            )
+
+    def reset(self) -> None:
+        """The policy is memoryless."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        arr, single = check_obs(obs, min_dim=1)
+        if arr.shape[1] != self.obs_dim:
+            raise CheckpointError(
+                f"policy expects {self.obs_dim} observation entries (observation="
+                f"{self.observation!r}); got {arr.shape[1]}"
+            )
+        h = np.clip((arr - self._mean) / self._std, -self._clip, self._clip)
+        for w, b in self.layers[:-1]:
+            h = self._act(h @ w.T + b)
+        w, b = self.layers[-1]
+        action = np.clip(h @ w.T + b, -1.0, 1.0).astype(np.float32)
+        return action[0] if single else action
+
+    @classmethod
+    def load(cls, path: str | Path) -> PPOCompensator:
+        """Load a weights-only ``.pt`` (with its ``.json``), a directory holding ``policy.pt``,
+        or an SB3 ``.zip`` (unpickles: trusted files only).
+
+        Raises:
+            CheckpointError: for a missing, corrupted or inconsistent checkpoint.
+        """
+        p = Path(path)
+        if p.is_dir():
+            p = p / "policy.pt"
+        if not p.exists():
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} not found (expected a policy .pt with its .json, "
+                "a directory holding policy.pt, or an SB3 .zip)"
+            )
+        if p.suffix == ".zip":
+            return cls._from_sb3_zip(p)
+        if p.suffix == ".pt":
+            return cls._from_weights(p)
+        raise CheckpointError(f"checkpoint {str(p)!r}: unknown file type; valid: .pt, .zip")
+
+    @classmethod
+    def _from_weights(cls, p: Path) -> PPOCompensator:
+        import torch
+
+        cfg_path = p.with_suffix(".json")
+        if not cfg_path.exists():
+            raise CheckpointError(f"{str(cfg_path)!r} (the config of {p.name}) not found")
+        try:
+            config = json.loads(cfg_path.read_text())
+            if config.get("format") != WEIGHTS_FORMAT:
+                raise CheckpointError(
+                    f"{cfg_path.name}: format {config.get('format')!r}, expected {WEIGHTS_FORMAT!r}"
+                )
+            state = torch.load(p, map_location="cpu", weights_only=True)
+            layers = [
+                (state[f"{name}.weight"].double().numpy(), state[f"{name}.bias"].double().numpy())
+                for name in config["layers"]
+            ]
+        except CheckpointError:
+            raise
+        except Exception as exc:  # torch/json raise many types for a damaged file
+            raise CheckpointError(f"checkpoint {str(p)!r} is corrupted or unreadable: {exc}") from exc
+        return cls(layers, config)
+
+    @classmethod
+    def _from_sb3_zip(cls, p: Path) -> PPOCompensator:
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        stats = vecnormalize_path(p)
+        try:
+            model = PPO.load(p, device="cpu")
+        except Exception as exc:
+            raise CheckpointError(f"checkpoint {str(p)!r} is corrupted or unreadable: {exc}") from exc
+        norm = None
+        if stats.exists():
+            try:
+                norm = VecNormalize.load(str(stats), _DummyVec(model))
+            except Exception as exc:
+                raise CheckpointError(f"normalisation {str(stats)!r} unreadable: {exc}") from exc
+        meta = _read_run_meta(p.parent)
+        config = export_config(model, norm, observation=meta.get("observation", "full"),
+                               action_scale=meta.get("action_scale"))
+        return cls(policy_layers(model), config)
+
+
+def vecnormalize_path(zip_path: Path) -> Path:
+    """``prefix_vecnormalize_{steps}_steps.pkl`` beside ``prefix_{steps}_steps.zip``."""
+    stem = zip_path.stem
+    if stem.endswith("_steps"):
+        prefix, steps, _ = stem.rsplit("_", 2)
+        return zip_path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl")
+    return zip_path.with_name(f"{stem}_vecnormalize.pkl")
+
+
+def _read_run_meta(folder: Path) -> dict:
+    manifest = folder / "manifest.json"
+    if manifest.exists():
+        try:
+            return json.loads(manifest.read_text()).get("config", {})
+        except (OSError, ValueError):
+            return {}
+    return {}
+
+
+class _DummyVec:
+    """The minimum VecNormalize.load needs: the spaces and a size."""
+
+    def __init__(self, model) -> None:
+        self.observation_space = model.observation_space
+        self.action_space = model.action_space
+        self.num_envs = 1
+        self.render_mode = None
+
+
+def policy_layers(model) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The actor's (weight, bias) pairs of an SB3 PPO MlpPolicy, input to output."""
+    return [(w.detach().double().numpy(), b.detach().double().numpy())
+            for w, b in _torch_layers(model)]
+
+
+def _torch_layers(model):
+    import torch
+
+    layers = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    layers.append(model.policy.action_net)
+    return [(m.weight, m.bias) for m in layers]
+
+
+def export_config(model, norm, observation: str, action_scale) -> dict[str, Any]:
+    """JSON-able config of ``model`` (+ VecNormalize ``norm``) for the weights-only form."""
+    obs_dim = int(model.observation_space.shape[0])
+    if norm is not None and norm.norm_obs:
+        mean, var = norm.obs_rms.mean, norm.obs_rms.var
+        clip, eps = norm.clip_obs, norm.epsilon
+    else:
+        mean, var, clip, eps = np.zeros(obs_dim), np.ones(obs_dim) - 1e-8, math.inf, 1e-8
+    act = model.policy.activation_fn.__name__.lower()
+    n_hidden = len(_torch_layers(model)) - 1
+    return {
+        "format": WEIGHTS_FORMAT,
+        "obs_dim": obs_dim,
+        "observation": observation,
+        "action_scale": [float(v) for v in (action_scale or (5.0, 5.0, 5.0, 0.1))],
+        "obs_mean": [float(v) for v in mean],
+        "obs_var": [float(v) for v in var],
+        "clip_obs": float(clip) if math.isfinite(clip) else 1e30,
+        "epsilon": float(eps),
+        "activation": act,
+        "layers": [f"hidden{i}" for i in range(n_hidden)] + ["action"],
+    }
+
+
+def save_weights(model, norm, path: str | Path, observation: str, action_scale,
+                 extra: dict | None = None) -> tuple[Path, Path]:
+    """Write ``path`` (.pt tensors) and its ``.json`` config atomically; returns both paths."""
+    import torch
+
+    from quad_env.io import atomic_write_bytes, atomic_write_text
+
+    p = Path(path).with_suffix(".pt")
+    config = export_config(model, norm, observation, action_scale)
+    if extra:
+        config["meta"] = extra
+    state = {}
+    for name, (w, b) in zip(config["layers"], _torch_layers(model), strict=True):
+        state[f"{name}.weight"] = w.detach().cpu().clone()
+        state[f"{name}.bias"] = b.detach().cpu().clone()
+    import io
+
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    atomic_write_bytes(p, buf.getvalue())
+    atomic_write_text(p.with_suffix(".json"), json.dumps(config, indent=2))
+    return p, p.with_suffix(".json")

@@ -1,0 +1,387 @@
+"""PPO training of the residual compensator (DESIGN §7).
+
+Reads top to bottom: a :class:`TrainConfig`, the batched env behind the SB3 adapter and
+VecNormalize, PPO with a residual-friendly start (zero action mean, low log-std: an untrained
+policy is the bare IBS), a callback that checkpoints, writes the manifest and evaluates on
+held-out seeds beside the zero and fuzzy compensators, and resume from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quad_env.io import (
+    atomic_path,
+    atomic_write_json,
+    atomic_write_text,
+    git_commit,
+    package_versions,
+    sha256,
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on; each field is a ``quadfibs train`` flag."""
+
+    scenario: str = "train"
+    """Training scenario (see quad_env.scenarios.SCENARIOS)."""
+    observation: str = "full"
+    """Observation mode: full (24 entries) or errors (the fuzzy compensator's 8)."""
+    total_timesteps: int = 3_000_000
+    """Environment steps to train for."""
+    n_envs: int = 32
+    """Parallel sub-envs in the native batched env."""
+    seed: int = 0
+    """Seed of PPO, torch and the sub-envs (sub-env i gets seed + i)."""
+    learning_rate: float = 3e-4
+    """Initial learning rate; decays linearly to 0 over total_timesteps."""
+    n_steps: int = 256
+    """Rollout length per sub-env per update."""
+    batch_size: int = 2048
+    """Minibatch size."""
+    n_epochs: int = 5
+    """Optimisation epochs per update."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE λ."""
+    clip_range: float = 0.2
+    """PPO clip range."""
+    ent_coef: float = 0.0
+    """Entropy bonus."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+    log_std_init: float = -2.0
+    """Initial log standard deviation of the action noise."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layers of the actor and of the critic."""
+    checkpoint_every: int = 250_000
+    """Steps between checkpoints (and evaluations)."""
+    eval_episodes: int = 16
+    """Held-out episodes per evaluation."""
+    eval_seed: int = 1_000_000
+    """First held-out evaluation seed (training sub-env seeds stay far below)."""
+    torch_threads: int = 1
+    """torch intra-op threads (1 is fastest for small MLPs on small machines)."""
+    prefix: str = "rl_model"
+    """Checkpoint file prefix ({prefix}_{steps}_steps.zip, as SB3 names them)."""
+    progress: bool = True
+    """Show a progress bar."""
+    extra: dict = field(default_factory=dict, compare=False)
+    """Free-form notes stored in the manifest."""
+
+    def __post_init__(self) -> None:
+        positive = ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs",
+                    "checkpoint_every", "eval_episodes", "torch_threads")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"TrainConfig.{name} = {value!r} is invalid; valid: integer >= 1")
+        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+                raise ValueError(f"TrainConfig.{name} = {value!r} is invalid; valid: finite > 0")
+        if self.gamma > 1 or self.gae_lambda > 1:
+            raise ValueError("TrainConfig.gamma and gae_lambda must be in (0, 1]")
+        if self.observation not in ("full", "errors"):
+            raise ValueError(
+                f"TrainConfig.observation = {self.observation!r}; valid: full, errors"
+            )
+        if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
+            raise ValueError(f"TrainConfig.net_arch = {self.net_arch!r}; valid: positive sizes")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown training option(s) {unknown}; valid: {sorted(names)}")
+        d = dict(d)
+        if "net_arch" in d:
+            d["net_arch"] = tuple(int(h) for h in d["net_arch"])
+        return cls(**d)
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Training options from a TOML file (top level or a ``[train]`` table)."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    p = Path(path)
+    if not p.exists():
+        raise ValueError(f"config file {str(p)!r} not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config file {str(p)!r} is not valid TOML: {exc}") from exc
+    return data.get("train", data)
+
+
+_CKPT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
+
+
+def list_checkpoints(folder: str | Path) -> list[tuple[int, Path]]:
+    """``(steps, path)`` of every SB3 checkpoint in ``folder``, in step order."""
+    out = []
+    for p in Path(folder).glob("*_steps.zip"):
+        m = _CKPT.match(p.name)
+        if m and "_vecnormalize" not in m["prefix"]:
+            out.append((int(m["steps"]), p))
+    return sorted(out)
+
+
+def linear_schedule(initial: float):
+    """Learning rate decaying linearly from ``initial`` to 0 over the run."""
+
+    def schedule(progress_remaining: float) -> float:
+        return initial * progress_remaining
+
+    return schedule
+
+
+def make_env(cfg: TrainConfig):
+    """The training env: native batched QuadFIBS behind the SB3 adapter and VecNormalize."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.vec_env import QuadFIBSSB3VecEnv
+
+    venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation)
+    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
+                        gamma=cfg.gamma)
+
+
+def make_model(cfg: TrainConfig, env, tensorboard_log: str | None):
+    """PPO with the residual-friendly start: zero action mean head, low initial log-std."""
+    import torch
+    from stable_baselines3 import PPO
+
+    arch = list(cfg.net_arch)
+    model = PPO(
+        "MlpPolicy",
+        env,
+        learning_rate=linear_schedule(cfg.learning_rate),
+        n_steps=cfg.n_steps,
+        batch_size=cfg.batch_size,
+        n_epochs=cfg.n_epochs,
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_range,
+        ent_coef=cfg.ent_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        policy_kwargs=dict(net_arch=dict(pi=arch, vf=arch), log_std_init=cfg.log_std_init),
+        tensorboard_log=tensorboard_log,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+    return model
+
+
+def _compensator_from(model, norm, cfg: TrainConfig):
+    from agents.policy import PPOCompensator, export_config, policy_layers
+
+    config = export_config(model, norm, cfg.observation, norm.venv.action_scale.tolist())
+    return PPOCompensator(policy_layers(model), config)
+
+
+class _CheckpointEval:
+    """Builds the SB3 callback lazily so importing this module needs no SB3."""
+
+    @staticmethod
+    def make(cfg: TrainConfig, out: Path, references: dict[str, float]):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class CheckpointEvalCallback(BaseCallback):
+            """Every ``checkpoint_every`` steps: checkpoint, manifest, held-out evaluation."""
+
+            def __init__(self) -> None:
+                super().__init__()
+                self.last = 0
+
+            def _on_training_start(self) -> None:
+                self.last = (self.num_timesteps // cfg.checkpoint_every) * cfg.checkpoint_every
+
+            def _on_step(self) -> bool:
+                if self.num_timesteps - self.last >= cfg.checkpoint_every:
+                    self.last = self.num_timesteps
+                    self.save()
+                return True
+
+            def save(self) -> None:
+                norm = self.model.get_vec_normalize_env()
+                steps = self.num_timesteps
+                save_checkpoint(self.model, norm, out, cfg, steps)
+                row = evaluate_during_training(self.model, norm, cfg)
+                row["steps"] = steps
+                append_eval_row(out / "eval.csv", row, references)
+                for k, v in row.items():
+                    if k != "steps":
+                        self.logger.record(f"eval/{k}", v)
+
+        return CheckpointEvalCallback()
+
+
+def save_checkpoint(model, norm, out: Path, cfg: TrainConfig, steps: int) -> Path:
+    """``{prefix}_{steps}_steps.zip`` + its VecNormalize stats, atomically; updates the manifest."""
+    zip_path = out / f"{cfg.prefix}_{steps}_steps.zip"
+    pkl_path = out / f"{cfg.prefix}_vecnormalize_{steps}_steps.pkl"
+    buf = io.BytesIO()
+    model.save(buf)
+    with atomic_path(zip_path) as tmp:
+        tmp.write_bytes(buf.getvalue())
+    with atomic_path(pkl_path) as tmp:
+        norm.save(str(tmp))
+    write_manifest(out, cfg)
+    return zip_path
+
+
+def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> None:
+    """``manifest.json``: config, seed, versions, commit and the sha256 of every file."""
+    files = {
+        p.name: sha256(p)
+        for p in sorted(out.iterdir())
+        if p.is_file() and p.suffix in (".zip", ".pkl", ".pt", ".json") and p.name != "manifest.json"
+    }
+    manifest = {
+        "config": {**cfg.to_dict(), "action_scale": _action_scale()},
+        "seed": cfg.seed,
+        "versions": package_versions(),
+        "commit": git_commit(),
+        "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "files": files,
+    }
+    if extra:
+        manifest.update(extra)
+    atomic_write_json(out / "manifest.json", manifest)
+
+
+def _action_scale() -> list[float]:
+    from quad_env.task import DEFAULT_ACTION_SCALE
+
+    return list(DEFAULT_ACTION_SCALE)
+
+
+def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
+    """Deterministic policy on the held-out seeds of the training scenario."""
+    from experiments.evaluate import rollout
+
+    seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
+    m = roll.metrics()
+    return {"rmse_3d": float(np.nanmean(m["rmse_3d"])), "crash_rate": float(roll.failed.mean())}
+
+
+def reference_scores(cfg: TrainConfig) -> dict[str, float]:
+    """Zero and fuzzy compensators on the same held-out seeds (the learning curve's lines)."""
+    from baselines import FuzzyCompensator, ZeroCompensator
+    from experiments.evaluate import rollout
+    from quad_env.task import DEFAULT_ACTION_SCALE
+
+    seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    out = {}
+    for name, comp in (("zero", ZeroCompensator()),
+                       ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE))):
+        comp.observation = cfg.observation
+        m = rollout(comp, cfg.scenario, seeds).metrics()
+        out[name] = float(np.nanmean(m["rmse_3d"]))
+    return out
+
+
+def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
+    rows = []
+    if path.exists():
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    rows.append({"steps": row["steps"], "rmse_3d": row["rmse_3d"],
+                 "crash_rate": row["crash_rate"],
+                 "zero_rmse_3d": references.get("zero", float("nan")),
+                 "fuzzy_rmse_3d": references.get("fuzzy", float("nan"))})
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, text.getvalue())
+
+
+def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
+    """Train (or resume) and return the exported weights-only policy path ``out/policy.pt``."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.policy import save_weights
+
+    torch.set_num_threads(cfg.torch_threads)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tb = str(out / "tb")
+    checkpoints = list_checkpoints(out)
+    if resume and checkpoints:
+        manifest = out / "manifest.json"
+        if manifest.exists():
+            saved = json.loads(manifest.read_text())["config"]
+            saved.pop("action_scale", None)
+            saved["total_timesteps"] = cfg.total_timesteps
+            saved["progress"] = cfg.progress
+            cfg = TrainConfig.from_dict(saved)
+        steps, zip_path = checkpoints[-1]
+        from agents.policy import vecnormalize_path
+
+        base = make_env(cfg).venv
+        env = VecNormalize.load(str(vecnormalize_path(zip_path)), base)
+        model = PPO.load(zip_path, env=env, device="cpu", tensorboard_log=tb)
+        model.set_random_seed(cfg.seed + steps)
+        remaining = cfg.total_timesteps - model.num_timesteps
+        reset = False
+    else:
+        if resume:
+            print(f"no checkpoint in {out}; starting a new run", file=sys.stderr)
+        env = make_env(cfg)
+        model = make_model(cfg, env, tb)
+        remaining = cfg.total_timesteps
+        reset = True
+    refs_path = out / "references.json"
+    if refs_path.exists():
+        references = json.loads(refs_path.read_text())
+    else:
+        references = reference_scores(cfg)
+        atomic_write_json(refs_path, references)
+    write_manifest(out, cfg)
+    callback = _CheckpointEval.make(cfg, out, references)
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=reset,
+                    progress_bar=cfg.progress, tb_log_name="PPO")
+    norm = model.get_vec_normalize_env()
+    if not list_checkpoints(out) or list_checkpoints(out)[-1][0] != model.num_timesteps:
+        callback.model = model
+        save_checkpoint(model, norm, out, cfg, model.num_timesteps)
+        row = evaluate_during_training(model, norm, cfg)
+        row["steps"] = model.num_timesteps
+        append_eval_row(out / "eval.csv", row, references)
+    policy, _ = save_weights(model, norm, out / "policy.pt", cfg.observation,
+                             norm.venv.action_scale.tolist(),
+                             extra={"steps": int(model.num_timesteps), "config": cfg.to_dict()})
+    write_manifest(out, cfg)
+    env.close()
+    return policy

@@ -1,0 +1,99 @@
+"""Stable-baselines3 ``VecEnv`` adapter over the native batched ``QuadFIBS-v0``.
+
+SB3 expects same-step resets: when a sub-env finishes, ``step_wait`` returns the first
+observation of the next episode, the last one goes to ``info["terminal_observation"]`` and
+``info["TimeLimit.truncated"]`` tells a time-limit end from a real termination (SB3 bootstraps
+the value of the former). The native env is run in ``same_step`` autoreset mode to match.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from quad_env.vector_env import QuadFIBSVectorEnv
+
+
+class QuadFIBSSB3VecEnv(VecEnv):
+    """``num_envs`` QuadFIBS sub-envs as an SB3 ``VecEnv`` (one compiled step for all).
+
+    Args:
+        num_envs: number of sub-envs.
+        **env_kwargs: forwarded to :class:`~quad_env.vector_env.QuadFIBSVectorEnv`
+            (scenario, observation, action_scale, max_episode_steps, …).
+
+    ``info["episode"]`` carries ``{"r", "l", "t"}`` at episode ends, as SB3's ``Monitor`` does,
+    so rollout statistics are logged without a wrapper per sub-env.
+    """
+
+    def __init__(self, num_envs: int, **env_kwargs: Any) -> None:
+        env_kwargs = {k: v for k, v in env_kwargs.items() if k != "autoreset_mode"}
+        self.venv = QuadFIBSVectorEnv(num_envs, autoreset_mode="same_step", **env_kwargs)
+        super().__init__(num_envs, self.venv.single_observation_space,
+                         self.venv.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._returns = np.zeros(num_envs)
+        self._lengths = np.zeros(num_envs, dtype=np.int64)
+        self._t0 = time.time()
+
+    @property
+    def dt(self) -> float:
+        return self.venv.dt
+
+    @property
+    def action_scale(self) -> np.ndarray:
+        return self.venv.action_scale
+
+    def reset(self) -> np.ndarray:
+        seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
+        obs, _ = self.venv.reset(seed=seeds)
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        done = terminated | truncated
+        self._returns += reward
+        self._lengths += 1
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(done):
+            infos[i]["terminal_observation"] = info["final_obs"][i]
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            infos[i]["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i]),
+                                   "t": round(time.time() - self._t0, 6)}
+            if "termination_reason" in info["final_info"][i]:
+                infos[i]["termination_reason"] = info["final_info"][i]["termination_reason"]
+            self._returns[i] = 0.0
+            self._lengths[i] = 0
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def _indices(self, indices: VecEnvIndices) -> Sequence[int]:
+        return list(self._get_indices(indices))
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self.venv, attr_name) for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
+                   **method_kwargs) -> list[Any]:
+        method = getattr(self.venv, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]

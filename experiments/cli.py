@@ -1,0 +1,112 @@
+"""The ``quadfibs`` command: ``paper | evaluate | compare | train | bench``.
+
+Each subcommand is a function callable in-process via :func:`main` (tests drive it that way).
+Bad arguments print one clear line to stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import sys
+import textwrap
+from collections.abc import Sequence
+from pathlib import Path
+
+EXIT_USAGE = 2
+
+
+class UsageError(ValueError):
+    """A bad command-line argument."""
+
+
+def field_docs(cls) -> dict[str, str]:
+    """Attribute docstrings of a dataclass (the string literal under each field)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    docs: dict[str, str] = {}
+    body = tree.body[0].body
+    for node, nxt in zip(body, body[1:], strict=False):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
+                and isinstance(nxt.value.value, str)):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def _add_train(sub) -> None:
+    from agents.train import TrainConfig
+
+    p = sub.add_parser("train", help="train the PPO residual (checkpoints, TensorBoard, resume)",
+                       description="Train a PPO residual in the compensation slot. Options come "
+                       "from --config (TOML) and are overridden by flags.")
+    p.add_argument("--config", type=Path, help="TOML file with training options")
+    p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from the last checkpoint in --out")
+    docs = field_docs(TrainConfig)
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in ("extra",):
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction,
+                           default=None, help=docs.get(f.name, ""))
+        elif f.name == "net_arch":
+            p.add_argument(flag, dest=f.name, type=int, nargs="+", default=None,
+                           help=docs.get(f.name, ""))
+        else:
+            kind = {"int": int, "float": float, "str": str}[str(f.type)]
+            p.add_argument(flag, dest=f.name, type=kind, default=None,
+                           help=f"{docs.get(f.name, '')} (default: {f.default})")
+    p.set_defaults(func=cmd_train)
+
+
+def cmd_train(args) -> int:
+    from agents.train import TrainConfig, load_toml, train
+
+    options = load_toml(args.config) if args.config else {}
+    for f in dataclasses.fields(TrainConfig):
+        value = getattr(args, f.name, None)
+        if value is not None:
+            options[f.name] = value
+    cfg = TrainConfig.from_dict(options)
+    policy = train(cfg, args.out, resume=args.resume)
+    print(f"trained policy: {policy}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="quadfibs",
+        description="QuadFIBS: IBS quadrotor control with zero, fuzzy and PPO compensators.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    from experiments import commands
+
+    commands.add_paper(sub)
+    commands.add_evaluate(sub)
+    commands.add_compare(sub)
+    _add_train(sub)
+    commands.add_bench(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``quadfibs`` with ``argv``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UsageError, ValueError, FileNotFoundError) as exc:
+        print(f"quadfibs {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"quadfibs {args.command}: interrupted (results written so far are complete)",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

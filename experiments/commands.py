@@ -1,0 +1,101 @@
+"""Argument parsing and entry functions of the ``quadfibs`` subcommands."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from quad_env.io import atomic_write_json
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is invalid; valid: an integer >= 1")
+    return value
+
+
+def add_bench(sub) -> None:
+    p = sub.add_parser("bench", help="measure physics, env and training throughput")
+    p.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
+    p.add_argument("--repeats", type=_positive_int, default=3, help="timings per figure (best)")
+    p.add_argument("--json", type=Path, help="also write the rows to this JSON file")
+    p.set_defaults(func=cmd_bench)
+
+
+def cmd_bench(args) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from experiments.bench import machine, run_bench
+
+    console = Console()
+    info = machine()
+    console.print(f"machine: {info['cpu']}, {info['cores']} cores, Python {info['python']}, "
+                  f"numba threads {info['numba_threads']}")
+    rows = run_bench(quick=args.quick, repeats=args.repeats)
+    table = Table(title="quadfibs bench" + (" (quick)" if args.quick else ""))
+    for col in ("what", "n", "value", "unit", "target", "met"):
+        table.add_column(col, justify="right" if col in ("n", "value", "target") else "left")
+    for r in rows:
+        met = "" if r["target"] is None else ("yes" if r["value"] >= r["target"] else "NO")
+        table.add_row(r["what"], str(r["n"]), f"{r['value']:,.0f}", r["unit"],
+                      "" if r["target"] is None else f"{r['target']:,}", met)
+    console.print(table)
+    if args.json:
+        atomic_write_json(args.json, {"machine": info, "quick": args.quick, "rows": rows})
+    return 0
+
+
+def add_paper(sub) -> None:
+    p = sub.add_parser("paper", help="reproduce the paper: IBS vs FIBS on the paper scenarios")
+    p.add_argument("--out", type=Path, default=Path("results/paper"), help="output directory")
+    p.add_argument("--fuzzy-gains", choices=("retuned", "paper"), default="retuned",
+                   help="fuzzy gains (paper's destabilise the default 50 Hz slot)")
+    p.set_defaults(func=cmd_paper)
+
+
+def cmd_paper(args) -> int:
+    from experiments.paper import run_paper
+
+    run_paper(args.out, fuzzy_gains=args.fuzzy_gains)
+    return 0
+
+
+def add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="evaluate one compensator on one scenario")
+    p.add_argument("--compensator", default="fuzzy", help="zero | fuzzy | fuzzy-paper | ppo:PATH")
+    p.add_argument("--scenario", default="paper-wind", help="scenario name")
+    p.add_argument("--episodes", type=_positive_int, default=32, help="episodes (seeds)")
+    p.add_argument("--seed", type=int, default=0, help="first episode seed")
+    p.add_argument("--out", type=Path, default=Path("results/evaluate"), help="output directory")
+    p.set_defaults(func=cmd_evaluate)
+
+
+def cmd_evaluate(args) -> int:
+    from experiments.runner import evaluate_command
+
+    return evaluate_command(args)
+
+
+def add_compare(sub) -> None:
+    p = sub.add_parser("compare", help="every compensator × a scenario suite × seeds")
+    p.add_argument("--policy", default=None,
+                   help="PPO checkpoint (default: the shipped policy)")
+    p.add_argument("--checkpoints", type=Path, nargs="+", default=None,
+                   help="training run folder(s): evaluate every checkpoint (learning curve)")
+    p.add_argument("--scenarios", nargs="+", default=None, help="scenario suite")
+    p.add_argument("--episodes", type=_positive_int, default=32, help="episodes per scenario")
+    p.add_argument("--seed", type=int, default=0, help="first episode seed")
+    p.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory")
+    p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    from experiments.runner import compare_command
+
+    return compare_command(args)

@@ -1,0 +1,44 @@
+"""Build compensators from their command-line names: zero | fuzzy | fuzzy-paper | ppo[:PATH]."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from quad_env.task import DEFAULT_ACTION_SCALE
+
+SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "agents" / "shipped" / "policy.pt"
+"""The PPO residual shipped with the package (weights-only)."""
+CHOICES = ("zero", "fuzzy", "fuzzy-paper", "ppo", "ppo:PATH")
+
+
+def shipped_policy() -> Path:
+    import agents
+
+    path = Path(agents.__file__).resolve().parent / "shipped" / "policy.pt"
+    return path if path.exists() else SHIPPED_POLICY
+
+
+def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
+    """The compensator named ``spec``; ``ppo`` alone is the shipped policy.
+
+    Raises:
+        ValueError: for an unknown name (listing the valid ones) or a bad checkpoint.
+    """
+    from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
+
+    if spec == "zero":
+        return ZeroCompensator()
+    if spec == "fuzzy":
+        return FuzzyCompensator(action_scale=action_scale)
+    if spec == "fuzzy-paper":
+        comp = FuzzyCompensator(action_scale=action_scale, gains=PAPER_FUZZY_GAINS)
+        comp.name = "fuzzy-paper"
+        return comp
+    if spec == "ppo" or spec.startswith("ppo:"):
+        from agents.policy import PPOCompensator
+
+        path = shipped_policy() if spec == "ppo" else Path(spec[4:])
+        if not str(path):
+            raise ValueError("ppo:PATH needs a path, e.g. ppo:runs/ppo/policy.pt")
+        return PPOCompensator.load(path)
+    raise ValueError(f"unknown compensator {spec!r}; valid: {', '.join(CHOICES)}")
