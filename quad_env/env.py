@@ -117,7 +117,7 @@ class QuadFIBSEnv(gym.Env):
         return self._obs(), self.task.info_row(0)
 
     def step(self, action):
-        self.task.step(action)
+        self.task.step(action, single=True)
         if self._renderer is not None:
             self._renderer.record(self.task, 0)
         if self.render_mode == "human":

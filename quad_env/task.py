@@ -233,26 +233,27 @@ class TrackingTask:
         self.prev_action[rows] = 0.0
         self.elapsed[rows] = 0
         self._evaluate()
+        # A reset never terminates: limits are judged from the first step on.
+        self.code[rows] = T_NONE
 
     def sample(self, rng: np.random.Generator) -> EpisodeSpec:
         """One episode of the scenario drawn from ``rng``."""
         return self.scenario.sample(rng, 1, self.params)
 
-    def check_action(self, action: np.ndarray) -> np.ndarray:
-        """Validate ``action (n, 4)``; finite values are clipped to [-1, 1].
+    def check_action(self, action: np.ndarray, single: bool = False) -> np.ndarray:
+        """Validate ``action`` — ``(4,)`` if ``single`` else ``(n, 4)``; clip finite values to [-1, 1].
 
         Raises:
             ValueError: for a wrong shape or NaN/inf entries.
         """
         a = np.asarray(action)
-        if a.shape != (self.n, 4):
-            if self.n == 1 and a.shape == (4,):
-                a = a.reshape(1, 4)
-            else:
-                raise ValueError(
-                    f"action must be shaped {(4,) if self.n == 1 else (self.n, 4)} "
-                    f"(ΔFx, ΔFy, ΔFz, ΔMψ in [-1, 1]); got {a.shape}"
-                )
+        expected = (4,) if single else (self.n, 4)
+        if a.shape != expected:
+            raise ValueError(
+                f"action must be shaped {expected} (ΔFx, ΔFy, ΔFz, ΔMψ in [-1, 1]); got {a.shape}"
+            )
+        if single:
+            a = a.reshape(1, 4)
         if a.dtype.kind not in "fiu":
             raise ValueError(f"action must be numeric; got dtype {a.dtype}")
         out = np.empty((self.n, 4))
@@ -260,9 +261,9 @@ class TrackingTask:
             raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
         return out
 
-    def step(self, action: np.ndarray) -> None:
+    def step(self, action: np.ndarray, single: bool = False) -> None:
         """Advance every row by one control period under ``action (n, 4)`` in [-1, 1]."""
-        a = self.check_action(action)
+        a = self.check_action(action, single)
         self.loop.advance(a * self.action_scale)
         self.prev_action = a
         self.elapsed += 1

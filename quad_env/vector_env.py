@@ -149,6 +149,15 @@ class QuadFIBSVectorEnv(VectorEnv):
             info["_final_info"] = done.copy()
             self._reset_rows(finished)
             obs[finished] = self._obs(finished)
+            # The top-level info of a reset sub-env is its reset info (as SyncVectorEnv).
+            fresh = self._info(finished)
+            for key, value in fresh.items():
+                info[key][finished] = value
+            if "termination_reason" in info:
+                info["termination_reason"][finished] = ""
+                info["_termination_reason"][finished] = False
+                if not info["_termination_reason"].any():
+                    del info["termination_reason"], info["_termination_reason"]
         return obs, reward, terminated, truncated, info
 
     def _info(self, rows: np.ndarray, terminated: np.ndarray | None = None) -> dict:
