@@ -107,8 +107,11 @@ PAPER_FUZZY_GAINS = FuzzyGains(g1=(30, 25, 1, 1), g2=(8, 5, 1, 1), g3=(0.6, 5, 2
 
 Near zero these give Kp = (18, 125, 2, 1) and Kd = (4.8, 25, 2, 1) for (x, y, z, ψ).
 They destabilise the loop at the default 50 Hz slot (measured: every paper scenario ends in a
-tilt beyond 80° within 0.4 s, also with the ψ gains alone reduced); at a 250 Hz slot
-(``Rates(substeps=2)``) they fly. Select them with ``gains=PAPER_FUZZY_GAINS``.
+tilt beyond 80° within 0.4 s; the y channel alone does it). At a 250 Hz slot
+(``Rates(substeps=2)``) with the full ψ range (``action_scale`` ψ = 1 N·m) they fly, but track
+worse than bare IBS (paper-nominal x/y RMSE 0.27/0.45 m against 0.02/0.02 m); with the
+default 0.1 N·m ψ range they tilt out at 250 Hz too. Select them with
+``gains=PAPER_FUZZY_GAINS``.
 """
 
 RETUNED_FUZZY_GAINS = FuzzyGains(g1=(3, 3, 1, 1), g2=(0.8, 0.8, 0.8, 1), g3=(5, 5, 5, 0.01))

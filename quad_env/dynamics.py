@@ -304,9 +304,9 @@ def rk4_row(
     k3 = work[2]
     k4 = work[3]
     xs = work[4]
-    if p[P_TAU1] <= 0.0 and p[P_TAU1 + 1] <= 0.0 and p[P_TAU1 + 2] <= 0.0 and p[P_TAU1 + 3] <= 0.0:
-        # No motor lag: rotor speeds follow the command at once.
-        for i in range(4):
+    for i in range(4):
+        if p[P_TAU1 + i] <= 0.0:
+            # No motor lag on this rotor: its speed follows the command at once.
             x[12 + i] = min(max(omega_cmd[i], p[P_OMEGA_MIN]), p[P_OMEGA_MAX])
     derivative_row(x, omega_cmd, p, force_ext, mass_scale, inertia_scale, k1)
     for j in range(STATE_SIZE):
@@ -380,7 +380,8 @@ def as_batch(name: str, value: np.ndarray | None, n: int, width: int, default: f
         raise ValueError(f"{name} must be shaped ({width},) or ({n}, {width}); got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or infinite values")
-    return np.ascontiguousarray(arr, dtype=np.float64)
+    # A writable C-contiguous copy: one compiled signature for every caller.
+    return np.array(arr, dtype=np.float64, order="C")
 
 
 def _state_batch(state: np.ndarray) -> np.ndarray:
@@ -425,8 +426,13 @@ def rk4(
 
     Returns the new state ``(n, 20)`` and a crash flag ``(n,)``.
     """
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0.0):
+    try:
+        step = math.nan if isinstance(dt, bool | str | bytes) else float(dt)
+    except (TypeError, ValueError):
+        step = math.nan
+    if not (math.isfinite(step) and step > 0.0):
         raise ValueError(f"dt = {dt!r} is invalid; valid: a finite step > 0 s")
+    dt = step
     if int(n_steps) != n_steps or int(n_steps) < 1:
         raise ValueError(f"n_steps = {n_steps!r} is invalid; valid: an integer >= 1")
     x = _state_batch(state)

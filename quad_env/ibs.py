@@ -117,7 +117,8 @@ def ibs_row(
         comp: compensation (ΔFx, ΔFy, ΔFz [N, world], ΔMψ [N·m]).
         dt: the period the command is held for [s].
         ref_buf: scratch ``(3, 4)``.
-        u_cmd: output U requested ``(4,)``; omega_cmd: output Ω ``(4,)`` [rad/s];
+        u_cmd: output U requested ``(4,)``.
+        omega_cmd: output rotor speed commands ``(4,)`` [rad/s].
         u_applied: output U after rotor-speed clipping ``(4,)``.
 
     Returns:
@@ -130,7 +131,8 @@ def ibs_row(
     max_tilt = gains[18]
     min_thrust = gains[19]
     m = nominal[N_MASS]
-    ixx, iyy, izz, jtp, g = nominal[N_IXX], nominal[N_IYY], nominal[N_IZZ], nominal[N_JTP], nominal[N_G]
+    ixx, iyy, izz = nominal[N_IXX], nominal[N_IYY], nominal[N_IZZ]
+    jtp, g = nominal[N_JTP], nominal[N_G]
     a1 = (iyy - izz) / ixx
     a2 = jtp / ixx
     a3 = (izz - ixx) / iyy

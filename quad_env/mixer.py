@@ -72,7 +72,7 @@ def _mix_batch(u, nominal, omega, u_applied, clipped):
 
 
 def mix(u: np.ndarray, nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Batched mixer: U ``(n, 4)`` → Ω ``(n, 4)`` [rad/s], applied U ``(n, 4)``, clipped ``(n,)``."""
+    """Batched mixer: U ``(n, 4)`` → Ω [rad/s], applied U ``(n, 4)`` and clipped ``(n,)``."""
     arr = np.ascontiguousarray(np.atleast_2d(np.asarray(u, dtype=np.float64)))
     if arr.ndim != 2 or arr.shape[1] != 4:
         raise ValueError(f"U must be shaped (4,) or (n, 4); got {np.shape(u)}")

@@ -236,7 +236,8 @@ def pack_nominal(params: QuadParams = DEFAULT_PARAMS) -> np.ndarray:
 
 def describe(params: QuadParams) -> dict[str, dict[str, float]]:
     """Plain-dict view of ``params`` for manifests and reports."""
-    return {
-        part: {f.name: getattr(getattr(params, part), f.name) for f in fields(getattr(params, part))}
-        for part in ("vehicle", "aero", "actuators")
-    }
+    out = {}
+    for part in ("vehicle", "aero", "actuators"):
+        obj = getattr(params, part)
+        out[part] = {f.name: getattr(obj, f.name) for f in fields(obj)}
+    return out

@@ -135,7 +135,8 @@ def figure_eight(n: int, amplitude=1.5, omega=0.4, height=5.0, phase=0.0) -> np.
     """Lemniscate-like figure eight: x = A sin(ωt + φ), y = (A/2) sin(2(ωt + φ))."""
     c = empty(n)
     _set_sine(c, 0, 0, amplitude, omega, phase)
-    _set_sine(c, 1, 0, np.asarray(amplitude) / 2.0, 2.0 * np.asarray(omega), 2.0 * np.asarray(phase))
+    _set_sine(c, 1, 0, np.asarray(amplitude) / 2.0, 2.0 * np.asarray(omega),
+              2.0 * np.asarray(phase))
     c[:, 2, R_OFFSET] = height
     return c
 

@@ -65,6 +65,8 @@ class Scenario:
     """Fixed world-frame wind force (N); None draws a random direction with ``wind_magnitude``."""
     wind_magnitude: Range = (0.0, 0.0)
     """Random-direction wind force magnitude [N] (vertical part scaled by 0.5)."""
+    wind_box: tuple[Range, Range, Range] | None = None
+    """Per-axis uniform wind force ranges (x, y, z) [N], added to the above when given."""
     wind_on: Range = (0.0, 0.0)
     """Wind start time [s]."""
     wind_duration: Range = (math.inf, math.inf)
@@ -116,6 +118,29 @@ class Scenario:
                 lo, hi = value
                 if not (lo <= hi) or math.isnan(lo) or math.isnan(hi):
                     raise ValueError(f"Scenario.{f.name} = {value!r}: need low <= high")
+        for name, low, strict, inf_ok in _DOMAINS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            for v in np.atleast_1d(np.asarray(value, dtype=np.float64)):
+                ok = (v > low if strict else v >= low) and (math.isfinite(v) or (inf_ok and v > 0))
+                if not ok:
+                    bound = f"> {low}" if strict else f">= {low}"
+                    raise ValueError(
+                        f"Scenario.{name} = {value!r} is invalid; valid: values {bound}"
+                        + (" (inf allowed)" if inf_ok else ", finite")
+                    )
+        if self.wind is not None and len(self.wind) != 3:
+            raise ValueError(f"Scenario.wind = {self.wind!r}: need three forces (N)")
+        if self.wind_box is not None:
+            box = np.asarray(self.wind_box, dtype=np.float64)
+            if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] > box[:, 1]):
+                raise ValueError(
+                    f"Scenario.wind_box = {self.wind_box!r} is invalid; valid: three finite "
+                    "(low, high) ranges in N with low <= high"
+                )
+        if self.motor_time_constant is not None and self.motor_time_constant[1] > 10.0:
+            raise ValueError("Scenario.motor_time_constant is invalid; valid range is [0, 10] s")
 
     def sample(
         self, rng: np.random.Generator, n: int = 1, params: QuadParams = DEFAULT_PARAMS
@@ -135,6 +160,9 @@ class Scenario:
             direction[:, 2] *= 0.5
             direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
             dist[:, D_WIND:D_WIND + 3] = direction * rng.uniform(*self.wind_magnitude, size=(n, 1))
+        if self.wind_box is not None:
+            for axis, r in enumerate(self.wind_box):
+                dist[:, D_WIND + axis] += rng.uniform(*r, size=n)
         on = rng.uniform(*self.wind_on, size=n)
         dist[:, D_WIND_ON] = on
         dist[:, D_WIND_OFF] = on + _uniform(rng, self.wind_duration, n)
@@ -166,6 +194,25 @@ class Scenario:
         """Observation noise std for the 8 error entries ``(8,)``."""
         s = self.sensor_noise
         return np.array([s, s, s, s, 5 * s, 5 * s, 5 * s, 5 * s])
+
+
+_DOMAINS = (
+    # (field, lower bound, strict, infinity allowed)
+    ("mass_scale", 0.0, True, False),
+    ("inertia_scale", 0.0, True, False),
+    ("thrust_scale", 0.0, True, False),
+    ("torque_scale", 0.0, True, False),
+    ("wind_magnitude", 0.0, False, False),
+    ("gust_std", 0.0, False, False),
+    ("gust_frequency", 0.0, True, False),
+    ("sensor_noise", 0.0, False, False),
+    ("start_offset", 0.0, False, False),
+    ("motor_time_constant", 0.0, False, False),
+    ("wind", -math.inf, False, False),
+    ("wind_on", 0.0, False, False),
+    ("wind_duration", 0.0, False, True),
+    ("mass_time", 0.0, False, True),
+)
 
 
 def _uniform(rng: np.random.Generator, r: Range, n: int) -> np.ndarray:
@@ -220,24 +267,27 @@ SCENARIOS: dict[str, Scenario] = {
                  mass_time=(20.0, 20.0), **_PAPER),
         Scenario(
             "train",
-            duration=20.0,
-            trajectories=("circle", "helix", "figure8", "random", "hover"),
-            wind_magnitude=(0.0, 10.0),
-            wind_on=(0.0, 10.0),
+            duration=30.0,
+            trajectories=("paper", "circle", "helix", "figure8", "random", "hover"),
+            wind_box=((-10.0, 10.0), (-10.0, 10.0), (-10.0, 5.0)),
+            wind_on=(0.0, 20.0),
+            wind_duration=(5.0, 30.0),
             gust_std=(0.0, 1.5),
             mass_scale=(0.85, 1.3),
             inertia_scale=(0.9, 1.2),
-            mass_time=(0.0, 15.0),
+            mass_time=(0.0, 25.0),
             thrust_scale=(0.92, 1.08),
             torque_scale=(0.85, 1.15),
             motor_time_constant=(0.003, 0.007),
-            start_offset=0.3,
+            start_offset=0.1,
             yaw_offset=(-0.5, 0.5),
+            max_error=10.0,
+            version=1,
         ),
         Scenario("hover", duration=10.0, trajectories=("hover",)),
         # Evaluation families the training distribution never contains.
         Scenario("eval-storm", duration=20.0, trajectories=("circle", "figure8"),
-                 wind_magnitude=(11.0, 14.0), gust_std=(2.0, 3.0)),
+                 wind_magnitude=(6.0, 10.0), gust_std=(2.5, 3.5), max_error=10.0),
         Scenario("eval-heavy", duration=20.0, trajectories=("circle", "figure8"),
                  mass_scale=(1.35, 1.5), inertia_scale=(1.2, 1.3), mass_time=(2.0, 8.0)),
         Scenario("eval-mismatch", duration=20.0, trajectories=("paper",),

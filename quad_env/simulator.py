@@ -63,7 +63,7 @@ def _external_force(dist: np.ndarray, t: float, out: np.ndarray) -> None:
 
 
 def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
-             n_sub, u_out, sat_out):
+             n_sub, n_rk4, u_out, sat_out):
     for r in nb.prange(state.shape[0]):
         if status[r] != STATUS_OK:
             continue
@@ -88,7 +88,10 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
             if t >= d[D_MASS_TIME]:
                 ms = d[D_MASS_SCALE]
                 js = d[D_INERTIA_SCALE]
-            crashed = rk4_row(x, omega_cmd, plant[r], force, ms, js, dt, work)
+            crashed = False
+            for _ in range(n_rk4):
+                if rk4_row(x, omega_cmd, plant[r], force, ms, js, dt / n_rk4, work):
+                    crashed = True
             step[r] += 1
             finite = True
             for j in range(STATE_SIZE):
@@ -117,17 +120,24 @@ class Rates:
     """Simulation rates."""
 
     physics_dt: float = 0.002
-    """Physics (RK4) and IBS step [s]; chosen by the step-halving measurement (docs/model.md)."""
+    """IBS period [s]: the controller's sample time, with the rotor command held over it."""
     substeps: int = 10
-    """Physics steps per control period (the compensation slot's rate = 1/(dt·substeps))."""
+    """IBS periods per control period (the compensation slot's rate = 1/(dt·substeps))."""
+    rk4_substeps: int = 1
+    """RK4 steps per IBS period; chosen by the step-halving measurement (docs/model.md)."""
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.physics_dt) and 0.0 < self.physics_dt <= 0.05):
+        # RK4 is stable for the 3–7 ms motor lags and the ≈6 ms inflow mode up to ≈8 ms.
+        if not (math.isfinite(self.physics_dt) and 0.0 < self.physics_dt <= 0.005):
             raise ValueError(
-                f"Rates.physics_dt = {self.physics_dt!r} is invalid; valid range is (0, 0.05] s"
+                f"Rates.physics_dt = {self.physics_dt!r} is invalid; valid range is (0, 0.005] s"
             )
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ValueError(f"Rates.substeps = {self.substeps!r} is invalid; valid: integer >= 1")
+        for name in ("substeps", "rk4_substeps"):
+            s = getattr(self, name)
+            if (isinstance(s, bool) or not isinstance(s, int | float | np.integer)
+                    or not math.isfinite(s) or s != int(s) or s < 1):
+                raise ValueError(f"Rates.{name} = {s!r} is invalid; valid: integer >= 1")
+            object.__setattr__(self, name, int(s))
 
     @property
     def control_dt(self) -> float:
@@ -229,7 +239,8 @@ class ClosedLoop:
             raise ValueError(f"compensation must be shaped ({self.n}, 4); got {comp.shape}")
         self._kernel(self.state, self.integ, self.step_count, self.status, comp,
                      self.plant, self.dist, self.ref, self.nominal, self._gains,
-                     self.rates.physics_dt, self.rates.substeps, self.u_applied, self.saturation)
+                     self.rates.physics_dt, self.rates.substeps, self.rates.rk4_substeps,
+                     self.u_applied, self.saturation)
 
     def reference(self) -> np.ndarray:
         """Reference at the current time ``(n, 3, 4)``: position, velocity, acceleration."""

@@ -241,7 +241,7 @@ class TrackingTask:
         return self.scenario.sample(rng, 1, self.params)
 
     def check_action(self, action: np.ndarray, single: bool = False) -> np.ndarray:
-        """Validate ``action`` — ``(4,)`` if ``single`` else ``(n, 4)``; clip finite values to [-1, 1].
+        """Validate ``action`` — ``(4,)`` if ``single`` else ``(n, 4)``; clip it to [-1, 1].
 
         Raises:
             ValueError: for a wrong shape or NaN/inf entries.

@@ -233,7 +233,7 @@ def test_truncation_after_max_episode_steps():
     np.testing.assert_array_equal(task.truncated, [True, True])
     assert task.max_episode_steps == 5
     # Default: the scenario's duration over the control period.
-    assert TrackingTask(1, "train").max_episode_steps == 1000
+    assert TrackingTask(1, "train").max_episode_steps == 1500
     assert TrackingTask(1, "paper-nominal").max_episode_steps == 2500
 
 

@@ -1,0 +1,239 @@
+"""Named scenarios (DESIGN §5): reproducibility, the paper's stated choices, the evaluation
+families kept outside the training distribution, sampled ranges and field validation."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from quad_env import references
+from quad_env.dynamics import static_inflow
+from quad_env.params import (
+    DEFAULT_PARAMS,
+    DESIGN_PARAMS,
+    P_TAU1,
+    P_THRUST_SCALE,
+    P_TORQUE_SCALE,
+    pack_plant,
+)
+from quad_env.scenarios import (
+    EVAL_SCENARIOS,
+    PAPER_SCENARIOS,
+    SCENARIOS,
+    TRAIN_SCENARIO,
+    Scenario,
+    get_scenario,
+)
+from quad_env.simulator import (
+    D_GUST,
+    D_INERTIA_SCALE,
+    D_MASS_SCALE,
+    D_MASS_TIME,
+    D_WIND,
+    D_WIND_OFF,
+    D_WIND_ON,
+    N_GUST_SINES,
+)
+
+PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
+SPEC_FIELDS = ("ref", "plant", "dist", "state0")
+
+
+def _spec_arrays(spec):
+    return [getattr(spec, f) for f in SPEC_FIELDS]
+
+
+def _wind(spec):
+    return spec.dist[:, D_WIND:D_WIND + 3]
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_same_seed_gives_identical_episode(name):
+    s = get_scenario(name)
+    a = s.sample(np.random.default_rng(11), 4)
+    b = s.sample(np.random.default_rng(11), 4)
+    for field, x, y in zip(SPEC_FIELDS, _spec_arrays(a), _spec_arrays(b), strict=True):
+        np.testing.assert_array_equal(x, y, err_msg=field)
+
+
+def test_different_seeds_differ_for_train():
+    s = get_scenario("train")
+    a = s.sample(np.random.default_rng(1), 1)
+    b = s.sample(np.random.default_rng(2), 1)
+    for field, x, y in zip(SPEC_FIELDS, _spec_arrays(a), _spec_arrays(b), strict=True):
+        assert not np.array_equal(x, y), field
+
+
+def test_unknown_name_lists_valid_names():
+    with pytest.raises(ValueError, match="unknown scenario 'nope'") as info:
+        get_scenario("nope")
+    for name in SCENARIOS:
+        assert name in str(info.value)
+    with pytest.raises(ValueError, match="valid"):
+        get_scenario(None)
+
+
+def test_scenario_objects_pass_through_and_groups_exist():
+    s = Scenario("custom", duration=3.0)
+    assert get_scenario(s) is s
+    for name in (*PAPER_SCENARIOS, *EVAL_SCENARIOS, TRAIN_SCENARIO, "hover"):
+        assert get_scenario(name).name == name
+    assert {n for n in SCENARIOS if n.startswith("eval-")} == set(EVAL_SCENARIOS)
+
+
+def test_paper_scenarios_fly_the_paper_trajectory_from_rest_at_its_start():
+    for name in PAPER_SCENARIOS:
+        s = get_scenario(name)
+        assert s.duration == 50.0 and s.trajectories == ("paper",)
+        spec = s.sample(np.random.default_rng(0), 1)
+        np.testing.assert_array_equal(spec.ref, references.paper(1))
+        x = spec.state0[0]
+        np.testing.assert_allclose(x[[X, Y, Z, PSI]], [1.0, 0.0, 6.0, 0.0], atol=1e-15)
+        np.testing.assert_array_equal(x[[PHI, DPHI, THETA, DTHETA, DPSI, DZ, DX, DY]], 0.0)
+        omega_h = DEFAULT_PARAMS.vehicle.hover_speed
+        np.testing.assert_allclose(x[12:16], omega_h, rtol=1e-12)
+        np.testing.assert_allclose(x[16:20], static_inflow(x[12:16], pack_plant(), 6.0),
+                                   rtol=1e-12)
+        np.testing.assert_array_equal(spec.plant[0], pack_plant())
+    design = get_scenario("paper-nominal").sample(np.random.default_rng(0), 1,
+                                                  params=DESIGN_PARAMS)
+    np.testing.assert_array_equal(design.state0[0, 16:20], 0.0)
+
+
+def test_paper_wind_is_10_10_minus_10_newton_from_10_to_40_s():
+    spec = get_scenario("paper-wind").sample(np.random.default_rng(0), 1)
+    np.testing.assert_array_equal(_wind(spec)[0], [10.0, 10.0, -10.0])
+    assert spec.dist[0, D_WIND_ON] == 10.0 and spec.dist[0, D_WIND_OFF] == 40.0
+    np.testing.assert_array_equal(spec.dist[0, D_GUST::3], 0.0)  # no gust amplitude
+    assert spec.dist[0, D_MASS_TIME] == math.inf
+
+
+def test_paper_mass_adds_30_percent_at_20_s_and_nominal_has_no_disturbance():
+    spec = get_scenario("paper-mass").sample(np.random.default_rng(0), 1)
+    assert spec.dist[0, D_MASS_TIME] == 20.0
+    assert spec.dist[0, D_MASS_SCALE] == 1.3 and spec.dist[0, D_INERTIA_SCALE] == 1.15
+    nominal = get_scenario("paper-nominal").sample(np.random.default_rng(0), 1)
+    np.testing.assert_array_equal(_wind(nominal), 0.0)
+    np.testing.assert_array_equal(nominal.dist[0, D_GUST::3], 0.0)
+    assert nominal.dist[0, D_MASS_TIME] == math.inf
+
+
+N_DRAWS = 200
+
+
+@pytest.fixture(scope="module")
+def train_draws():
+    return get_scenario("train").sample(np.random.default_rng(0), N_DRAWS)
+
+
+def test_train_draws_stay_in_their_ranges(train_draws):
+    s, spec = get_scenario("train"), train_draws
+    wind = _wind(spec)
+    box = np.asarray(s.wind_box)
+    assert np.all((wind >= box[:, 0] - 1e-12) & (wind <= box[:, 1] + 1e-12))
+    assert np.all(wind.max(axis=0) > box[:, 1] - 2.0) and np.all(wind.min(axis=0) < box[:, 0] + 2.0)
+    on = spec.dist[:, D_WIND_ON]
+    off = spec.dist[:, D_WIND_OFF]
+    assert np.all((on >= 0.0) & (on <= 20.0))
+    assert np.all((off - on >= 5.0 - 1e-9) & (off - on <= 30.0 + 1e-9))
+    for index, (lo, hi) in ((D_MASS_SCALE, s.mass_scale), (D_INERTIA_SCALE, s.inertia_scale),
+                            (D_MASS_TIME, s.mass_time)):
+        assert np.all((spec.dist[:, index] >= lo) & (spec.dist[:, index] <= hi))
+    for index, (lo, hi) in ((P_THRUST_SCALE, s.thrust_scale), (P_TORQUE_SCALE, s.torque_scale)):
+        assert np.all((spec.plant[:, index] >= lo) & (spec.plant[:, index] <= hi))
+    tau = spec.plant[:, P_TAU1:P_TAU1 + 4]
+    assert np.all((tau >= 0.003) & (tau <= 0.007)) and np.unique(tau).size == tau.size
+    gust = spec.dist[:, D_GUST:].reshape(N_DRAWS, 3, N_GUST_SINES, 3)
+    std = gust[:, 0, 0, 0] * math.sqrt(N_GUST_SINES / 2.0)  # std of Σ A sin(ωt + φ)
+    assert np.all((std >= 0.0) & (std <= 1.5 + 1e-12))
+    freq = gust[..., 1]
+    assert np.all((freq >= 0.2 - 1e-12) & (freq <= 3.0 + 1e-12))
+    start = references.evaluate(spec.ref, 0.0)[:, 0]
+    offset = spec.state0[:, [X, Y, Z]] - start[:, :3]
+    assert np.abs(offset).max() <= 0.1 + 1e-12 and np.abs(offset).max() > 0.05
+    yaw = spec.ref[:, 3, references.R_OFFSET]
+    assert np.all(np.abs(yaw) <= 0.5 + 1e-12) and np.ptp(yaw) > 0.5
+
+
+def test_train_draws_all_trajectory_families(train_draws):
+    ref = train_draws.ref
+    amps = ref[:, :, references.R_SINES::3]
+    freqs = ref[:, :, references.R_SINES + 1::3]
+    hover = np.all(amps[:, :3] == 0.0, axis=(1, 2))
+    helix = ref[:, 2, references.R_RATE] != 0.0
+    n_sines_x = np.count_nonzero(amps[:, 0], axis=1)
+    figure8 = (n_sines_x == 1) & np.isclose(freqs[:, 1, 0], 2.0 * freqs[:, 0, 0]) & ~hover
+    random = n_sines_x > 1
+    circle = ~hover & ~helix & ~figure8 & ~random
+    counts = [int(k.sum()) for k in (hover, helix, figure8, random, circle)]
+    assert min(counts) > 10, f"hover, helix, figure8, random, circle: {counts}"
+
+
+def test_evaluation_families_lie_outside_the_training_distribution():
+    train = get_scenario("train")
+    storm, heavy, mismatch = (get_scenario(n) for n in ("eval-storm", "eval-heavy",
+                                                        "eval-mismatch"))
+    assert storm.wind_magnitude[0] > train.wind_magnitude[1]
+    assert storm.gust_std[0] > train.gust_std[1]
+    assert heavy.mass_scale[0] > train.mass_scale[1]
+    assert mismatch.thrust_scale[1] < train.thrust_scale[0]
+    assert mismatch.torque_scale[0] >= train.torque_scale[1]
+    assert mismatch.motor_time_constant[0] >= train.motor_time_constant[1]
+    # And the draws themselves.
+    rng = np.random.default_rng(9)
+    s = storm.sample(rng, 50)
+    assert np.linalg.norm(_wind(s), axis=1).min() > train.wind_magnitude[1]
+    h = heavy.sample(rng, 50)
+    assert h.dist[:, D_MASS_SCALE].min() > train.mass_scale[1]
+    m = mismatch.sample(rng, 50)
+    assert m.plant[:, P_THRUST_SCALE].max() < train.thrust_scale[0]
+
+
+def test_draw_order_does_not_depend_on_infinite_ranges():
+    """A fixed-infinite range still consumes its draws, so changing it leaves the rest alike."""
+    a = Scenario("a", mass_scale=(1.0, 1.2), mass_time=(math.inf, math.inf))
+    b = dataclasses.replace(a, name="b", mass_time=(5.0, 5.0))
+    sa = a.sample(np.random.default_rng(4), 3)
+    sb = b.sample(np.random.default_rng(4), 3)
+    np.testing.assert_array_equal(sa.dist[:, D_MASS_SCALE], sb.dist[:, D_MASS_SCALE])
+    np.testing.assert_array_equal(sa.state0, sb.state0)
+    np.testing.assert_array_equal(sa.ref, sb.ref)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"duration": 0.0}, "duration"),
+        ({"duration": -1.0}, "duration"),
+        ({"duration": math.inf}, "duration"),
+        ({"max_error": 0.0}, "max_error"),
+        ({"trajectories": ("spiral",)}, "trajectories"),
+        ({"trajectories": ()}, "trajectories"),
+        ({"mass_scale": (1.3, 1.1)}, "mass_scale"),
+        ({"wind_on": (5.0, 1.0)}, "wind_on"),
+        ({"thrust_scale": (math.nan, 1.0)}, "thrust_scale"),
+        ({"motor_time_constant": (0.007, 0.003)}, "motor_time_constant"),
+    ],
+)
+def test_invalid_fields_raise_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=rf"Scenario\.{field}"):
+        Scenario("bad", **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"mass_scale": (-1.0, -0.5)}, "mass_scale"),
+        ({"thrust_scale": (0.0, 0.0)}, "thrust_scale"),
+        ({"motor_time_constant": (-0.01, -0.005)}, "motor_time_constant"),
+        ({"wind_magnitude": (-5.0, -1.0)}, "wind_magnitude"),
+        ({"gust_frequency": (0.0, 3.0)}, "gust_frequency"),
+        ({"sensor_noise": -1.0}, "sensor_noise"),
+        ({"start_offset": -1.0}, "start_offset"),
+        ({"wind": (1.0, math.nan, 0.0)}, "wind"),
+    ],
+)
+def test_out_of_domain_fields_raise_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=rf"Scenario\.{field}"):
+        Scenario("bad", **kwargs)
