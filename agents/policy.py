@@ -32,6 +32,15 @@ class CheckpointError(ValueError):
     """A checkpoint is missing, corrupted or does not fit the environment."""
 
 
+REQUIRED_KEYS = ("obs_dim", "observation", "action_scale", "obs_mean", "obs_var", "clip_obs",
+                 "epsilon", "layers")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}"
+
+
 def _activation(name: str):
     if name == "tanh":
         return np.tanh
@@ -50,6 +59,13 @@ class PPOCompensator:
     name = "ppo"
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], config: dict[str, Any]):
+        if not isinstance(config, dict):
+            raise CheckpointError("policy config must be a JSON object")
+        missing = [k for k in REQUIRED_KEYS if k not in config]
+        if missing:
+            raise CheckpointError(f"policy config lacks {missing}; needs {list(REQUIRED_KEYS)}")
+        if not layers:
+            raise CheckpointError("policy has no layers")
         self.layers = layers
         self.config = config
         self.obs_dim = int(config["obs_dim"])
@@ -86,8 +102,9 @@ class PPOCompensator:
 
     @classmethod
     def load(cls, path: str | Path) -> PPOCompensator:
-        """Load a weights-only ``.pt`` (with its ``.json``), a directory holding ``policy.pt``,
-        or an SB3 ``.zip`` (unpickles: trusted files only).
+        """Load a checkpoint: weights-only ``.pt`` + ``.json``, a folder, or an SB3 ``.zip``.
+
+        A folder must hold ``policy.pt``; an SB3 zip unpickles (trusted files only).
 
         Raises:
             CheckpointError: for a missing, corrupted or inconsistent checkpoint.
@@ -124,11 +141,13 @@ class PPOCompensator:
                 (state[f"{name}.weight"].double().numpy(), state[f"{name}.bias"].double().numpy())
                 for name in config["layers"]
             ]
+            return cls(layers, config)
         except CheckpointError:
             raise
         except Exception as exc:  # torch/json raise many types for a damaged file
-            raise CheckpointError(f"checkpoint {str(p)!r} is corrupted or unreadable: {exc}") from exc
-        return cls(layers, config)
+            raise CheckpointError(
+                f"checkpoint {str(p)!r} is corrupted or unreadable ({_first_line(exc)})"
+            ) from None
 
     @classmethod
     def _from_sb3_zip(cls, p: Path) -> PPOCompensator:
@@ -139,15 +158,29 @@ class PPOCompensator:
         try:
             model = PPO.load(p, device="cpu")
         except Exception as exc:
-            raise CheckpointError(f"checkpoint {str(p)!r} is corrupted or unreadable: {exc}") from exc
+            raise CheckpointError(
+                f"checkpoint {str(p)!r} is corrupted or unreadable ({_first_line(exc)})"
+            ) from None
         norm = None
         if stats.exists():
             try:
                 norm = VecNormalize.load(str(stats), _DummyVec(model))
             except Exception as exc:
-                raise CheckpointError(f"normalisation {str(stats)!r} unreadable: {exc}") from exc
+                raise CheckpointError(
+                    f"normalisation {str(stats)!r} unreadable ({_first_line(exc)})"
+                ) from None
+        from quad_env.task import OBSERVATION_MODES
+
+        obs_dim = int(model.observation_space.shape[0])
+        inferred = {v: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
         meta = _read_run_meta(p.parent)
-        config = export_config(model, norm, observation=meta.get("observation", "full"),
+        observation = meta.get("observation", inferred)
+        if observation not in OBSERVATION_MODES or OBSERVATION_MODES[observation] != obs_dim:
+            raise CheckpointError(
+                f"checkpoint {str(p)!r} takes {obs_dim} observation entries, which fits no "
+                f"observation mode ({OBSERVATION_MODES}) or disagrees with its manifest"
+            )
+        config = export_config(model, norm, observation=observation,
                                action_scale=meta.get("action_scale"))
         return cls(policy_layers(model), config)
 

@@ -139,11 +139,16 @@ _CKPT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
 
 
 def list_checkpoints(folder: str | Path) -> list[tuple[int, Path]]:
-    """``(steps, path)`` of every SB3 checkpoint in ``folder``, in step order."""
+    """``(steps, path)`` of every complete SB3 checkpoint in ``folder``, in step order.
+
+    A zip without its VecNormalize statistics beside it is incomplete and skipped.
+    """
+    from agents.policy import vecnormalize_path
+
     out = []
     for p in Path(folder).glob("*_steps.zip"):
         m = _CKPT.match(p.name)
-        if m and "_vecnormalize" not in m["prefix"]:
+        if m and "_vecnormalize" not in m["prefix"] and vecnormalize_path(p).exists():
             out.append((int(m["steps"]), p))
     return sorted(out)
 
@@ -248,10 +253,11 @@ def save_checkpoint(model, norm, out: Path, cfg: TrainConfig, steps: int) -> Pat
     pkl_path = out / f"{cfg.prefix}_vecnormalize_{steps}_steps.pkl"
     buf = io.BytesIO()
     model.save(buf)
-    with atomic_path(zip_path) as tmp:
-        tmp.write_bytes(buf.getvalue())
+    # Statistics first, the zip last: a zip only ever exists with its statistics beside it.
     with atomic_path(pkl_path) as tmp:
         norm.save(str(tmp))
+    with atomic_path(zip_path) as tmp:
+        tmp.write_bytes(buf.getvalue())
     write_manifest(out, cfg)
     return zip_path
 
@@ -261,7 +267,8 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
     files = {
         p.name: sha256(p)
         for p in sorted(out.iterdir())
-        if p.is_file() and p.suffix in (".zip", ".pkl", ".pt", ".json") and p.name != "manifest.json"
+        if p.is_file() and p.suffix in (".zip", ".pkl", ".pt", ".json")
+        and p.name != "manifest.json"
     }
     manifest = {
         "config": {**cfg.to_dict(), "action_scale": _action_scale()},

@@ -37,8 +37,8 @@ def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
     if spec == "ppo" or spec.startswith("ppo:"):
         from agents.policy import PPOCompensator
 
-        path = shipped_policy() if spec == "ppo" else Path(spec[4:])
-        if not str(path):
+        raw = spec[4:]
+        if spec != "ppo" and not raw.strip():
             raise ValueError("ppo:PATH needs a path, e.g. ppo:runs/ppo/policy.pt")
-        return PPOCompensator.load(path)
+        return PPOCompensator.load(shipped_policy() if spec == "ppo" else Path(raw))
     raise ValueError(f"unknown compensator {spec!r}; valid: {', '.join(CHOICES)}")

@@ -109,8 +109,14 @@ def robustness_map(winds: np.ndarray, masses: np.ndarray, values: Mapping[str, n
     vmin = max(min(float(np.nanmin(v)) for v in values.values()), 1e-3)
     norm = matplotlib.colors.LogNorm(vmin=vmin, vmax=vmax)
     for ax, name in zip(axes[0], names, strict=True):
+        dm = (masses[-1] - masses[0]) / max(len(masses) - 1, 1)
+        dw = (winds[-1] - winds[0]) / max(len(winds) - 1, 1)
+        # Cells centred on the grid values.
         im = ax.imshow(values[name], origin="lower", aspect="auto", norm=norm, cmap="viridis",
-                       extent=(masses[0], masses[-1], winds[0], winds[-1]))
+                       extent=(masses[0] - dm / 2, masses[-1] + dm / 2,
+                               winds[0] - dw / 2, winds[-1] + dw / 2))
+        ax.set_xticks(masses)
+        ax.set_yticks(winds)
         ax.set_title(_label(name))
         ax.set_xlabel("mass scale after payload [-]")
         ax.set_ylabel("wind force magnitude [N]")

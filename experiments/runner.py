@@ -95,7 +95,8 @@ def paired_records(rolls: dict[tuple[str, str], Rollout], n_boot: int = 2000) ->
         rmse = {c: rolls[(scen, c)].metrics(T_SKIP)["rmse_3d"] for c in names}
         for a in names:
             for b in ("zero", "fuzzy"):
-                if a == b or b not in rmse:
+                # Each pair once: fuzzy − zero, ppo − zero, ppo − fuzzy.
+                if a == b or a == "zero" or b not in rmse:
                     continue
                 ok = np.isfinite(rmse[a]) & np.isfinite(rmse[b])
                 d_mean = stats.paired_difference(rmse[a][ok], rmse[b][ok], "mean", n_boot=n_boot)

@@ -288,9 +288,9 @@ def test_compensator_resolves_scale_from_env_and_unwrapped() -> None:
     expected = FuzzyCompensator(action_scale=SCALE, gains=PAPER_FUZZY_GAINS)(obs)
     env = types.SimpleNamespace(action_scale=SCALE)
     wrapped = types.SimpleNamespace(unwrapped=env)
-    np.testing.assert_array_equal(FuzzyCompensator(env, gains=PAPER_FUZZY_GAINS)(obs), expected)
-    np.testing.assert_array_equal(FuzzyCompensator(wrapped, gains=PAPER_FUZZY_GAINS)(obs), expected)
-    np.testing.assert_array_equal(FuzzyCompensator(tuple(SCALE), gains=PAPER_FUZZY_GAINS)(obs), expected)
+    for source in (env, wrapped, tuple(SCALE)):
+        comp = FuzzyCompensator(source, gains=PAPER_FUZZY_GAINS)
+        np.testing.assert_array_equal(comp(obs), expected)
 
 
 def test_compensator_keeps_its_own_copy_of_the_scale() -> None:

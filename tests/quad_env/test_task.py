@@ -272,7 +272,8 @@ def test_clipping_through_the_env():
 
 def test_integer_actions_are_accepted_and_bool_rejected():
     task = _task(1, "hover")
-    np.testing.assert_array_equal(task.check_action(np.array([1, 0, -2, 0]), single=True), [[1, 0, -1, 0]])
+    clipped = task.check_action(np.array([1, 0, -2, 0]), single=True)
+    np.testing.assert_array_equal(clipped, [[1, 0, -1, 0]])
     with pytest.raises(ValueError, match="numeric"):
         task.check_action(np.array([True, False, True, False]), single=True)
 

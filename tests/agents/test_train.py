@@ -1,0 +1,269 @@
+"""Training: config validation, checkpoints + manifest, evaluation rows, resume."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from agents.policy import PPOCompensator
+from agents.train import (
+    TrainConfig,
+    linear_schedule,
+    list_checkpoints,
+    load_toml,
+    make_env,
+    make_model,
+    train,
+)
+from quad_env.io import sha256
+from tests.conftest import TINY_TRAIN
+
+RUN_FILES = ("rl_model_512_steps.zip", "rl_model_vecnormalize_512_steps.pkl",
+             "rl_model_1024_steps.zip", "rl_model_vecnormalize_1024_steps.pkl",
+             "manifest.json", "eval.csv", "policy.pt", "policy.json", "references.json")
+
+
+# --------------------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize("field,value", [
+    ("total_timesteps", 0), ("n_envs", -1), ("n_steps", 1.5), ("batch_size", True),
+    ("checkpoint_every", 0), ("eval_episodes", 0), ("learning_rate", 0.0),
+    ("learning_rate", float("nan")), ("gamma", 1.5), ("gae_lambda", 0.0),
+    ("observation", "pixels"), ("net_arch", ()), ("net_arch", (64, 0)),
+])
+def test_config_rejects_bad_values(field, value):
+    with pytest.raises(ValueError, match=field):
+        TrainConfig(**{field: value})
+
+
+def test_config_round_trips_through_a_dict():
+    cfg = TrainConfig(net_arch=(32, 16), seed=3, observation="errors")
+    d = cfg.to_dict()
+    assert d["net_arch"] == [32, 16]
+    json.dumps(d)
+    assert TrainConfig.from_dict(d) == cfg
+    with pytest.raises(ValueError, match="unknown training option"):
+        TrainConfig.from_dict({"n_env": 4})
+
+
+def test_load_toml(tmp_path):
+    p = tmp_path / "train.toml"
+    p.write_text("[train]\nn_envs = 4\nnet_arch = [8, 8]\n")
+    assert TrainConfig.from_dict(load_toml(p)) == TrainConfig(n_envs=4, net_arch=(8, 8))
+    p.write_text("n_envs = 2\n")
+    assert load_toml(p) == {"n_envs": 2}
+    p.write_text("n_envs = \n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        load_toml(p)
+    with pytest.raises(ValueError, match="not found"):
+        load_toml(tmp_path / "missing.toml")
+
+
+def test_linear_schedule():
+    lr = linear_schedule(3e-4)
+    assert lr(1.0) == pytest.approx(3e-4)
+    assert lr(0.5) == pytest.approx(1.5e-4)
+    assert lr(0.0) == 0.0
+
+
+def test_list_checkpoints_in_step_order(tmp_path):
+    for name in ("rl_model_1024_steps.zip", "rl_model_512_steps.zip",
+                 "rl_model_vecnormalize_512_steps.zip", "other_99_steps.zip",
+                 "rl_model_final.zip", "rl_model_64_steps.pkl", "rl_model_2048_steps.zip",
+                 "rl_model_vecnormalize_512_steps.pkl", "rl_model_vecnormalize_1024_steps.pkl",
+                 "other_vecnormalize_99_steps.pkl"):
+        (tmp_path / name).write_bytes(b"")
+    found = list_checkpoints(tmp_path)
+    # rl_model_2048_steps.zip has no statistics beside it: incomplete, skipped.
+    assert [(s, p.name) for s, p in found] == [
+        (99, "other_99_steps.zip"), (512, "rl_model_512_steps.zip"),
+        (1024, "rl_model_1024_steps.zip")]
+    assert list_checkpoints(tmp_path / "empty") == []
+
+
+def test_make_env_and_model():
+    cfg = TrainConfig(n_envs=2, n_steps=32, batch_size=32, scenario="hover", net_arch=(16,))
+    env = make_env(cfg)
+    assert env.num_envs == 2 and env.norm_obs and env.norm_reward
+    model = make_model(cfg, env, None)
+    assert model.n_envs == 2 and model.n_steps == 32
+    assert model.policy.action_net.weight.abs().max().item() == 0.0
+    assert model.policy.action_net.bias.abs().max().item() == 0.0
+    assert model.lr_schedule(1.0) == pytest.approx(cfg.learning_rate)
+    assert model.lr_schedule(0.25) == pytest.approx(cfg.learning_rate / 4)
+    env.close()
+
+
+# --------------------------------------------------------------------------- a tiny run
+
+
+def test_run_writes_checkpoints_manifest_and_eval(tiny_run):
+    for name in RUN_FILES:
+        assert (tiny_run / name).is_file(), name
+    assert [s for s, _ in list_checkpoints(tiny_run)] == [512, 1024]
+    assert list((tiny_run / "tb").iterdir()), "no TensorBoard log"
+    assert not list(tiny_run.glob(".*.tmp")), "temporary files left behind"
+
+    manifest = json.loads((tiny_run / "manifest.json").read_text())
+    assert manifest["seed"] == 0
+    cfg = dict(manifest["config"])
+    assert cfg.pop("action_scale") == [5.0, 5.0, 5.0, 0.1]
+    assert TrainConfig.from_dict(cfg) == TrainConfig(**TINY_TRAIN)
+    for pkg in ("python", "numpy", "torch", "stable-baselines3", "gymnasium"):
+        assert manifest["versions"][pkg]
+    assert "commit" in manifest
+    files = manifest["files"]
+    for name in RUN_FILES:
+        if name.endswith((".zip", ".pkl", ".pt")) or name in ("policy.json",):
+            assert name in files, name
+    for name, digest in files.items():
+        assert sha256(tiny_run / name) == digest, name
+
+    with open(tiny_run / "eval.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["steps"]) for r in rows] == [512, 1024]
+    for r in rows:
+        assert float(r["rmse_3d"]) >= 0.0
+        assert float(r["crash_rate"]) == 0.0
+    refs = json.loads((tiny_run / "references.json").read_text())
+    assert set(refs) == {"zero", "fuzzy"}
+    assert float(rows[0]["zero_rmse_3d"]) == pytest.approx(refs["zero"])
+    # The 512-step checkpoint is the untrained policy: zero compensation = the bare IBS.
+    assert float(rows[0]["rmse_3d"]) == pytest.approx(refs["zero"], rel=1e-9)
+
+
+def test_final_checkpoint_holds_the_trained_steps(tiny_run):
+    from stable_baselines3 import PPO
+
+    model = PPO.load(tiny_run / "rl_model_1024_steps.zip", device="cpu")
+    assert model.num_timesteps == 1024
+    config = json.loads((tiny_run / "policy.json").read_text())
+    assert config["meta"]["steps"] == 1024
+    assert config["meta"]["config"]["scenario"] == "hover"
+
+
+def test_seeded_runs_reproduce(tmp_path):
+    """Same config and seed → bit-identical weights (the run is a function of its config)."""
+    cfg = TrainConfig(**{**TINY_TRAIN, "total_timesteps": 256, "n_steps": 64,
+                         "batch_size": 64, "checkpoint_every": 256})
+    a = PPOCompensator.load(train(cfg, tmp_path / "a"))
+    b = PPOCompensator.load(train(cfg, tmp_path / "b"))
+    for (wa, ba), (wb, bb) in zip(a.layers, b.layers, strict=True):
+        np.testing.assert_array_equal(wa, wb)
+        np.testing.assert_array_equal(ba, bb)
+
+
+def test_resume_continues_steps_and_schedule(tiny_run, tmp_path):
+    from stable_baselines3 import PPO
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    before = PPO.load(run / "rl_model_1024_steps.zip", device="cpu")
+    cfg = dataclasses.replace(TrainConfig(**TINY_TRAIN), total_timesteps=2048)
+    policy = train(cfg, run, resume=True)
+    assert [s for s, _ in list_checkpoints(run)] == [512, 1024, 1536, 2048]
+    for steps in (1536, 2048):
+        assert (run / f"rl_model_vecnormalize_{steps}_steps.pkl").is_file()
+    # The old checkpoints are untouched.
+    old = json.loads((tiny_run / "manifest.json").read_text())["files"]
+    for name in ("rl_model_512_steps.zip", "rl_model_1024_steps.zip"):
+        assert sha256(run / name) == old[name]
+
+    after = PPO.load(run / "rl_model_2048_steps.zip", device="cpu")
+    assert after.num_timesteps == 2048
+    assert after._total_timesteps == 2048  # not 1024 (a restart) nor 3072 (double counting)
+    # The schedule continued: the 2048 checkpoint is taken in the last rollout, after the
+    # update at 1536 of 2048 steps (progress remaining 1/4), below the first run's 1/2.
+    assert before._current_progress_remaining == pytest.approx(0.5)
+    assert after._current_progress_remaining == pytest.approx(0.25)
+    assert after.lr_schedule(after._current_progress_remaining) < before.lr_schedule(
+        before._current_progress_remaining)
+    # The run really trained further.
+    a0 = PPOCompensator.load(run / "rl_model_1024_steps.zip")
+    a1 = PPOCompensator.load(policy)
+    assert not np.array_equal(a0.layers[-1][0], a1.layers[-1][0])
+
+    with open(run / "eval.csv", newline="") as f:
+        assert [int(r["steps"]) for r in csv.DictReader(f)] == [512, 1024, 1536, 2048]
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert manifest["config"]["total_timesteps"] == 2048
+    for name, digest in manifest["files"].items():
+        assert sha256(run / name) == digest, name
+    assert json.loads((run / "policy.json").read_text())["meta"]["steps"] == 2048
+
+
+def test_resume_without_checkpoints_starts_a_new_run(tmp_path, capsys):
+    cfg = TrainConfig(**{**TINY_TRAIN, "total_timesteps": 256, "n_steps": 64,
+                         "batch_size": 64, "checkpoint_every": 256})
+    train(cfg, tmp_path, resume=True)
+    assert "no checkpoint" in capsys.readouterr().err
+    assert [s for s, _ in list_checkpoints(tmp_path)] == [256]
+
+
+def test_resume_past_the_target_trains_no_more(tiny_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    train(TrainConfig(**TINY_TRAIN), run, resume=True)
+    assert [s for s, _ in list_checkpoints(run)] == [512, 1024]
+    with open(run / "eval.csv", newline="") as f:
+        assert len(list(csv.DictReader(f))) == 2
+
+
+# --------------------------------------------------------------------------- interrupted saves
+
+
+def _interrupt_vecnormalize_save(monkeypatch):
+    """VecNormalize.save writes half a file, then the run is interrupted."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    def half(self, path):
+        with open(path, "wb") as f:
+            f.write(b"\x80\x04half a pickle")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(VecNormalize, "save", half)
+
+
+def _load_run(run, steps: int):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg = TrainConfig(**TINY_TRAIN)
+    norm = VecNormalize.load(str(run / f"rl_model_vecnormalize_{steps}_steps.pkl"),
+                             make_env(cfg).venv)
+    return cfg, PPO.load(run / f"rl_model_{steps}_steps.zip", env=norm, device="cpu"), norm
+
+
+def test_interrupted_checkpoint_leaves_no_half_file(tiny_run, tmp_path, monkeypatch):
+    from agents.train import save_checkpoint
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    manifest = (run / "manifest.json").read_bytes()
+    cfg, model, norm = _load_run(run, 1024)
+    _interrupt_vecnormalize_save(monkeypatch)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(model, norm, run, cfg, 1536)
+    assert not (run / "rl_model_vecnormalize_1536_steps.pkl").exists()
+    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+    assert (run / "manifest.json").read_bytes() == manifest
+
+
+def test_resume_after_an_interrupted_checkpoint(tiny_run, tmp_path, monkeypatch):
+    from agents.train import save_checkpoint
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    cfg, model, norm = _load_run(run, 1024)
+    with monkeypatch.context() as m:
+        _interrupt_vecnormalize_save(m)
+        with pytest.raises(KeyboardInterrupt):
+            save_checkpoint(model, norm, run, cfg, 1536)
+    train(dataclasses.replace(cfg, total_timesteps=2048), run, resume=True)
+    assert [s for s, _ in list_checkpoints(run)][-1] == 2048

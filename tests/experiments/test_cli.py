@@ -1,0 +1,414 @@
+"""The ``quadfibs`` command driven in-process through ``experiments.cli.main``."""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+
+import numpy as np
+import pytest
+
+from experiments.cli import EXIT_USAGE, main
+from quad_env import io as qio
+from quad_env.scenarios import PAPER_SCENARIOS
+
+SUBCOMMANDS = ("paper", "evaluate", "compare", "train", "bench")
+SUMMARY_KEYS = ("compensator", "scenario", "episodes", "rmse_3d_mean", "rmse_3d_iqm",
+                "rmse_3d_ci95", "crash_rate")
+
+
+def _evaluate(out, *extra: str) -> int:
+    return main(["evaluate", "--scenario", "hover", "--episodes", "1", "--out", str(out),
+                 *extra])
+
+
+def _one_line_error(capsys, command: str, *fragments: str) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith(f"quadfibs {command}: error: "), err
+    assert "Traceback" not in err
+    for f in fragments:
+        assert f in err, err
+    return err
+
+
+def _no_temp_files(folder: pathlib.Path) -> None:
+    left = [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
+    assert not left, left
+
+
+# --------------------------------------------------------------------------- help
+
+
+def test_top_level_help(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    for name in SUBCOMMANDS:
+        assert name in out
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_subcommand_help(command, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([command, "--help"])
+    assert info.value.code == 0
+    assert f"quadfibs {command}" in capsys.readouterr().out
+
+
+def test_train_help_shows_the_config_field_docs(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--total-timesteps" in out and "Environment steps to train for" in out
+    assert "--net-arch" in out and "--progress" in out and "--no-progress" in out
+
+
+def test_no_subcommand_is_a_usage_error():
+    with pytest.raises(SystemExit) as info:
+        main([])
+    assert info.value.code == EXIT_USAGE
+
+
+# --------------------------------------------------------------------------- evaluate
+
+
+def test_evaluate_writes_episodes_and_summary(tmp_path):
+    assert _evaluate(tmp_path, "--compensator", "fuzzy") == 0
+    lines = (tmp_path / "episodes.csv").read_text().splitlines()
+    assert len(lines) == 2
+    header = lines[0].split(",")
+    assert header[:3] == ["scenario", "compensator", "seed"]
+    assert lines[1].startswith("hover,fuzzy,0,")
+    records = json.loads((tmp_path / "summary.json").read_text())
+    assert isinstance(records, list) and len(records) == 1
+    rec = records[0]
+    for key in SUMMARY_KEYS:
+        assert key in rec, key
+    assert (rec["compensator"], rec["scenario"], rec["episodes"]) == ("fuzzy", "hover", 1)
+    assert rec["compensator_spec"] == "fuzzy"
+    assert math.isfinite(rec["rmse_3d_mean"]) and rec["rmse_3d_mean"] >= 0
+    assert rec["rmse_3d_iqm"] == pytest.approx(rec["rmse_3d_mean"])  # one episode
+    assert len(rec["rmse_3d_ci95"]) == 2
+    assert rec["crash_rate"] == 0.0
+    _no_temp_files(tmp_path)
+
+
+def test_evaluate_is_reproducible(tmp_path):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    assert _evaluate(a, "--compensator", "zero", "--seed", "3") == 0
+    assert _evaluate(b, "--compensator", "zero", "--seed", "3") == 0
+    assert _evaluate(c, "--compensator", "zero", "--seed", "4") == 0
+    assert (a / "summary.json").read_bytes() == (b / "summary.json").read_bytes()
+    assert (a / "episodes.csv").read_bytes() == (b / "episodes.csv").read_bytes()
+    assert (a / "episodes.csv").read_bytes() != (c / "episodes.csv").read_bytes()
+
+
+def test_evaluate_a_trained_policy(tiny_run, tmp_path):
+    assert _evaluate(tmp_path, "--compensator", f"ppo:{tiny_run / 'policy.pt'}") == 0
+    rec = json.loads((tmp_path / "summary.json").read_text())[0]
+    assert rec["compensator"] == "ppo"
+    assert math.isfinite(rec["rmse_3d_mean"])
+
+
+@pytest.mark.parametrize("args,fragments", [
+    (["--compensator", "pid"], ("unknown compensator 'pid'", "zero", "fuzzy", "ppo")),
+    (["--scenario", "mars"], ("unknown scenario 'mars'", "hover", "paper-wind")),
+    (["--compensator", "ppo:/nonexistent.pt"], ("/nonexistent.pt", "not found")),
+    (["--compensator", "ppo:/nonexistent/run"], ("not found",)),
+], ids=["compensator", "scenario", "checkpoint", "checkpoint-dir"])
+def test_evaluate_bad_arguments_exit_2_with_one_line(tmp_path, capsys, args, fragments):
+    assert main(["evaluate", "--episodes", "1", "--out", str(tmp_path), *args]) == EXIT_USAGE
+    _one_line_error(capsys, "evaluate", *fragments)
+    assert not (tmp_path / "summary.json").exists()
+
+
+@pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-3"],
+                                  ["--episodes", "two"], ["--seed", "x"], ["--bogus"]])
+def test_evaluate_bad_argument_values_are_argparse_errors(tmp_path, capsys, args):
+    with pytest.raises(SystemExit) as info:
+        main(["evaluate", "--scenario", "hover", "--out", str(tmp_path), *args])
+    assert info.value.code == EXIT_USAGE
+    assert "error" in capsys.readouterr().err
+
+
+def test_evaluate_corrupted_checkpoint_exits_2(tiny_run, tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes((tiny_run / "policy.pt").read_bytes()[:100])
+    (tmp_path / "bad.json").write_text((tiny_run / "policy.json").read_text())
+    assert _evaluate(tmp_path / "out", "--compensator", f"ppo:{bad}") == EXIT_USAGE
+    _one_line_error(capsys, "evaluate", "corrupted")
+
+
+def test_evaluate_random_bytes_checkpoint_gives_one_line(tiny_run, tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(np.random.default_rng(0).bytes(4096))
+    (tmp_path / "bad.json").write_text((tiny_run / "policy.json").read_text())
+    assert _evaluate(tmp_path / "out", "--compensator", f"ppo:{bad}") == EXIT_USAGE
+    _one_line_error(capsys, "evaluate", "corrupted")
+
+
+def test_evaluate_ppo_without_a_path(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _evaluate(tmp_path / "out", "--compensator", "ppo:") == EXIT_USAGE
+    _one_line_error(capsys, "evaluate", "needs a path")
+
+
+# --------------------------------------------------------------------------- compare
+
+
+def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
+    out = tmp_path / "cmp"
+    rc = main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
+               "--policy", str(tiny_run / "policy.pt"), "--out", str(out)])
+    assert rc == 0
+    records = json.loads((out / "summary.json").read_text())
+    assert {(r["scenario"], r["compensator"]) for r in records} == {
+        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "ppo")}
+    for r in records:
+        assert r["episodes"] == 2
+        for key in SUMMARY_KEYS:
+            assert key in r
+        assert len(r["rmse_3d_ci95"]) == 2 and all(math.isfinite(v) for v in r["rmse_3d_ci95"])
+    paired = json.loads((out / "paired.json").read_text())
+    assert {(p["compensator"], p["against"]) for p in paired} == {
+        ("fuzzy", "zero"), ("ppo", "zero"), ("ppo", "fuzzy")}  # each pair once
+    for p in paired:
+        assert 0.0 <= p["probability_of_improvement"] <= 1.0
+        assert len(p["rmse_3d_diff_iqm_ci95"]) == 2
+    report = (out / "report.md").read_text()
+    assert report.startswith("# quadfibs compare")
+    assert "| hover | ppo |" in report and "bars_rmse_3d.png" in report
+    assert (out / "figures" / "bars_rmse_3d.png").stat().st_size > 1000
+    assert not (out / "robustness_map.json").exists()
+    episodes = (out / "episodes.csv").read_text().splitlines()
+    assert len(episodes) == 1 + 3 * 2
+    # Paired design: evaluation seeds start at 1 000 000.
+    assert {line.split(",")[2] for line in episodes[1:]} == {"1000000", "1000001"}
+    _no_temp_files(out)
+
+
+def test_compare_checkpoints_learning_curve(tiny_run, tmp_path):
+    out = tmp_path / "curve"
+    rc = main(["compare", "--checkpoints", str(tiny_run), "--scenarios", "hover",
+               "--episodes", "1", "--out", str(out)])
+    assert rc == 0
+    assert (out / "learning_curve.png").stat().st_size > 1000
+    data = json.loads((out / "checkpoints.json").read_text())
+    assert data["scenario"] == "hover" and data["seeds"] == [1_000_000]
+    assert set(data["references"]) == {"zero", "fuzzy"}
+    assert [r["steps"] for r in data["records"]] == [512, 1024]
+    assert all(r["run"] == str(tiny_run) for r in data["records"])
+    # The 512-step checkpoint is the untrained (zero) policy: it scores as the bare IBS.
+    assert data["records"][0]["rmse_3d_mean"] == pytest.approx(data["references"]["zero"])
+
+
+def test_compare_checkpoints_of_an_empty_folder(tmp_path, capsys):
+    rc = main(["compare", "--checkpoints", str(tmp_path), "--scenarios", "hover",
+               "--episodes", "1", "--out", str(tmp_path / "o")])
+    assert rc == EXIT_USAGE
+    _one_line_error(capsys, "compare", "no checkpoints")
+
+
+def test_compare_unknown_scenario(tiny_run, tmp_path, capsys):
+    rc = main(["compare", "--scenarios", "atlantis", "--episodes", "1", "--no-map",
+               "--policy", str(tiny_run / "policy.pt"), "--out", str(tmp_path)])
+    assert rc == EXIT_USAGE
+    _one_line_error(capsys, "compare", "unknown scenario 'atlantis'")
+
+
+# --------------------------------------------------------------------------- paper
+
+
+def test_paper_writes_summary_and_the_18_figures(tmp_path):
+    assert main(["paper", "--out", str(tmp_path)]) == 0
+    records = json.loads((tmp_path / "summary.json").read_text())
+    assert len(records) == 6
+    assert {(r["scenario"], r["compensator"]) for r in records} == {
+        (s, c) for s in PAPER_SCENARIOS for c in ("zero", "fuzzy")}
+    for r in records:
+        for key in ("rmse_x", "rmse_y", "rmse_z", "max_abs_error_xyz"):
+            assert math.isfinite(r[key]) and r[key] >= 0, (r, key)
+        assert isinstance(r["crashed"], bool)
+        assert r["max_abs_error_xyz"] >= max(r["rmse_x"], r["rmse_y"], r["rmse_z"])
+    pngs = sorted(tmp_path.rglob("*.png"))
+    assert len(pngs) == 18
+    for scen in PAPER_SCENARIOS:
+        names = sorted(p.name for p in (tmp_path / scen).glob("fig*.png"))
+        assert [n[:5] for n in names] == [f"fig{k:02d}" for k in range(6, 12)]
+    assert all(p.stat().st_size > 1000 for p in pngs)
+    assert (tmp_path / "summary.csv").read_text().startswith("scenario,compensator,rmse_x")
+    _no_temp_files(tmp_path)
+
+
+def test_paper_bad_gains_choice(tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["paper", "--fuzzy-gains", "best", "--out", str(tmp_path)])
+    assert info.value.code == EXIT_USAGE
+
+
+# --------------------------------------------------------------------------- train
+
+
+def test_train_through_the_cli(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "--out", str(out), "--total-timesteps", "256", "--n-envs", "2",
+            "--n-steps", "64", "--batch-size", "64", "--n-epochs", "1",
+            "--checkpoint-every", "128", "--eval-episodes", "1", "--scenario", "hover",
+            "--net-arch", "16", "16", "--no-progress"]
+    assert main(args) == 0
+    assert "trained policy" in capsys.readouterr().out
+    cfg = json.loads((out / "manifest.json").read_text())["config"]
+    assert (cfg["total_timesteps"], cfg["n_envs"], cfg["net_arch"]) == (256, 2, [16, 16])
+    assert cfg["progress"] is False
+    assert (out / "rl_model_128_steps.zip").exists() and (out / "rl_model_256_steps.zip").exists()
+    assert (out / "policy.pt").exists()
+
+
+def test_train_flags_override_the_toml_config(tmp_path):
+    toml = tmp_path / "train.toml"
+    toml.write_text('[train]\nscenario = "hover"\ntotal_timesteps = 9999\nn_envs = 2\n'
+                    "n_steps = 64\nbatch_size = 64\nn_epochs = 1\neval_episodes = 1\n"
+                    "checkpoint_every = 128\nprogress = false\nnet_arch = [8]\n")
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(toml), "--total-timesteps", "128",
+                 "--out", str(out)]) == 0
+    cfg = json.loads((out / "manifest.json").read_text())["config"]
+    assert (cfg["total_timesteps"], cfg["n_steps"], cfg["net_arch"]) == (128, 64, [8])
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["--n-envs", "0"], "n_envs"),
+    (["--observation", "pixels"], "observation"),
+    (["--config", "/nonexistent.toml"], "not found"),
+], ids=["n-envs", "observation", "config"])
+def test_train_bad_options_exit_2(tmp_path, capsys, args, fragment):
+    assert main(["train", "--out", str(tmp_path / "run"), *args]) == EXIT_USAGE
+    _one_line_error(capsys, "train", fragment)
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_bad_flag_type_is_an_argparse_error(tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["train", "--out", str(tmp_path), "--n-envs", "many"])
+    assert info.value.code == EXIT_USAGE
+
+
+# --------------------------------------------------------------------------- bench
+
+
+def test_bench_prints_and_writes_json(tmp_path, monkeypatch, capsys):
+    """Fast smoke test of the command around the measurements (run_bench is stubbed)."""
+    from experiments import bench
+
+    rows = [{"what": "full plant + RK4", "n": 1, "value": 3e5, "unit": "physics steps/s",
+             "target": 200_000},
+            {"what": "vector env + fuzzy", "n": 1024, "value": 10.0,
+             "unit": "simulated s / wall s", "target": 1_000},
+            {"what": "closed loop", "n": 1, "value": 5.0, "unit": "physics steps/s",
+             "target": None}]
+    calls = []
+    monkeypatch.setattr(bench, "run_bench", lambda quick, repeats: calls.append(
+        (quick, repeats)) or rows)
+    path = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--repeats", "1", "--json", str(path)]) == 0
+    assert calls == [(True, 1)]
+    data = json.loads(path.read_text())
+    assert data["quick"] is True and data["rows"] == rows
+    assert {"cpu", "cores", "python"} <= set(data["machine"])
+    out = capsys.readouterr().out
+    assert "quadfibs bench (quick)" in out and "NO" in out and "yes" in out
+
+
+def test_bench_bad_repeats(tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["bench", "--repeats", "0"])
+    assert info.value.code == EXIT_USAGE
+
+
+@pytest.mark.slow
+def test_bench_quick_runs(tmp_path):
+    path = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--repeats", "1", "--json", str(path)]) == 0
+    rows = json.loads(path.read_text())["rows"]
+    assert len(rows) == 7
+    assert all(r["value"] > 0 for r in rows)
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+
+def _write_half_then_fail(monkeypatch, exc: BaseException, name_prefix: str) -> list:
+    """Make Path.write_text write half its text to matching temp files, then raise ``exc``."""
+    real = pathlib.Path.write_text
+    hits = []
+
+    def partial(self, data, *args, **kwargs):
+        if self.name.startswith(name_prefix):
+            hits.append(self)
+            real(self, data[: len(data) // 2], *args, **kwargs)
+            raise exc
+        return real(self, data, *args, **kwargs)
+
+    monkeypatch.setattr(pathlib.Path, "write_text", partial)
+    return hits
+
+
+@pytest.mark.parametrize("old", [None, "old content\n"], ids=["new-file", "existing-file"])
+def test_interrupted_text_write_leaves_no_half_file(tmp_path, monkeypatch, old):
+    target = tmp_path / "sub" / "result.json"
+    if old is not None:
+        target.parent.mkdir()
+        target.write_text(old)
+    hits = _write_half_then_fail(monkeypatch, OSError("disk full"), ".result.json.")
+    with pytest.raises(OSError, match="disk full"):
+        qio.atomic_write_json(target, {"values": list(range(100))})
+    assert hits, "the temp-file write was not intercepted"
+    if old is None:
+        assert not target.exists()
+    else:
+        assert target.read_text() == old
+    _no_temp_files(tmp_path)
+
+
+def test_failing_serialisation_leaves_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "summary.json"
+    qio.atomic_write_json(target, {"a": 1})
+
+    def boom(*args, **kwargs):
+        raise TypeError("not serialisable")
+
+    monkeypatch.setattr(qio.json, "dumps", boom)
+    with pytest.raises(TypeError):
+        qio.atomic_write_json(target, {"a": 2})
+    assert json.loads(target.read_text()) == {"a": 1}
+    _no_temp_files(tmp_path)
+
+
+def test_exception_inside_atomic_path_keeps_the_old_file(tmp_path):
+    target = tmp_path / "fig.png"
+    target.write_bytes(b"old")
+    with pytest.raises(KeyboardInterrupt):
+        with qio.atomic_path(target) as tmp:
+            assert tmp.parent == target.parent and tmp != target
+            tmp.write_bytes(b"half a PNG")
+            raise KeyboardInterrupt
+    assert target.read_bytes() == b"old"
+    _no_temp_files(tmp_path)
+    with qio.atomic_path(target) as tmp:
+        tmp.write_bytes(b"new")
+    assert target.read_bytes() == b"new"
+    _no_temp_files(tmp_path)
+
+
+def test_interrupted_evaluate_keeps_the_previous_summary(tmp_path, monkeypatch, capsys):
+    assert _evaluate(tmp_path, "--compensator", "zero", "--seed", "0") == 0
+    before = (tmp_path / "summary.json").read_bytes()
+    hits = _write_half_then_fail(monkeypatch, KeyboardInterrupt(), ".summary.json.")
+    assert _evaluate(tmp_path, "--compensator", "fuzzy", "--seed", "5") == 130
+    assert hits
+    assert "interrupted" in capsys.readouterr().err
+    assert (tmp_path / "summary.json").read_bytes() == before
+    _no_temp_files(tmp_path)
