@@ -24,9 +24,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 
-from baselines.compensator import ACTION_DIM, check_obs, resolve_action_scale
+from baselines.compensator import ACTION_DIM, ERROR_OBS_DIM, check_obs, resolve_action_scale
 
 RULE_TABLE = np.array(
     [
@@ -38,20 +39,56 @@ RULE_TABLE = np.array(
 """Paper Table 1 as singleton values: rows e′ ∈ (N, Z, P), columns Δe′ ∈ (N, Z, P)."""
 RULE_TABLE.flags.writeable = False
 
-_RULE_MATRIX = np.stack([RULE_TABLE.reshape(9), np.ones(9)])
-"""(2, 9): rows (singletons, ones); times flattened firing strengths gives (Σ w·c, Σ w)."""
-_RULE_MATRIX.flags.writeable = False
+
+@nb.njit(cache=True)
+def _memberships_of(v: float) -> tuple[float, float, float]:
+    """(N, Z, P) of one input: saturate to [−1, 1]; N = (|v| − v)/2, Z = 1 − |v|, P = (|v| + v)/2.
+
+    These are clip(−v, 0, 1), 1 − |v| and clip(v, 0, 1), exact in floating point.
+    """
+    v = min(max(v, -1.0), 1.0)
+    a = abs(v)
+    return 0.5 * (a - v), 1.0 - a, 0.5 * (a + v)
 
 
-_BASIS = np.array(
-    [
-        [0.0, -0.5, 0.5],
-        [1.0, 0.0, -1.0],
-        [0.0, 0.5, 0.5],
-    ]
-)
-"""(N, Z, P) from (1, v, |v|) for v in [−1, 1]: N = (|v| − v)/2, Z = 1 − |v|, P = (|v| + v)/2."""
-_BASIS.flags.writeable = False
+@nb.njit(cache=True)
+def _infer(e_prime: float, de_prime: float) -> float:
+    """u′ of one FLC: product AND over Table 1, weighted average of the singletons."""
+    ma = _memberships_of(e_prime)
+    mb = _memberships_of(de_prime)
+    num = 0.0
+    den = 0.0
+    for i in range(3):
+        for j in range(3):
+            w = ma[i] * mb[j]
+            num += w * RULE_TABLE[i, j]
+            den += w
+    return num / den
+
+
+@nb.njit(cache=True)
+def _memberships_flat(v, out):
+    for k in range(v.shape[0]):
+        out[k, 0], out[k, 1], out[k, 2] = _memberships_of(v[k])
+
+
+@nb.njit(cache=True)
+def _sugeno_flat(a, b, out):
+    for k in range(a.shape[0]):
+        out[k] = _infer(a[k], b[k])
+
+
+@nb.njit(cache=True)
+def _actions(obs, g1, g2, out_gain, out) -> bool:
+    """Actions clip(out_gain·u′(g1·e, g2·ė), −1, 1) for ``obs (n, ≥8)``; False on any NaN/inf."""
+    for r in range(obs.shape[0]):
+        for k in range(obs.shape[1]):
+            if not np.isfinite(obs[r, k]):
+                return False
+        for c in range(4):
+            u = _infer(g1[c] * obs[r, c], g2[c] * obs[r, 4 + c])
+            out[r, c] = min(max(out_gain[c] * u, -1.0), 1.0)
+    return True
 
 
 def _positive_quad(name: str, value: Any) -> tuple[float, float, float, float]:
@@ -124,28 +161,6 @@ gains, the output limit G3 stays the paper's 5 N, and ψ is nearly off.
 """
 
 
-def _new_features(shape: tuple[int, ...]) -> np.ndarray:
-    """Workspace (3, *shape) for (1, v, |v|): row 0 set to one, rows 1–2 to be filled."""
-    x = np.empty((3,) + shape)
-    x[0] = 1.0
-    return x
-
-
-def _memberships_from_features(x: np.ndarray) -> np.ndarray:
-    """Memberships (3, …) for (N, Z, P), given ``x[1]`` holding inputs already in [−1, 1].
-
-    Fills ``x[2] = |v|`` and applies ``_BASIS``; every term is exact in floating point.
-    """
-    np.abs(x[1, ...], out=x[2, ...])
-    return np.dot(_BASIS, x.reshape(3, -1)).reshape(x.shape)
-
-
-def _saturate(v: np.ndarray) -> None:
-    """Clip ``v`` to [−1, 1] in place."""
-    np.maximum(v, -1.0, out=v)
-    np.minimum(v, 1.0, out=v)
-
-
 def memberships(v: np.ndarray) -> np.ndarray:
     """Membership degrees of N, Z and P for inputs saturated to [−1, 1].
 
@@ -159,20 +174,10 @@ def memberships(v: np.ndarray) -> np.ndarray:
         Array shaped ``v.shape + (3,)`` with the degrees of (N, Z, P) in [0, 1].
     """
     v = np.asarray(v, dtype=np.float64)
-    x = _new_features(v.shape)
-    x[1] = v
-    _saturate(x[1, ...])
-    return np.ascontiguousarray(np.moveaxis(_memberships_from_features(x), 0, -1))
-
-
-def _defuzzify(ma: np.ndarray, mb: np.ndarray) -> np.ndarray:
-    """Weighted-average output u′ from memberships ``ma`` (of e′) and ``mb`` (of Δe′).
-
-    Both are shaped (3, …) alike; the firing strength of rule (i, j) is ``ma[i] * mb[j]``.
-    """
-    w = ma[:, None] * mb[None, :]
-    r = np.dot(_RULE_MATRIX, w.reshape(9, -1))
-    return np.divide(r[0], r[1]).reshape(ma.shape[1:])
+    flat = np.ascontiguousarray(v.reshape(-1))
+    out = np.empty((flat.size, 3))
+    _memberships_flat(flat, out)
+    return out.reshape(v.shape + (3,))
 
 
 def sugeno(e_prime: np.ndarray, de_prime: np.ndarray) -> np.ndarray:
@@ -185,14 +190,11 @@ def sugeno(e_prime: np.ndarray, de_prime: np.ndarray) -> np.ndarray:
     Returns:
         u′ in [−1, 1], shaped like the broadcast of the two inputs.
     """
-    a = np.asarray(e_prime, dtype=np.float64)
-    b = np.asarray(de_prime, dtype=np.float64)
-    x = _new_features((2,) + np.broadcast_shapes(a.shape, b.shape))
-    x[1, 0] = a
-    x[1, 1] = b
-    _saturate(x[1])
-    m = _memberships_from_features(x)
-    return _defuzzify(m[:, 0], m[:, 1])
+    a, b = np.broadcast_arrays(np.asarray(e_prime, dtype=np.float64),
+                               np.asarray(de_prime, dtype=np.float64))
+    out = np.empty(a.size)
+    _sugeno_flat(np.ascontiguousarray(a.reshape(-1)), np.ascontiguousarray(b.reshape(-1)), out)
+    return out.reshape(a.shape)
 
 
 def fuzzy_output(
@@ -272,7 +274,8 @@ class FuzzyCompensator:
             raise ValueError(f"G3 / action_scale overflows; got action scale {scale.tolist()}")
         self.gains = gains
         self.action_scale = scale
-        self._g12 = np.concatenate([gains.g1, gains.g2])
+        self._g1 = np.asarray(gains.g1, dtype=np.float64)
+        self._g2 = np.asarray(gains.g2, dtype=np.float64)
         self._out_gain = out_gain
 
     def reset(self) -> None:
@@ -290,21 +293,13 @@ class FuzzyCompensator:
         Raises:
             ValueError: for a wrong shape or NaN/infinite entries.
         """
-        arr, single = check_obs(obs)
-        n = arr.shape[0]
-        # The steps of memberships/sugeno fused for one (n, 8) block (e′ columns, then Δe′).
-        x = np.empty((3, n, 8))
-        x[0] = 1.0
-        v = x[1]
-        np.multiply(arr[:, :8], self._g12, out=v)
-        np.maximum(v, -1.0, out=v)
-        np.minimum(v, 1.0, out=v)
-        np.abs(v, out=x[2])
-        m = np.dot(_BASIS, x.reshape(3, -1)).reshape(3, n, 8)
-        w = m[:, None, :, :4] * m[None, :, :, 4:]
-        r = np.dot(_RULE_MATRIX, w.reshape(9, -1))
-        action = np.empty((n, ACTION_DIM), dtype=np.float32)
-        np.multiply(np.divide(r[0], r[1]).reshape(n, ACTION_DIM), self._out_gain, out=action)
-        np.maximum(action, -1.0, out=action)
-        np.minimum(action, 1.0, out=action)
+        arr = np.asarray(obs, dtype=np.float64)
+        single = arr.ndim == 1
+        if single:
+            arr = arr.reshape(1, -1)
+        if arr.ndim != 2 or arr.shape[1] < ERROR_OBS_DIM:
+            check_obs(obs)  # raises the shared, clear shape error
+        action = np.empty((arr.shape[0], ACTION_DIM), dtype=np.float32)
+        if not _actions(arr, self._g1, self._g2, self._out_gain, action):
+            raise ValueError("observations contain NaN or infinite values")
         return action[0] if single else action

@@ -53,9 +53,9 @@ class QuadFIBSEnv(gym.Env):
     entries 0–7.
 
     ## Rewards
-    r = exp(−‖e_xyz‖ / 1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking term is 1 for perfect
-    tracking and keeps a slope at metre-size errors; a termination subtracts 10 (see
-    ``RewardConfig``).
+    r = ½ exp(−‖e_xyz‖ / 1 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking
+    terms give 1 for perfect tracking, keep a slope at metre-size errors and reward centimetre
+    precision; a termination subtracts 10 (see ``RewardConfig``).
 
     ## Starting State
     At rest, hovering at the reference's initial point (plus a uniform offset of up to

@@ -48,15 +48,20 @@ T_NONE, T_CRASH, T_NONFINITE, T_TILT, T_ERROR = range(5)
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """r = exp(−‖e_xyz‖/s) − w_ψ|e_ψ| − w_a‖a‖², minus a penalty on termination.
+    """r = (1 − w_f)·exp(−‖e_xyz‖/s) + w_f·exp(−‖e_xyz‖/s_f) − w_ψ|e_ψ| − w_a‖a‖².
 
-    The tracking term lies in (0, 1] and keeps a slope at metre-size errors (a clipped
-    quadratic would go flat exactly where wind pushes the vehicle); being positive, it makes
-    ending an episode early never pay.
+    Minus a penalty on termination. The tracking terms lie in (0, 1]: the coarse one keeps a
+    slope at metre-size errors (a clipped quadratic would go flat exactly where wind pushes the
+    vehicle), the fine one rewards centimetre precision; being positive, they make ending an
+    episode early never pay.
     """
 
     error_scale: float = 1.0
-    """Position error s of the exponential tracking term [m]."""
+    """Position error s of the coarse exponential tracking term [m]."""
+    fine_error_scale: float = 0.1
+    """Position error s_f of the fine exponential tracking term [m]."""
+    fine_weight: float = 0.5
+    """Share w_f of the fine term [-]."""
     yaw_weight: float = 0.1
     """Weight w_ψ of |e_ψ| [1/rad]."""
     effort_weight: float = 0.01
@@ -67,9 +72,11 @@ class RewardConfig:
     """Tilt beyond which the episode terminates [rad]."""
 
     def __post_init__(self) -> None:
-        for name in ("error_scale",):
+        for name in ("error_scale", "fine_error_scale"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"RewardConfig.{name} must be finite and > 0")
+        if not 0.0 <= self.fine_weight <= 1.0:
+            raise ValueError("RewardConfig.fine_weight must be in [0, 1]")
         for name in ("yaw_weight", "effort_weight", "termination_penalty"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"RewardConfig.{name} must be finite and >= 0")
@@ -115,7 +122,9 @@ def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, 
         a2 = 0.0
         for j in range(4):
             a2 += prev_action[r, j] * prev_action[r, j]
-        rew = math.exp(-math.sqrt(pos2) / cfg[0]) - cfg[1] * abs(e[3]) - cfg[2] * a2
+        dist = math.sqrt(pos2)
+        rew = ((1.0 - cfg[7]) * math.exp(-dist / cfg[0]) + cfg[7] * math.exp(-dist / cfg[6])
+               - cfg[1] * abs(e[3]) - cfg[2] * a2)
         c = 0
         if status[r] == STATUS_CRASHED:
             c = 1
@@ -207,6 +216,7 @@ class TrackingTask:
             self.reward_config.error_scale, self.reward_config.yaw_weight,
             self.reward_config.effort_weight, self.reward_config.termination_penalty,
             self.reward_config.max_tilt, self.scenario.max_error,
+            self.reward_config.fine_error_scale, self.reward_config.fine_weight,
         ])
         self._weight = float(self.loop.nominal[N_MASS] * self.loop.nominal[N_G])
         self.prev_action = np.zeros((n, 4))

@@ -49,10 +49,12 @@ def _expected_obs(task: TrackingTask) -> np.ndarray:
     ], axis=1)
 
 
-def _expected_reward(err: np.ndarray, action: np.ndarray, scale=1.0, w_psi=0.1, w_a=0.01):
-    """r = exp(−‖e_xyz‖/s) − w_ψ|e_ψ| − w_a‖a‖² (RewardConfig and the env docstring)."""
-    return (np.exp(-np.linalg.norm(err[:, :3], axis=1) / scale) - w_psi * np.abs(err[:, 3])
-            - w_a * np.sum(action**2, axis=1))
+def _expected_reward(err: np.ndarray, action: np.ndarray, scale=1.0, w_psi=0.1, w_a=0.01,
+                     fine=0.1, w_f=0.5):
+    """r = (1−w_f)exp(−‖e‖/s) + w_f exp(−‖e‖/s_f) − w_ψ|e_ψ| − w_a‖a‖² (RewardConfig, docs)."""
+    dist = np.linalg.norm(err[:, :3], axis=1)
+    return ((1 - w_f) * np.exp(-dist / scale) + w_f * np.exp(-dist / fine)
+            - w_psi * np.abs(err[:, 3]) - w_a * np.sum(action**2, axis=1))
 
 
 # --------------------------------------------------------------------------- observation
@@ -137,7 +139,8 @@ def test_reward_formula_by_hand():
     assert np.abs(task.error[:, :3]).max() > 1e-3
     # Perfect tracking with no action earns exactly 1; the start only has position error.
     task = _task(1, "hover", seed=0)
-    assert task.reward[0] == pytest.approx(math.exp(-np.linalg.norm(task.error[0, :3])),
+    dist = np.linalg.norm(task.error[0, :3])
+    assert task.reward[0] == pytest.approx(0.5 * math.exp(-dist) + 0.5 * math.exp(-dist / 0.1),
                                            abs=1e-12)
 
 
@@ -145,19 +148,20 @@ def test_reward_defaults():
     cfg = RewardConfig()
     assert (cfg.error_scale, cfg.yaw_weight, cfg.effort_weight, cfg.termination_penalty) == \
         (1.0, 0.1, 0.01, 10.0)
+    assert (cfg.fine_error_scale, cfg.fine_weight) == (0.1, 0.5)
     assert cfg.max_tilt == pytest.approx(math.radians(80.0))
 
 
 def test_reward_formula_with_custom_weights():
     cfg = RewardConfig(error_scale=0.02, yaw_weight=2.0, effort_weight=0.5,
-                       termination_penalty=3.0)
+                       termination_penalty=3.0, fine_error_scale=0.3, fine_weight=0.2)
     n = 3
     task = _task(n, "train", seed=40, reward=cfg)
     rng = np.random.default_rng(3)
     for _ in range(30):
         a = rng.uniform(-1, 1, (n, 4)) * rng.uniform(0, 1)
         task.step(a)
-        expected = _expected_reward(task.error, a, 0.02, 2.0, 0.5)
+        expected = _expected_reward(task.error, a, 0.02, 2.0, 0.5, fine=0.3, w_f=0.2)
         np.testing.assert_allclose(task.reward, expected, rtol=0, atol=1e-12)
     # The weights matter: the default config gives a different reward on the same flight.
     assert not np.allclose(expected, _expected_reward(task.error, a))
@@ -167,6 +171,7 @@ def test_reward_formula_with_custom_weights():
                                     dict(error_scale=math.inf), dict(yaw_weight=-0.1),
                                     dict(effort_weight=math.nan),
                                     dict(termination_penalty=-1.0), dict(max_tilt=0.0),
+                                    dict(fine_error_scale=0.0), dict(fine_weight=1.5),
                                     dict(max_tilt=4.0)])
 def test_bad_reward_config(kwargs):
     with pytest.raises(ValueError, match=f"RewardConfig.{next(iter(kwargs))}"):
