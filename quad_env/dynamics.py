@@ -107,6 +107,26 @@ def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
 
 
 @_jit
+def ground_effect(z: float, p: np.ndarray) -> float:
+    """Share k_ge of the induced velocity removed near the floor (eq. 6 corrected).
+
+    δv = v(R/4z_r)² with the rotor height z_r = max(z + h, R/2) (finite as z → 0), minus its
+    value at two radii so that it vanishes exactly above z_r = 2R.
+    """
+    if p[P_GROUND] == 0.0:
+        return 0.0
+    radius = p[P_RADIUS]
+    z_rotor = max(z + p[P_HEIGHT], 0.5 * radius)
+    return max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
+
+
+@_jit
+def wrap_angle(angle: float) -> float:
+    """``angle`` wrapped to [−π, π) [rad]."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_jit
 def _rotor_omega_dot(x: np.ndarray, omega_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) -> float:
     """Motor lag Ω̇ᵢ = (clip(Ω_cmd,ᵢ) − Ωᵢ)/τᵢ into ``dx[12:16]``; returns Ω̇_r = Σ sᵢΩ̇ᵢ."""
     omega_r_dot = 0.0
@@ -209,10 +229,7 @@ def derivative_row(
     # Vortex-ring clamp: the hover induced velocity of the nominal vehicle.
     v_hover = math.sqrt(p[P_MASS] * g / (8.0 * rho_a))
     descent_limit = -DESCENT_CLAMP * v_hover
-    k_ge = 0.0
-    if p[P_GROUND] != 0.0:
-        z_rotor = max(x[6] + h, 0.5 * radius)
-        k_ge = max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
+    k_ge = ground_effect(x[6], p)
 
     fbx = 0.0
     fby = 0.0
@@ -243,10 +260,10 @@ def derivative_row(
         # Eq. (2) multiplied out by (ΩR)²: λ(ΩR)² = (ΩR)·lam_v, μ²(ΩR)² = vxy².
         thrust = k_t * ((tip * tip / 6.0 + vxy2 / 4.0) * theta0
                         - (tip * tip + vxy2) * theta_tw / 8.0 - tip * lam_v / 4.0)
-        thrust = max(thrust, 0.0)
+        # A thrust coefficient error scales the blade loads; the inflow follows the true thrust.
+        thrust = max(thrust, 0.0) * p[P_THRUST_SCALE]
         # Pitt–Peters apparent mass: the induced velocity relaxes to the momentum value.
         dx[16 + i] = (thrust - momentum) / apparent_mass
-        thrust *= p[P_THRUST_SCALE]
         # Eq. (3): hub force, opposite to the in-plane airspeed of the hub.
         hub = k_t * (tip * cd / (4.0 * lift_slope) + lam_v * (theta0 - 0.5 * theta_tw) / 4.0)
         hx = -hub * vx
@@ -467,10 +484,7 @@ def static_inflow(omega: np.ndarray, plant: np.ndarray, height: float = 10.0) ->
     radius = p[P_RADIUS]
     rho_a = p[P_RHO] * math.pi * radius**2
     k_t = p[P_SIGMA_A] * rho_a
-    k_ge = 0.0
-    if p[P_GROUND] != 0.0:
-        z_rotor = max(height + p[P_HEIGHT], 0.5 * radius)
-        k_ge = max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
+    k_ge = ground_effect(float(height), p)
     tip = omega * radius
     lin = k_t * (1.0 - k_ge) / 4.0 * tip
     const = k_t * (p[P_THETA0] / 6.0 - p[P_THETA_TW] / 8.0) * tip**2

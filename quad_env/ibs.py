@@ -10,8 +10,9 @@ force F* = m(a_x*, a_y*, g + a_z*) + ΔF (compensation slot), with a floor on it
 n = F*/|F*|, φ_d = asin(n_x sψ − n_y cψ), θ_d = atan2(n_x cψ + n_y sψ, n_z), and
 U1 = F*_z / (cφ cθ) as eq. (20). Inner loop: eqs. (16)–(18) corrected, U4 += ΔMψ.
 Desired angle rates and accelerations are taken as zero (unit-DC-gain attitude loop, as OS4).
-Anti-windup: conditional integration — the integrators hold while any rotor is saturated
-(the paper has none).
+Anti-windup: conditional integration — every integrator holds while any rotor is saturated;
+the altitude integrator also holds on the thrust floor, the x/y integrators on the thrust
+floor or the tilt limit (the paper has none).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import astuple, dataclass
 import numba as nb
 import numpy as np
 
+from quad_env.dynamics import wrap_angle
 from quad_env.mixer import mix_row
 from quad_env.params import N_G, N_IXX, N_IYY, N_IZZ, N_JTP, N_MASS
 from quad_env.references import reference_row
@@ -83,11 +85,6 @@ class IBSGains:
 
 PAPER_GAINS = IBSGains()
 """The paper's attitude and altitude gains with our position gains (2, 0.5, 1)."""
-
-
-@nb.njit(cache=True, error_model="numpy")
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -158,10 +155,14 @@ def ibs_row(
     # Desired force with the compensation added before the inversion (DESIGN §4).
     fx = m * ax + comp[0]
     fy = m * ay + comp[1]
-    fz = max(m * (g + az) + comp[2], min_thrust * m * g)
+    fz = m * (g + az) + comp[2]
+    floor_active = fz < min_thrust * m * g
+    if floor_active:
+        fz = min_thrust * m * g
     fh = math.sqrt(fx * fx + fy * fy)
     fh_max = fz * math.tan(max_tilt)
-    if fh > fh_max:
+    tilt_active = fh > fh_max
+    if tilt_active:
         fx *= fh_max / fh
         fy *= fh_max / fh
     norm = math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -181,17 +182,21 @@ def ibs_row(
     e4 = c3 * e3 + lam2 * integ[1] - dtheta
     u_cmd[2] = iyy * ((1.0 - c3 * c3 + lam2) * e3 + (c3 + c4) * e4 - c3 * lam2 * integ[1]
                       - dphi * dpsi * a3 - dphi * a4 * omega_r)
-    e5 = _wrap(ref_buf[0, 3] - psi)
+    e5 = wrap_angle(ref_buf[0, 3] - psi)
     e6 = c5 * e5 + ref_buf[1, 3] + lam3 * integ[2] - dpsi
     u_cmd[3] = izz * ((1.0 - c5 * c5 + lam3) * e5 + (c5 + c6) * e6 - c5 * lam3 * integ[2]
                       + ref_buf[2, 3] - dtheta * dphi * a5) + comp[3]
 
     clipped = mix_row(u_cmd, nominal, omega_cmd, u_applied)
+    # Conditional integration: nothing integrates while a rotor is clipped; the outer loops
+    # also hold while the thrust floor or the tilt limit shapes their demand.
     if not clipped:
         integ[0] += e1 * dt
         integ[1] += e3 * dt
         integ[2] += e5 * dt
-        integ[3] += e7 * dt
-        integ[4] += e9 * dt
-        integ[5] += e11 * dt
+        if not floor_active:
+            integ[3] += e7 * dt
+        if not (tilt_active or floor_active):
+            integ[4] += e9 * dt
+            integ[5] += e11 * dt
     return clipped

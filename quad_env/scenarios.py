@@ -46,8 +46,11 @@ from quad_env.simulator import (
     no_disturbance,
 )
 
-TRAJECTORIES = ("paper", "hover", "circle", "helix", "figure8", "random")
-"""Trajectory families a scenario can draw from."""
+TRAJECTORIES = ("paper", "paper-steps", "hover", "circle", "helix", "figure8", "random")
+"""Trajectory families a scenario can draw from (a family listed twice is drawn twice as often).
+
+``paper-steps`` is the paper's trajectory with a random phase and a random altitude step
+(3–10 m at 5–22 s), so that training meets saturated climbs like the paper's at 25 s."""
 
 Range = tuple[float, float]
 
@@ -231,6 +234,11 @@ def _sample_trajectories(s: Scenario, rng: np.random.Generator, n: int) -> np.nd
         kind = s.trajectories[family[i]]
         if kind == "paper":
             c = references.paper(1)
+        elif kind == "paper-steps":
+            c = references.circle(1, radius=1.0, omega=0.5, height=5.0,
+                                  phase=rng.uniform(0, 2 * math.pi), z_amplitude=1.0,
+                                  step_time=rng.uniform(5.0, 22.0),
+                                  step_height=rng.uniform(3.0, 10.0))
         elif kind == "hover":
             c = references.hover(1, position=(rng.uniform(-1, 1), rng.uniform(-1, 1),
                                               rng.uniform(2, 8)))
@@ -268,7 +276,8 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "train",
             duration=30.0,
-            trajectories=("paper", "circle", "helix", "figure8", "random", "hover"),
+            trajectories=("paper", "paper-steps", "paper-steps", "circle", "helix", "figure8",
+                          "random", "hover"),
             wind_box=((-10.0, 10.0), (-10.0, 10.0), (-10.0, 5.0)),
             wind_on=(0.0, 20.0),
             wind_duration=(5.0, 30.0),
@@ -282,7 +291,7 @@ SCENARIOS: dict[str, Scenario] = {
             start_offset=0.1,
             yaw_offset=(-0.5, 0.5),
             max_error=10.0,
-            version=1,
+            version=2,
         ),
         Scenario("hover", duration=10.0, trajectories=("hover",)),
         # Evaluation families the training distribution never contains.

@@ -16,9 +16,16 @@ import numba as nb
 import numpy as np
 
 from quad_env import references
-from quad_env.dynamics import STATE_SIZE, rk4_row
+from quad_env.dynamics import PARALLEL_MIN_BATCH, STATE_SIZE, rk4_row
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
-from quad_env.params import DEFAULT_PARAMS, PLANT_SIZE, QuadParams, pack_nominal, pack_plant
+from quad_env.params import (
+    DEFAULT_PARAMS,
+    P_TAU1,
+    PLANT_SIZE,
+    QuadParams,
+    pack_nominal,
+    pack_plant,
+)
 
 # Disturbance vector layout (per vehicle).
 D_WIND = 0
@@ -111,8 +118,8 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
 _advance_serial = nb.njit(cache=True, error_model="numpy")(_advance)
 _advance_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(_advance)
 
-PARALLEL_MIN_BATCH = 32
-"""Batches at least this large use all cores."""
+RK4_TAU_RATIO = 2.5
+"""RK4 is stable on a first-order lag while step / τ < 2.78; we require step / τ <= 2.5."""
 
 
 @dataclass(frozen=True)
@@ -219,6 +226,14 @@ class ClosedLoop:
             raise ValueError(f"spec has {spec.n} rows for {idx.size} vehicles to reset")
         if spec.plant.shape[1:] != (PLANT_SIZE,):
             raise ValueError(f"spec.plant must be shaped (n, {PLANT_SIZE}); got {spec.plant.shape}")
+        tau = spec.plant[:, P_TAU1:P_TAU1 + 4]
+        h = self.rates.physics_dt / self.rates.rk4_substeps
+        if np.any((tau != 0.0) & (tau < h / RK4_TAU_RATIO)):
+            raise ValueError(
+                f"motor time constants {np.unique(tau[(tau != 0) & (tau < h / RK4_TAU_RATIO)])} s "
+                f"are too fast for the RK4 step {h} s; valid: 0 (no lag) or >= "
+                f"{h / RK4_TAU_RATIO:.2e} s (raise Rates.rk4_substeps for faster motors)"
+            )
         self.ref[idx] = spec.ref
         self.plant[idx] = spec.plant
         self.dist[idx] = spec.dist

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from quad_env.dynamics import wrap_angle
 from quad_env.ibs import PAPER_GAINS, IBSGains
 from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
 from quad_env.references import reference_row
@@ -95,7 +96,7 @@ def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, 
         e[0] = x[8] - ref_buf[0, 0]
         e[1] = x[10] - ref_buf[0, 1]
         e[2] = x[6] - ref_buf[0, 2]
-        e[3] = (x[4] - ref_buf[0, 3] + math.pi) % (2.0 * math.pi) - math.pi
+        e[3] = wrap_angle(x[4] - ref_buf[0, 3])
         e[4] = x[9] - ref_buf[1, 0]
         e[5] = x[11] - ref_buf[1, 1]
         e[6] = x[7] - ref_buf[1, 2]

@@ -128,7 +128,8 @@ def test_reward_formula_by_hand():
     task = _task(n, "train", seed=30)
     rng = np.random.default_rng(2)
     for _ in range(60):
-        a = rng.uniform(-1, 1, (n, 4))
+        # ±1 white noise at 50 Hz tilts some draws out within ~1 s; a third of it does not.
+        a = rng.uniform(-0.3, 0.3, (n, 4))
         task.step(a)
         assert not task.terminated.any()
         np.testing.assert_allclose(task.reward, _expected_reward(task.error, a), rtol=0,
