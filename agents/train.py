@@ -71,8 +71,8 @@ class TrainConfig:
     """Steps between checkpoints (and evaluations)."""
     eval_episodes: int = 16
     """Held-out episodes per evaluation."""
-    eval_seed: int = 1_000_000
-    """First held-out evaluation seed (training sub-env seeds stay far below)."""
+    eval_seed: int = 2_000_000
+    """First validation seed (training sub-envs use seed..seed+n_envs; compare tests 1e6…)."""
     torch_threads: int = 1
     """torch intra-op threads (1 is fastest for small MLPs on small machines)."""
     prefix: str = "rl_model"
@@ -249,8 +249,10 @@ class _CheckpointEval:
 
 def save_checkpoint(model, norm, out: Path, cfg: TrainConfig, steps: int) -> Path:
     """``{prefix}_{steps}_steps.zip`` + its VecNormalize stats, atomically; updates the manifest."""
+    from agents.policy import vecnormalize_path
+
     zip_path = out / f"{cfg.prefix}_{steps}_steps.zip"
-    pkl_path = out / f"{cfg.prefix}_vecnormalize_{steps}_steps.pkl"
+    pkl_path = vecnormalize_path(zip_path)
     buf = io.BytesIO()
     model.save(buf)
     # Statistics first, the zip last: a zip only ever exists with its statistics beside it.
@@ -270,8 +272,11 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
         if p.is_file() and p.suffix in (".zip", ".pkl", ".pt", ".json")
         and p.name != "manifest.json"
     }
+    from quad_env.params import DEFAULT_PARAMS, describe
+
     manifest = {
         "config": {**cfg.to_dict(), "action_scale": _action_scale()},
+        "nominal_params": describe(DEFAULT_PARAMS),
         "seed": cfg.seed,
         "versions": package_versions(),
         "commit": git_commit(),
@@ -290,13 +295,16 @@ def _action_scale() -> list[float]:
 
 
 def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
-    """Deterministic policy on the held-out seeds of the training scenario."""
+    """Deterministic policy on the validation seeds of the training scenario.
+
+    Validation seeds (``eval_seed``…) differ from the test seeds of ``quadfibs compare``
+    (1,000,000…), so picking a checkpoint by ``eval.csv`` does not select on the test set.
+    """
     from experiments.evaluate import rollout
 
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
-    m = roll.metrics()
-    return {"rmse_3d": float(np.nanmean(m["rmse_3d"])), "crash_rate": float(roll.failed.mean())}
+    return {"rmse_3d": completed_rmse(roll), "crash_rate": float(roll.failed.mean())}
 
 
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
@@ -309,10 +317,16 @@ def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     out = {}
     for name, comp in (("zero", ZeroCompensator()),
                        ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE))):
-        comp.observation = cfg.observation
-        m = rollout(comp, cfg.scenario, seeds).metrics()
-        out[name] = float(np.nanmean(m["rmse_3d"]))
+        roll = rollout(comp, cfg.scenario, seeds, observation=cfg.observation)
+        out[name] = completed_rmse(roll)
+        out[f"{name}_crash_rate"] = float(roll.failed.mean())
     return out
+
+
+def completed_rmse(roll) -> float:
+    """Mean 3-D RMSE [m] over the episodes that ran to the end (NaN if none did)."""
+    values = roll.metrics()["rmse_3d"][roll.completed]
+    return float(values.mean()) if values.size else float("nan")
 
 
 def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
@@ -323,7 +337,9 @@ def append_eval_row(path: Path, row: dict[str, float], references: dict[str, flo
     rows.append({"steps": row["steps"], "rmse_3d": row["rmse_3d"],
                  "crash_rate": row["crash_rate"],
                  "zero_rmse_3d": references.get("zero", float("nan")),
-                 "fuzzy_rmse_3d": references.get("fuzzy", float("nan"))})
+                 "fuzzy_rmse_3d": references.get("fuzzy", float("nan")),
+                 "zero_crash_rate": references.get("zero_crash_rate", float("nan")),
+                 "fuzzy_crash_rate": references.get("fuzzy_crash_rate", float("nan"))})
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(rows[0]))
     writer.writeheader()
@@ -380,8 +396,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
         model.learn(remaining, callback=callback, reset_num_timesteps=reset,
                     progress_bar=cfg.progress, tb_log_name="PPO")
     norm = model.get_vec_normalize_env()
-    if not list_checkpoints(out) or list_checkpoints(out)[-1][0] != model.num_timesteps:
-        callback.model = model
+    saved = list_checkpoints(out)
+    if not saved or saved[-1][0] != model.num_timesteps:
         save_checkpoint(model, norm, out, cfg, model.num_timesteps)
         row = evaluate_during_training(model, norm, cfg)
         row["steps"] = model.num_timesteps

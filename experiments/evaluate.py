@@ -15,7 +15,12 @@ from gymnasium.utils import seeding
 
 from experiments.metrics import episode_metrics
 from quad_env.scenarios import Scenario, get_scenario
-from quad_env.task import DEFAULT_ACTION_SCALE, TERMINATION_REASONS, TrackingTask
+from quad_env.task import (
+    DEFAULT_ACTION_SCALE,
+    T_NONFINITE,
+    TERMINATION_REASONS,
+    TrackingTask,
+)
 
 FAILURE_REASONS = ("crash", "nonfinite", "tilt", "tracking_error")
 
@@ -57,6 +62,11 @@ class Rollout:
         return self.code != 0
 
     @property
+    def completed(self) -> np.ndarray:
+        """Episode ran to its full length ``(n,)``; tracking metrics are compared on these."""
+        return self.code == 0
+
+    @property
     def reasons(self) -> list[str]:
         return [TERMINATION_REASONS[c] for c in self.code]
 
@@ -75,6 +85,8 @@ def rollout(
     seeds: Sequence[int],
     *,
     name: str | None = None,
+    observation: str | None = None,
+    action_scale=None,
     record: bool = False,
     batch_size: int = 512,
     progress: Callable[[int], None] | None = None,
@@ -82,16 +94,18 @@ def rollout(
 ) -> Rollout:
     """Run ``compensator`` on the episodes ``seeds`` of ``scenario``; returns a :class:`Rollout`.
 
-    The observation mode and action scale come from the compensator's ``observation`` and
-    ``action_scale`` attributes when it has them. ``progress`` is called after every control
-    step with the (fractional) number of episodes it completed.
+    The observation mode and action scale are the arguments, else the compensator's
+    ``observation`` and ``action_scale`` attributes, else the env defaults. ``progress`` is
+    called after every control step with the (fractional) number of episodes it completed.
     """
     scen = get_scenario(scenario)
     seeds = np.asarray(list(seeds), dtype=np.int64)
     if seeds.size < 1:
         raise ValueError("need at least one seed (episodes >= 1)")
-    observation = getattr(compensator, "observation", "full")
-    action_scale = getattr(compensator, "action_scale", DEFAULT_ACTION_SCALE)
+    if observation is None:
+        observation = getattr(compensator, "observation", "full")
+    if action_scale is None:
+        action_scale = getattr(compensator, "action_scale", DEFAULT_ACTION_SCALE)
     parts = []
     for start in range(0, seeds.size, batch_size):
         chunk = seeds[start:start + batch_size]
@@ -131,7 +145,8 @@ def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, 
         action = compensator(obs)
         task.step(action)
         errors[:, k] = task.error[:, :4]
-        valid[:, k] = alive
+        # A non-finite state is never a sample: its error would poison every metric.
+        valid[:, k] = alive & (task.code != T_NONFINITE)
         comp[:, k] = task.prev_action * task.action_scale
         sat[:, k] = task.loop.saturation
         if record:

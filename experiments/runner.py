@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import math
 import time
@@ -31,8 +30,9 @@ from quad_env.scenarios import (
 DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS)
 """The compare suite: the paper's runs, the training distribution (held-out seeds) and the
 evaluation families the policy never trained on."""
-EVAL_SEED_OFFSET = 1_000_000
-"""Evaluation seeds start here by default, far from training sub-env seeds."""
+TEST_SEED = 1_000_000
+"""Default first test seed of evaluate/compare: far from training sub-env seeds (0…) and from
+the validation seeds used during training (2,000,000…)."""
 T_SKIP = 2.0
 """RMSE and max error are taken after the first 2 s (the paper's convention)."""
 
@@ -60,22 +60,29 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
 
 
 def summary_record(roll: Rollout, n_boot: int = 2000, seed: int = 0) -> dict:
-    """One summary row: mean, IQM and 95% bootstrap intervals of each metric, crash rate."""
+    """One summary row: mean, IQM and 95% bootstrap intervals of each metric, failure rate.
+
+    Tracking metrics are taken over the episodes that ran to the end (``episodes_completed``):
+    an episode that crashed or diverged has no comparable RMSE, and it is counted in
+    ``crash_rate`` (with ``failures`` by reason) instead. ``{metric}_ci95`` is the interval
+    of the mean, ``{metric}_iqm_ci95`` that of the IQM.
+    """
     m = roll.metrics(t_skip=T_SKIP)
+    done = roll.completed
     rec: dict = {"compensator": roll.compensator, "scenario": roll.scenario,
                  "episodes": int(roll.seeds.size),
+                 "episodes_completed": int(done.sum()),
                  "crash_rate": float(roll.failed.mean()),
                  "failures": _count(roll.reasons)}
     for key in ("rmse_3d", "rmse_x", "rmse_y", "rmse_z", "max_abs_error_xyz", "itae",
                 "control_effort", "saturation_fraction"):
-        values = m[key][np.isfinite(m[key])]
+        values = m[key][done & np.isfinite(m[key])]
         s = stats.summarize(values, n_boot=n_boot, seed=seed) if values.size else None
         rec[f"{key}_mean"] = s["mean"] if s else math.nan
         rec[f"{key}_iqm"] = s["iqm"] if s else math.nan
         rec[f"{key}_ci95"] = s["mean_ci95"] if s else [math.nan, math.nan]
         rec[f"{key}_iqm_ci95"] = s["iqm_ci95"] if s else [math.nan, math.nan]
     rec["distinct_episodes"] = int(np.unique(np.round(m["rmse_3d"], 12)).size)
-    rec["rmse_3d_ci95"] = rec["rmse_3d_iqm_ci95"]
     return rec
 
 
@@ -88,30 +95,45 @@ def _count(reasons: Sequence[str]) -> dict[str, int]:
 
 
 def paired_records(rolls: dict[tuple[str, str], Rollout], n_boot: int = 2000) -> list[dict]:
-    """Paired differences of rmse_3d (a − b, same seeds) and P(a better than b)."""
+    """Paired differences of rmse_3d (a − b) on the seeds both completed, and P(a better).
+
+    Each pair once: fuzzy − zero, ppo − zero, ppo − fuzzy. ``pairs`` is the number of seeds
+    both compensators completed; failures are compared through ``crash_rate_diff``.
+    """
     out = []
     names = list(dict.fromkeys(c for _, c in rolls))
     for scen in dict.fromkeys(s for s, _ in rolls):
         rmse = {c: rolls[(scen, c)].metrics(T_SKIP)["rmse_3d"] for c in names}
+        done = {c: rolls[(scen, c)].completed for c in names}
         for a in names:
             for b in ("zero", "fuzzy"):
-                # Each pair once: fuzzy − zero, ppo − zero, ppo − fuzzy.
                 if a == b or a == "zero" or b not in rmse:
                     continue
-                ok = np.isfinite(rmse[a]) & np.isfinite(rmse[b])
-                d_mean = stats.paired_difference(rmse[a][ok], rmse[b][ok], "mean", n_boot=n_boot)
-                d_iqm = stats.paired_difference(rmse[a][ok], rmse[b][ok], "iqm", n_boot=n_boot)
-                poi = stats.probability_of_improvement(rmse[a][ok], rmse[b][ok])
-                out.append({
-                    "scenario": scen, "compensator": a, "against": b,
+                ok = done[a] & done[b] & np.isfinite(rmse[a]) & np.isfinite(rmse[b])
+                ra, rb = rmse[a][ok], rmse[b][ok]
+                rec = {"scenario": scen, "compensator": a, "against": b, "pairs": int(ok.sum()),
+                       "crash_rate_diff": float(rolls[(scen, a)].failed.mean()
+                                                - rolls[(scen, b)].failed.mean())}
+                if ok.sum() == 0:
+                    rec.update({k: math.nan for k in ("rmse_3d_diff_mean", "rmse_3d_diff_iqm",
+                                                      "probability_of_improvement")})
+                    rec.update({k: [math.nan, math.nan] for k in (
+                        "rmse_3d_diff_mean_ci95", "rmse_3d_diff_iqm_ci95",
+                        "probability_of_improvement_ci95")})
+                    out.append(rec)
+                    continue
+                d_mean = stats.paired_difference(ra, rb, "mean", n_boot=n_boot)
+                d_iqm = stats.paired_difference(ra, rb, "iqm", n_boot=n_boot)
+                poi = stats.probability_of_improvement_ci(ra, rb, n_boot=n_boot, paired=True)
+                rec.update({
                     "rmse_3d_diff_mean": d_mean["estimate"],
                     "rmse_3d_diff_mean_ci95": list(d_mean["ci95"]),
                     "rmse_3d_diff_iqm": d_iqm["estimate"],
                     "rmse_3d_diff_iqm_ci95": list(d_iqm["ci95"]),
-                    "probability_of_improvement": poi,
-                    "crash_rate_diff": float(rolls[(scen, a)].failed.mean()
-                                             - rolls[(scen, b)].failed.mean()),
+                    "probability_of_improvement": poi["estimate"],
+                    "probability_of_improvement_ci95": list(poi["ci95"]),
                 })
+                out.append(rec)
     return out
 
 
@@ -134,12 +156,13 @@ def episodes_csv(rolls: Iterable[Rollout]) -> str:
 
 def summary_table(records: Sequence[dict], title: str) -> Table:
     table = Table(title=title)
-    for col in ("scenario", "compensator", "n", "RMSE 3-D mean [m]", "IQM [m]", "IQM 95% CI",
-                "x", "y", "z", "max |e|", "crash rate"):
+    for col in ("scenario", "compensator", "n done", "RMSE 3-D mean [m]", "IQM [m]",
+                "IQM 95% CI", "x", "y", "z", "max |e|", "crash rate"):
         table.add_column(col, justify="left" if col in ("scenario", "compensator") else "right")
     for r in records:
         lo, hi = r["rmse_3d_iqm_ci95"]
-        table.add_row(r["scenario"], r["compensator"], str(r["episodes"]),
+        table.add_row(r["scenario"], r["compensator"],
+                      f"{r['episodes_completed']}/{r['episodes']}",
                       f"{r['rmse_3d_mean']:.4f}", f"{r['rmse_3d_iqm']:.4f}",
                       f"[{lo:.4f}, {hi:.4f}]", f"{r['rmse_x_mean']:.4f}",
                       f"{r['rmse_y_mean']:.4f}", f"{r['rmse_z_mean']:.4f}",
@@ -149,6 +172,12 @@ def summary_table(records: Sequence[dict], title: str) -> Table:
 
 def _seeds(first: int, episodes: int) -> list[int]:
     return list(range(first, first + episodes))
+
+
+def _completed_mean(roll: Rollout) -> float:
+    """Mean 3-D RMSE [m] over completed episodes (NaN when none completed)."""
+    values = roll.metrics(T_SKIP)["rmse_3d"][roll.completed]
+    return float(values.mean()) if values.size else math.nan
 
 
 def evaluate_command(args) -> int:
@@ -194,10 +223,15 @@ def compare_command(args) -> int:
     policy = args.policy or str(shipped_policy())
     comps = {"zero": make_compensator("zero"), "fuzzy": make_compensator("fuzzy"),
              "ppo": make_compensator(f"ppo:{policy}")}
-    suite = [get_scenario(s).name for s in (args.scenarios or DEFAULT_SUITE)]
-    seeds = _seeds(EVAL_SEED_OFFSET + args.seed, args.episodes)
+    suite = [get_scenario(s) for s in (args.scenarios or DEFAULT_SUITE)]
+    seeds = _seeds(args.seed, args.episodes)
     t0 = time.perf_counter()
-    rolls = run_suite(comps, suite, seeds, console)
+    rolls = {}
+    for scen in suite:
+        # A scenario without randomness is one episode, whatever the seed: run it once.
+        rolls.update(run_suite(comps, [scen], seeds[:1] if scen.deterministic else seeds,
+                               console))
+    suite = [s.name for s in suite]
     records = [summary_record(r) for r in rolls.values()]
     paired = paired_records(rolls)
     figures = []
@@ -209,14 +243,16 @@ def compare_command(args) -> int:
     if not args.no_map:
         grid = robustness_scenarios()
         map_rolls = run_suite(comps, grid, seeds[:8], console)
-        values = {c: np.array([np.nanmean(map_rolls[(s.name, c)].metrics(T_SKIP)["rmse_3d"])
-                               for s in grid]).reshape(len(ROBUSTNESS_WINDS), -1)
-                  for c in comps}
+        values = {c: np.array([_completed_mean(map_rolls[(s.name, c)]) for s in grid])
+                  .reshape(len(ROBUSTNESS_WINDS), -1) for c in comps}
+        crashes = {c: np.array([map_rolls[(s.name, c)].failed.mean() for s in grid])
+                   .reshape(len(ROBUSTNESS_WINDS), -1) for c in comps}
         figures.append(plots.robustness_map(ROBUSTNESS_WINDS, ROBUSTNESS_MASSES, values,
                                             out / "figures"))
         atomic_write_json(out / "robustness_map.json", {
             "winds_N": ROBUSTNESS_WINDS.tolist(), "mass_scales": ROBUSTNESS_MASSES.tolist(),
-            "rmse_3d_mean": {c: v.tolist() for c, v in values.items()}})
+            "rmse_3d_mean_completed": {c: v.tolist() for c, v in values.items()},
+            "crash_rate": {c: v.tolist() for c, v in crashes.items()}})
     atomic_write_text(out / "episodes.csv", episodes_csv(rolls.values()))
     atomic_write_json(out / "summary.json", records)
     atomic_write_json(out / "paired.json", paired)
@@ -231,11 +267,12 @@ def compare_command(args) -> int:
 
 def paired_table(paired: Sequence[dict]) -> Table:
     table = Table(title="paired differences of 3-D RMSE (negative = better), IQM with 95% CI")
-    for col in ("scenario", "compensator", "vs", "Δ IQM [m]", "95% CI", "P(better)", "Δ crash"):
+    for col in ("scenario", "compensator", "vs", "pairs", "Δ IQM [m]", "95% CI", "P(better)",
+                "Δ crash"):
         table.add_column(col)
     for p in paired:
         lo, hi = p["rmse_3d_diff_iqm_ci95"]
-        table.add_row(p["scenario"], p["compensator"], p["against"],
+        table.add_row(p["scenario"], p["compensator"], p["against"], str(p["pairs"]),
                       f"{p['rmse_3d_diff_iqm']:+.4f}", f"[{lo:+.4f}, {hi:+.4f}]",
                       f"{p['probability_of_improvement']:.2f}", f"{p['crash_rate_diff']:+.2f}")
     return table
@@ -255,14 +292,16 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds, ela
         lines.append(f"| {r['scenario']} | {r['compensator']} | {r['rmse_3d_mean']:.4f} | "
                      f"{r['rmse_3d_iqm']:.4f} | [{lo:.4f}, {hi:.4f}] | {r['rmse_x_mean']:.4f} | "
                      f"{r['rmse_y_mean']:.4f} | {r['rmse_z_mean']:.4f} | {r['crash_rate']:.2f} |")
-    lines += ["", "Paper scenarios hold no randomness: every seed is the same episode, so their "
-              "intervals are degenerate (`distinct_episodes` = 1 in summary.json).", "",
+    lines += ["", "Tracking metrics are over the episodes that ran to the end; failures (crash, "
+              "tilt, divergence) count in the crash rate. Paper scenarios hold no randomness: "
+              "they run once (n = 1, no interval).", "",
               "## Paired differences (compensator − reference, same seeds)", "",
-              "| scenario | compensator | vs | Δ IQM [m] | 95% CI | P(better) | Δ crash rate |",
-              "|---|---|---|---|---|---|---|"]
+              "| scenario | compensator | vs | pairs | Δ IQM [m] | 95% CI | P(better) | "
+              "Δ crash rate |",
+              "|---|---|---|---|---|---|---|---|"]
     for p in paired:
         lo, hi = p["rmse_3d_diff_iqm_ci95"]
-        lines.append(f"| {p['scenario']} | {p['compensator']} | {p['against']} | "
+        lines.append(f"| {p['scenario']} | {p['compensator']} | {p['against']} | {p['pairs']} | "
                      f"{p['rmse_3d_diff_iqm']:+.4f} | [{lo:+.4f}, {hi:+.4f}] | "
                      f"{p['probability_of_improvement']:.2f} | {p['crash_rate_diff']:+.2f} |")
     lines += ["", "## Figures", ""]
@@ -280,7 +319,7 @@ def checkpoint_command(args, console: Console) -> int:
 
     out = Path(args.out)
     scen = get_scenario((args.scenarios or [TRAIN_SCENARIO])[0])
-    seeds = _seeds(EVAL_SEED_OFFSET + args.seed, args.episodes)
+    seeds = _seeds(args.seed, args.episodes)
     runs: dict[str, dict[int, float]] = {}
     for folder in args.checkpoints:
         ckpts = list_checkpoints(folder)
@@ -291,11 +330,11 @@ def checkpoint_command(args, console: Console) -> int:
             curve = {}
             for steps, path in ckpts:
                 roll = rollout(PPOCompensator.load(path), scen, seeds, name="ppo")
-                curve[steps] = float(np.nanmean(roll.metrics(T_SKIP)["rmse_3d"]))
+                curve[steps] = _completed_mean(roll)
                 progress.advance(task)
         runs[str(folder)] = curve
-    refs = {c: float(np.nanmean(rollout(make_compensator(c), scen, seeds, name=c)
-                                .metrics(T_SKIP)["rmse_3d"])) for c in ("zero", "fuzzy")}
+    refs = {c: _completed_mean(rollout(make_compensator(c), scen, seeds, name=c))
+            for c in ("zero", "fuzzy")}
     common = sorted(set.intersection(*(set(c) for c in runs.values())))
     steps = np.array(common)
     curves = {k: np.array([v[s] for s in common]) for k, v in runs.items()}
@@ -312,7 +351,3 @@ def checkpoint_command(args, console: Console) -> int:
     console.print(table)
     console.print(f"zero: {refs['zero']:.4f} m, fuzzy: {refs['fuzzy']:.4f} m; wrote {fig}")
     return 0
-
-
-def dataclass_summary(obj) -> dict:
-    return dataclasses.asdict(obj)

@@ -193,6 +193,17 @@ class Scenario:
         return EpisodeSpec(ref=ref, plant=plant, dist=dist, state0=state0)
 
     @property
+    def deterministic(self) -> bool:
+        """True if every seed draws the same episode (no random family, range or noise)."""
+        ranges = [getattr(self, f.name) for f in dataclasses.fields(self)
+                  if f.name not in ("trajectories", "wind", "wind_box")
+                  and isinstance(getattr(self, f.name), tuple)]
+        fixed = all(lo == hi for lo, hi in ranges)
+        return (set(self.trajectories) == {"paper"} and fixed and self.wind_box is None
+                and self.start_offset == 0.0 and self.sensor_noise == 0.0
+                and (self.wind is not None or self.wind_magnitude == (0.0, 0.0)))
+
+    @property
     def noise_std(self) -> np.ndarray:
         """Observation noise std for the 8 error entries ``(8,)``."""
         s = self.sensor_noise

@@ -1,4 +1,4 @@
-"""The shipped policy: small, weights-only, made by the documented command, and better than fuzzy."""
+"""The shipped policy: small, weights-only, made by the documented config, better than fuzzy."""
 
 import json
 import sys

@@ -132,7 +132,7 @@ def test_run_writes_checkpoints_manifest_and_eval(tiny_run):
         assert float(r["rmse_3d"]) >= 0.0
         assert float(r["crash_rate"]) == 0.0
     refs = json.loads((tiny_run / "references.json").read_text())
-    assert set(refs) == {"zero", "fuzzy"}
+    assert set(refs) == {"zero", "fuzzy", "zero_crash_rate", "fuzzy_crash_rate"}
     assert float(rows[0]["zero_rmse_3d"]) == pytest.approx(refs["zero"])
     # The 512-step checkpoint is the untrained policy: zero compensation = the bare IBS.
     assert float(rows[0]["rmse_3d"]) == pytest.approx(refs["zero"], rel=1e-9)

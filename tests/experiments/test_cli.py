@@ -81,7 +81,7 @@ def test_evaluate_writes_episodes_and_summary(tmp_path):
     assert len(lines) == 2
     header = lines[0].split(",")
     assert header[:3] == ["scenario", "compensator", "seed"]
-    assert lines[1].startswith("hover,fuzzy,0,")
+    assert lines[1].startswith("hover,fuzzy,1000000,")
     records = json.loads((tmp_path / "summary.json").read_text())
     assert isinstance(records, list) and len(records) == 1
     rec = records[0]
