@@ -161,6 +161,11 @@ class PPOCompensator:
             raise CheckpointError(
                 f"checkpoint {str(p)!r} is corrupted or unreadable ({_first_line(exc)})"
             ) from None
+        if not stats.exists():
+            raise CheckpointError(
+                f"{stats.name} (the observation statistics of {p.name}) not found beside it; "
+                "without them the policy would see unnormalised observations"
+            )
         norm = None
         if stats.exists():
             try:

@@ -115,7 +115,14 @@ class TrainConfig:
             raise ValueError(f"unknown training option(s) {unknown}; valid: {sorted(names)}")
         d = dict(d)
         if "net_arch" in d:
-            d["net_arch"] = tuple(int(h) for h in d["net_arch"])
+            arch = d["net_arch"]
+            if not isinstance(arch, list | tuple) or not all(
+                    isinstance(h, int) and not isinstance(h, bool) for h in arch):
+                raise ValueError(
+                    f"TrainConfig.net_arch = {arch!r} is invalid; valid: a list of layer sizes, "
+                    "e.g. [64, 64]"
+                )
+            d["net_arch"] = tuple(arch)
         return cls(**d)
 
 
@@ -367,7 +374,15 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
             saved.pop("action_scale", None)
             saved["total_timesteps"] = cfg.total_timesteps
             saved["progress"] = cfg.progress
-            cfg = TrainConfig.from_dict(saved)
+            resumed = TrainConfig.from_dict(saved)
+            ignored = [f.name for f in dataclasses.fields(TrainConfig)
+                       if f.name not in ("total_timesteps", "progress", "extra")
+                       and getattr(cfg, f.name) != getattr(resumed, f.name)
+                       and getattr(cfg, f.name) != getattr(TrainConfig(), f.name)]
+            if ignored:
+                print(f"--resume keeps the run's own settings; ignoring {ignored}",
+                      file=sys.stderr)
+            cfg = resumed
         steps, zip_path = checkpoints[-1]
         from agents.policy import vecnormalize_path
 

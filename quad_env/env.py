@@ -63,9 +63,14 @@ class QuadFIBSEnv(gym.Env):
 
     ## Episode End
     Terminated on a crash (floor hit faster than 3 m/s), a non-finite state, tilt beyond 80°,
-    or position error beyond 5 m; ``info["termination_reason"]`` says which. Truncated after
-    ``max_episode_steps`` control steps (default: scenario duration / control period, e.g.
-    1000 steps = 20 s for ``train``, 2500 = 50 s for the paper scenarios).
+    or position error beyond the scenario's ``max_error`` (5 m; 10 m in ``train`` and
+    ``eval-storm``, 15 m in the paper runs, whose 10 m altitude step is itself an error);
+    ``info["termination_reason"]`` says which. Truncated after ``max_episode_steps`` control
+    steps (default: scenario duration / control period, e.g. 1500 steps = 30 s for ``train``,
+    2500 = 50 s for the paper scenarios). ``gym.make(..., max_episode_steps=N)`` adds
+    Gymnasium's ``TimeLimit``, which can only shorten that; for longer episodes pass a
+    scenario with a longer ``duration`` (``dataclasses.replace(get_scenario(...),
+    duration=...)``); constructing the env directly takes ``max_episode_steps`` as well.
 
     ## Arguments
     ``gym.make("QuadFIBS-v0", scenario="train", observation="full", action_scale=(5, 5, 5, 0.1),

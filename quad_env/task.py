@@ -53,8 +53,8 @@ class RewardConfig:
 
     Minus a penalty on termination. The tracking terms lie in (0, 1]: the coarse one keeps a
     slope at metre-size errors (a clipped quadratic would go flat exactly where wind pushes the
-    vehicle), the fine one rewards centimetre precision; being positive, they make ending an
-    episode early never pay.
+    vehicle), the fine one rewards centimetre precision. The yaw and effort terms can make a
+    step's reward slightly negative (≥ −0.35), far less than the termination penalty.
     """
 
     error_scale: float = 1.0

@@ -44,6 +44,8 @@ class QuadFIBSVectorEnv(VectorEnv):
     ``autoreset_mode`` is ``"next_step"`` (default, Gymnasium's) or ``"same_step"`` (finished
     sub-envs reset within the step; their last observation and info go to
     ``info["final_obs"]`` / ``info["final_info"]`` with the masks ``info["_final_obs"]``).
+    Unlike Gymnasium's ``SyncVectorEnv`` (a dict of batched arrays), ``final_info`` here is an
+    object array holding one single-env info dict per finished sub-env (None elsewhere).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
