@@ -6,16 +6,14 @@ from pathlib import Path
 
 from quad_env.task import DEFAULT_ACTION_SCALE
 
-SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "agents" / "shipped" / "policy.pt"
-"""The PPO residual shipped with the package (weights-only)."""
 CHOICES = ("zero", "fuzzy", "fuzzy-paper", "ppo", "ppo:PATH")
 
 
 def shipped_policy() -> Path:
+    """The PPO residual shipped with the package (weights-only), ``agents/shipped/policy.pt``."""
     import agents
 
-    path = Path(agents.__file__).resolve().parent / "shipped" / "policy.pt"
-    return path if path.exists() else SHIPPED_POLICY
+    return Path(agents.__file__).resolve().parent / "shipped" / "policy.pt"
 
 
 def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):

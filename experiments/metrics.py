@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+PAPER_T_SKIP = 2.0
+"""RMSE and max error are taken after the first 2 s, the paper's convention [s]."""
+
 METRIC_NAMES: tuple[str, ...] = (
     "rmse_x",
     "rmse_y",

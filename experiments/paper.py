@@ -18,12 +18,12 @@ from rich.table import Table
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from experiments import plots
 from experiments.evaluate import rollout
+from experiments.metrics import PAPER_T_SKIP as T_SKIP
 from quad_env.io import atomic_write_json, atomic_write_text
 from quad_env.scenarios import PAPER_SCENARIOS
 from quad_env.simulator import Rates
 from quad_env.task import DEFAULT_ACTION_SCALE
 
-T_SKIP = 2.0
 FIELDS = ("scenario", "compensator", "rmse_x", "rmse_y", "rmse_z", "rmse_3d",
           "max_abs_error_xyz", "crashed", "termination_reason", "slot_hz")
 
@@ -47,12 +47,11 @@ def run_paper(out: str | Path, fuzzy_gains: str = "retuned", seed: int = 0) -> l
         kwargs = {}
         scale = DEFAULT_ACTION_SCALE
         fuzzy = FuzzyCompensator(action_scale=scale)
-    zero = ZeroCompensator()
-    zero.action_scale = scale
     records = []
     for scen in PAPER_SCENARIOS:
-        rolls = {name: rollout(comp, scen, [seed], name=name, record=True, **kwargs)
-                 for name, comp in (("zero", zero), ("fuzzy", fuzzy))}
+        rolls = {name: rollout(comp, scen, [seed], name=name, record=True, action_scale=scale,
+                               **kwargs)
+                 for name, comp in (("zero", ZeroCompensator()), ("fuzzy", fuzzy))}
         plots.paper_figures(rolls, out / scen, scen)
         for name, roll in rolls.items():
             m = roll.metrics(t_skip=T_SKIP)

@@ -17,7 +17,7 @@ from rich.table import Table
 from experiments import stats
 from experiments.compensators import make_compensator, shipped_policy
 from experiments.evaluate import Rollout, rollout
-from experiments.metrics import METRIC_NAMES
+from experiments.metrics import METRIC_NAMES, PAPER_T_SKIP
 from quad_env.io import atomic_write_json, atomic_write_text, git_commit, package_versions
 from quad_env.scenarios import (
     EVAL_SCENARIOS,
@@ -33,8 +33,7 @@ evaluation families the policy never trained on."""
 TEST_SEED = 1_000_000
 """Default first test seed of evaluate/compare: far from training sub-env seeds (0…) and from
 the validation seeds used during training (2,000,000…)."""
-T_SKIP = 2.0
-"""RMSE and max error are taken after the first 2 s (the paper's convention)."""
+T_SKIP = PAPER_T_SKIP
 
 
 def _progress(console: Console) -> Progress:

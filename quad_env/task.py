@@ -302,15 +302,26 @@ class TrackingTask:
                 obs[k, :8] += self.noise_std * rng.standard_normal(8)
         return obs
 
-    def info_row(self, r: int) -> dict:
-        """Per-step diagnostics of row ``r`` for the metrics."""
-        info = {
-            "tracking_error": self.error[r].copy(),
-            "ibs_command": self.loop.u_applied[r].copy(),
-            "compensation": self.prev_action[r] * self.action_scale,
-            "saturation": float(self.loop.saturation[r]),
-            "time": float(self.loop.step_count[r] * self.rates.physics_dt),
+    def info(self, rows) -> dict[str, np.ndarray]:
+        """Per-step diagnostics of ``rows`` (an index or index array) for the metrics.
+
+        ``tracking_error`` (8,) as the observation's first entries, ``ibs_command`` U applied
+        (N, N·m), ``compensation`` (N, N, N, N·m), ``saturation`` (fraction of physics steps
+        with a rotor at its limit), ``time`` [s].
+        """
+        return {
+            "tracking_error": self.error[rows].copy(),
+            "ibs_command": self.loop.u_applied[rows].copy(),
+            "compensation": self.prev_action[rows] * self.action_scale,
+            "saturation": self.loop.saturation[rows].copy(),
+            "time": self.loop.step_count[rows] * self.rates.physics_dt,
         }
+
+    def info_row(self, r: int) -> dict:
+        """:meth:`info` of one row, plus ``termination_reason`` when it terminated."""
+        info = self.info(r)
+        info["saturation"] = float(info["saturation"])
+        info["time"] = float(info["time"])
         if self.code[r] != T_NONE:
             info["termination_reason"] = TERMINATION_REASONS[self.code[r]]
         return info

@@ -164,13 +164,7 @@ class QuadFIBSVectorEnv(VectorEnv):
 
     def _info(self, rows: np.ndarray, terminated: np.ndarray | None = None) -> dict:
         task = self.task
-        info = {
-            "tracking_error": task.error[rows].copy(),
-            "ibs_command": task.loop.u_applied[rows].copy(),
-            "compensation": task.prev_action[rows] * task.action_scale,
-            "saturation": task.loop.saturation[rows].copy(),
-            "time": task.loop.time[rows],
-        }
+        info = task.info(rows)
         if terminated is not None and terminated.any():
             reasons = np.array([TERMINATION_REASONS[c] for c in task.code[rows]], dtype=object)
             info["termination_reason"] = reasons
