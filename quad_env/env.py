@@ -53,9 +53,9 @@ class QuadFIBSEnv(gym.Env):
     entries 0–7.
 
     ## Rewards
-    r = ½ exp(−‖e_xyz‖ / 1 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking
-    terms give 1 for perfect tracking, keep a slope at metre-size errors and reward centimetre
-    precision; a termination subtracts 10 (see ``RewardConfig``).
+    r = ½ exp(−‖e_xyz‖ / 3 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking
+    terms give 1 for perfect tracking, keep a slope out to the 10 m divergence limit and reward
+    centimetre precision; a termination subtracts 10 (see ``RewardConfig``).
 
     ## Starting State
     At rest, hovering at the reference's initial point (plus a uniform offset of up to

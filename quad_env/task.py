@@ -57,8 +57,8 @@ class RewardConfig:
     step's reward slightly negative (≥ −0.35), far less than the termination penalty.
     """
 
-    error_scale: float = 1.0
-    """Position error s of the coarse exponential tracking term [m]."""
+    error_scale: float = 3.0
+    """Position error s of the coarse exponential tracking term [m] (slope up to ≈ 10 m)."""
     fine_error_scale: float = 0.1
     """Position error s_f of the fine exponential tracking term [m]."""
     fine_weight: float = 0.5

@@ -49,7 +49,7 @@ def _expected_obs(task: TrackingTask) -> np.ndarray:
     ], axis=1)
 
 
-def _expected_reward(err: np.ndarray, action: np.ndarray, scale=1.0, w_psi=0.1, w_a=0.01,
+def _expected_reward(err: np.ndarray, action: np.ndarray, scale=3.0, w_psi=0.1, w_a=0.01,
                      fine=0.1, w_f=0.5):
     """r = (1−w_f)exp(−‖e‖/s) + w_f exp(−‖e‖/s_f) − w_ψ|e_ψ| − w_a‖a‖² (RewardConfig, docs)."""
     dist = np.linalg.norm(err[:, :3], axis=1)
@@ -141,14 +141,14 @@ def test_reward_formula_by_hand():
     # Perfect tracking with no action earns exactly 1; the start only has position error.
     task = _task(1, "hover", seed=0)
     dist = np.linalg.norm(task.error[0, :3])
-    assert task.reward[0] == pytest.approx(0.5 * math.exp(-dist) + 0.5 * math.exp(-dist / 0.1),
+    assert task.reward[0] == pytest.approx(0.5 * math.exp(-dist / 3) + 0.5 * math.exp(-dist / 0.1),
                                            abs=1e-12)
 
 
 def test_reward_defaults():
     cfg = RewardConfig()
     assert (cfg.error_scale, cfg.yaw_weight, cfg.effort_weight, cfg.termination_penalty) == \
-        (1.0, 0.1, 0.01, 10.0)
+        (3.0, 0.1, 0.01, 10.0)
     assert (cfg.fine_error_scale, cfg.fine_weight) == (0.1, 0.5)
     assert cfg.max_tilt == pytest.approx(math.radians(80.0))
 
