@@ -28,6 +28,7 @@ bottom add batching and validation. There is no other copy of these equations.
 from __future__ import annotations
 
 import math
+import types
 
 import numba as nb
 import numpy as np
@@ -362,8 +363,20 @@ def _rk4_batch(state, omega_cmd, plant, force_ext, dt, n_steps, crashed):
                 crashed[r] = True
 
 
-_rk4_batch_serial = nb.njit(cache=True, error_model="numpy")(_rk4_batch)
-_rk4_batch_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(_rk4_batch)
+def serial_and_parallel(fn):
+    """Compile one batch loop twice: on one core and across all cores (``prange``).
+
+    The parallel build gets its own function name: numba's on-disk cache is keyed by the
+    function's name and line, so two builds of one function would share (and swap) entries.
+    """
+    clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel",
+                               fn.__defaults__, fn.__closure__)
+    clone.__qualname__ = fn.__qualname__ + "_parallel"
+    return (nb.njit(cache=True, error_model="numpy")(fn),
+            nb.njit(cache=True, error_model="numpy", parallel=True)(clone))
+
+
+_rk4_batch_serial, _rk4_batch_parallel = serial_and_parallel(_rk4_batch)
 
 
 @_jit

@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 
 from quad_env import references
-from quad_env.dynamics import PARALLEL_MIN_BATCH, STATE_SIZE, rk4_row
+from quad_env.dynamics import PARALLEL_MIN_BATCH, STATE_SIZE, rk4_row, serial_and_parallel
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
 from quad_env.params import (
     DEFAULT_PARAMS,
@@ -115,8 +115,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         sat_out[r] = n_sat / n_sub
 
 
-_advance_serial = nb.njit(cache=True, error_model="numpy")(_advance)
-_advance_parallel = nb.njit(cache=True, error_model="numpy", parallel=True)(_advance)
+_advance_serial, _advance_parallel = serial_and_parallel(_advance)
 
 RK4_TAU_RATIO = 2.5
 """RK4 is stable on a first-order lag while step / τ < 2.78; we require step / τ <= 2.5."""
