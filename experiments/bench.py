@@ -98,10 +98,14 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
     venv = gym.make_vec("QuadFIBS-v0", num_envs=n_vec)
     vec_steps = max(int(50 * scale), 3)
 
-    def vector(venv=venv, vec_steps=vec_steps):
-        o, _ = venv.reset(seed=0)
+    state = {"obs": venv.reset(seed=0)[0]}
+
+    def vector(venv=venv, vec_steps=vec_steps, state=state):
+        # Steps only (autoresets included): resetting 1024 episodes at once is not stepping.
+        o = state["obs"]
         for _ in range(vec_steps):
             o, *_ = venv.step(fuzzy(o))
+        state["obs"] = o
 
     vector()
     t = _best(vector, repeats)

@@ -27,12 +27,12 @@ def add_bench(sub) -> None:
 
 
 def cmd_bench(args) -> int:
-    from rich.console import Console
     from rich.table import Table
 
     from experiments.bench import machine, run_bench
+    from experiments.runner import make_console
 
-    console = Console()
+    console = make_console()
     info = machine()
     console.print(f"machine: {info['cpu']}, {info['cores']} cores, Python {info['python']}, "
                   f"numba threads {info['numba_threads']}")

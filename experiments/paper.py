@@ -12,13 +12,13 @@ import io
 import time
 from pathlib import Path
 
-from rich.console import Console
 from rich.table import Table
 
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from experiments import plots
 from experiments.evaluate import rollout
 from experiments.metrics import PAPER_T_SKIP as T_SKIP
+from experiments.runner import make_console
 from quad_env.io import atomic_write_json, atomic_write_text
 from quad_env.scenarios import PAPER_SCENARIOS
 from quad_env.simulator import Rates
@@ -36,7 +36,7 @@ def run_paper(out: str | Path, fuzzy_gains: str = "retuned", seed: int = 0) -> l
     """
     if fuzzy_gains not in ("retuned", "paper"):
         raise ValueError(f"fuzzy_gains {fuzzy_gains!r} is invalid; valid: retuned, paper")
-    console = Console()
+    console = make_console()
     out = Path(out)
     t0 = time.perf_counter()
     if fuzzy_gains == "paper":

@@ -36,6 +36,12 @@ the validation seeds used during training (2,000,000…)."""
 T_SKIP = PAPER_T_SKIP
 
 
+def make_console() -> Console:
+    """A rich console; wide enough for the tables when output goes to a file or a pipe."""
+    probe = Console()
+    return probe if probe.is_terminal else Console(width=160)
+
+
 def _progress(console: Console) -> Progress:
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), console=console, transient=False)
@@ -180,7 +186,7 @@ def _completed_mean(roll: Rollout) -> float:
 
 
 def evaluate_command(args) -> int:
-    console = Console()
+    console = make_console()
     comp = make_compensator(args.compensator)
     scen = get_scenario(args.scenario)
     seeds = _seeds(args.seed, args.episodes)
@@ -215,7 +221,7 @@ def robustness_scenarios() -> list[Scenario]:
 def compare_command(args) -> int:
     from experiments import plots
 
-    console = Console()
+    console = make_console()
     out = Path(args.out)
     if args.checkpoints:
         return checkpoint_command(args, console)

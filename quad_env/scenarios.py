@@ -195,9 +195,11 @@ class Scenario:
     @property
     def deterministic(self) -> bool:
         """True if every seed draws the same episode (no random family, range or noise)."""
+        skip = {"trajectories", "wind", "wind_box"}
+        if self.gust_std == (0.0, 0.0):
+            skip.add("gust_frequency")  # frequencies of zero-amplitude gusts change nothing
         ranges = [getattr(self, f.name) for f in dataclasses.fields(self)
-                  if f.name not in ("trajectories", "wind", "wind_box")
-                  and isinstance(getattr(self, f.name), tuple)]
+                  if f.name not in skip and isinstance(getattr(self, f.name), tuple)]
         fixed = all(lo == hi for lo, hi in ranges)
         return (set(self.trajectories) == {"paper"} and fixed and self.wind_box is None
                 and self.start_offset == 0.0 and self.sensor_noise == 0.0
