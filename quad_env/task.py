@@ -184,6 +184,13 @@ class TrackingTask:
         reward: RewardConfig | None = None,
         max_episode_steps: int | None = None,
     ) -> None:
+        for name, value, kinds in (("params", params, (QuadParams,)), ("gains", gains, (IBSGains,)),
+                                   ("rates", rates, (Rates, type(None))),
+                                   ("reward", reward, (RewardConfig, type(None)))):
+            if not isinstance(value, kinds):
+                raise ValueError(
+                    f"{name} must be a {kinds[0].__name__}; got {type(value).__name__}"
+                )
         self.scenario = get_scenario(scenario)
         if observation not in OBSERVATION_MODES:
             raise ValueError(

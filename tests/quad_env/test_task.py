@@ -333,3 +333,11 @@ def test_fuzzy_with_paper_gains_uses_the_same_units():
     o = obs.astype(np.float64)
     expected = np.clip(-fuzzy_output(o[:4], o[4:8], PAPER_FUZZY_GAINS) / env.action_scale, -1, 1)
     np.testing.assert_allclose(comp(obs), expected, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("kwargs", [dict(params={"mass": 1.0}), dict(gains=(10, 2)),
+                                    dict(rates=0.002), dict(reward={"error_scale": 1.0})])
+def test_wrong_config_types_raise_a_clear_error(kwargs):
+    name = next(iter(kwargs))
+    with pytest.raises(ValueError, match=rf"^{name} must be a "):
+        TrackingTask(1, "hover", **kwargs)
