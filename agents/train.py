@@ -217,41 +217,38 @@ def _compensator_from(model, norm, cfg: TrainConfig):
     return PPOCompensator(policy_layers(model), config)
 
 
-class _CheckpointEval:
-    """Builds the SB3 callback lazily so importing this module needs no SB3."""
+def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float]):
+    """The SB3 callback, built here so that importing this module needs no SB3."""
+    from stable_baselines3.common.callbacks import BaseCallback
 
-    @staticmethod
-    def make(cfg: TrainConfig, out: Path, references: dict[str, float]):
-        from stable_baselines3.common.callbacks import BaseCallback
+    class CheckpointEvalCallback(BaseCallback):
+        """Every ``checkpoint_every`` steps: checkpoint, manifest, held-out evaluation."""
 
-        class CheckpointEvalCallback(BaseCallback):
-            """Every ``checkpoint_every`` steps: checkpoint, manifest, held-out evaluation."""
+        def __init__(self) -> None:
+            super().__init__()
+            self.last = 0
 
-            def __init__(self) -> None:
-                super().__init__()
-                self.last = 0
+        def _on_training_start(self) -> None:
+            self.last = (self.num_timesteps // cfg.checkpoint_every) * cfg.checkpoint_every
 
-            def _on_training_start(self) -> None:
-                self.last = (self.num_timesteps // cfg.checkpoint_every) * cfg.checkpoint_every
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self.last >= cfg.checkpoint_every:
+                self.last = self.num_timesteps
+                self.save()
+            return True
 
-            def _on_step(self) -> bool:
-                if self.num_timesteps - self.last >= cfg.checkpoint_every:
-                    self.last = self.num_timesteps
-                    self.save()
-                return True
+        def save(self) -> None:
+            norm = self.model.get_vec_normalize_env()
+            steps = self.num_timesteps
+            save_checkpoint(self.model, norm, out, cfg, steps)
+            row = evaluate_during_training(self.model, norm, cfg)
+            row["steps"] = steps
+            append_eval_row(out / "eval.csv", row, references)
+            for k, v in row.items():
+                if k != "steps":
+                    self.logger.record(f"eval/{k}", v)
 
-            def save(self) -> None:
-                norm = self.model.get_vec_normalize_env()
-                steps = self.num_timesteps
-                save_checkpoint(self.model, norm, out, cfg, steps)
-                row = evaluate_during_training(self.model, norm, cfg)
-                row["steps"] = steps
-                append_eval_row(out / "eval.csv", row, references)
-                for k, v in row.items():
-                    if k != "steps":
-                        self.logger.record(f"eval/{k}", v)
-
-        return CheckpointEvalCallback()
+    return CheckpointEvalCallback()
 
 
 def save_checkpoint(model, norm, out: Path, cfg: TrainConfig, steps: int) -> Path:
@@ -311,7 +308,7 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
 
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
-    return {"rmse_3d": completed_rmse(roll), "crash_rate": float(roll.failed.mean())}
+    return {"rmse_3d": roll.completed_rmse(), "crash_rate": float(roll.failed.mean())}
 
 
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
@@ -325,15 +322,10 @@ def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     for name, comp in (("zero", ZeroCompensator()),
                        ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE))):
         roll = rollout(comp, cfg.scenario, seeds, observation=cfg.observation)
-        out[name] = completed_rmse(roll)
+        out[name] = roll.completed_rmse()
         out[f"{name}_crash_rate"] = float(roll.failed.mean())
     return out
 
-
-def completed_rmse(roll) -> float:
-    """Mean 3-D RMSE [m] over the episodes that ran to the end (NaN if none did)."""
-    values = roll.metrics()["rmse_3d"][roll.completed]
-    return float(values.mean()) if values.size else float("nan")
 
 
 def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
@@ -406,7 +398,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
         references = reference_scores(cfg)
         atomic_write_json(refs_path, references)
     write_manifest(out, cfg)
-    callback = _CheckpointEval.make(cfg, out, references)
+    callback = _make_callback(cfg, out, references)
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=reset,
                     progress_bar=cfg.progress, tb_log_name="PPO")

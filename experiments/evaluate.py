@@ -8,7 +8,7 @@ so every compensator meets the same episodes (common random numbers) and a singl
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -49,7 +49,6 @@ class Rollout:
     code: np.ndarray
     position: np.ndarray | None = None
     reference: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def time(self) -> np.ndarray:
@@ -69,6 +68,11 @@ class Rollout:
     @property
     def reasons(self) -> list[str]:
         return [TERMINATION_REASONS[c] for c in self.code]
+
+    def completed_rmse(self, t_skip: float = 0.0) -> float:
+        """Mean 3-D RMSE [m] over the completed episodes (NaN when none completed)."""
+        values = self.metrics(t_skip)["rmse_3d"][self.completed]
+        return float(values.mean()) if values.size else float("nan")
 
     def metrics(self, t_skip: float = 0.0) -> dict[str, np.ndarray]:
         """Per-episode metrics (see :func:`experiments.metrics.episode_metrics`)."""

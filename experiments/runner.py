@@ -179,11 +179,6 @@ def _seeds(first: int, episodes: int) -> list[int]:
     return list(range(first, first + episodes))
 
 
-def _completed_mean(roll: Rollout) -> float:
-    """Mean 3-D RMSE [m] over completed episodes (NaN when none completed)."""
-    values = roll.metrics(T_SKIP)["rmse_3d"][roll.completed]
-    return float(values.mean()) if values.size else math.nan
-
 
 def evaluate_command(args) -> int:
     console = make_console()
@@ -248,7 +243,7 @@ def compare_command(args) -> int:
     if not args.no_map:
         grid = robustness_scenarios()
         map_rolls = run_suite(comps, grid, seeds[:8], console)
-        values = {c: np.array([_completed_mean(map_rolls[(s.name, c)]) for s in grid])
+        values = {c: np.array([map_rolls[(s.name, c)].completed_rmse(T_SKIP) for s in grid])
                   .reshape(len(ROBUSTNESS_WINDS), -1) for c in comps}
         crashes = {c: np.array([map_rolls[(s.name, c)].failed.mean() for s in grid])
                    .reshape(len(ROBUSTNESS_WINDS), -1) for c in comps}
@@ -335,10 +330,10 @@ def checkpoint_command(args, console: Console) -> int:
             curve = {}
             for steps, path in ckpts:
                 roll = rollout(PPOCompensator.load(path), scen, seeds, name="ppo")
-                curve[steps] = _completed_mean(roll)
+                curve[steps] = roll.completed_rmse(T_SKIP)
                 progress.advance(task)
         runs[str(folder)] = curve
-    refs = {c: _completed_mean(rollout(make_compensator(c), scen, seeds, name=c))
+    refs = {c: rollout(make_compensator(c), scen, seeds, name=c).completed_rmse(T_SKIP)
             for c in ("zero", "fuzzy")}
     common = sorted(set.intersection(*(set(c) for c in runs.values())))
     steps = np.array(common)
