@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_env.seeds import VALIDATION_SEED
 from quad_env.io import (
     atomic_path,
     atomic_write_json,
@@ -71,8 +72,8 @@ class TrainConfig:
     """Steps between checkpoints (and evaluations)."""
     eval_episodes: int = 16
     """Held-out episodes per evaluation."""
-    eval_seed: int = 2_000_000
-    """First validation seed (training sub-envs use seed..seed+n_envs; compare tests 1e6…)."""
+    eval_seed: int = VALIDATION_SEED
+    """First validation seed (training sub-envs draw from their own stream, quad_env.seeds)."""
     torch_threads: int = 1
     """torch intra-op threads (1 is fastest for small MLPs on small machines)."""
     prefix: str = "rl_model"

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from quad_env.seeds import training_seeds
 from quad_env.vector_env import QuadFIBSVectorEnv
 
 
@@ -47,6 +48,15 @@ class QuadFIBSSB3VecEnv(VecEnv):
     @property
     def action_scale(self) -> np.ndarray:
         return self.venv.action_scale
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed the sub-envs from the training stream (quad_env.seeds): for any ``seed`` their
+        episodes are never validation or test episodes. Applied at the next ``reset``."""
+        if seed is None:
+            self._seeds = [None] * self.num_envs
+        else:
+            self._seeds = training_seeds(int(seed), self.num_envs)
+        return list(self._seeds)
 
     def reset(self) -> np.ndarray:
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from quad_env.io import atomic_write_json
+from quad_env.seeds import TEST_SEED
 
 
 def _positive_int(text: str) -> int:
@@ -70,7 +71,7 @@ def add_evaluate(sub) -> None:
     p.add_argument("--compensator", default="fuzzy", help="zero | fuzzy | fuzzy-paper | ppo:PATH")
     p.add_argument("--scenario", default="paper-wind", help="scenario name")
     p.add_argument("--episodes", type=_positive_int, default=32, help="episodes (seeds)")
-    p.add_argument("--seed", type=int, default=1_000_000,
+    p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
     p.add_argument("--out", type=Path, default=Path("results/evaluate"), help="output directory")
     p.set_defaults(func=cmd_evaluate)
@@ -90,7 +91,7 @@ def add_compare(sub) -> None:
                    help="training run folder(s): evaluate every checkpoint (learning curve)")
     p.add_argument("--scenarios", nargs="+", default=None, help="scenario suite")
     p.add_argument("--episodes", type=_positive_int, default=32, help="episodes per scenario")
-    p.add_argument("--seed", type=int, default=1_000_000,
+    p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
     p.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")

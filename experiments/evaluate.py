@@ -15,6 +15,7 @@ from gymnasium.utils import seeding
 
 from experiments.metrics import episode_metrics
 from quad_env.scenarios import Scenario, get_scenario
+from quad_env.seeds import check_evaluation_seeds
 from quad_env.task import (
     DEFAULT_ACTION_SCALE,
     T_NONFINITE,
@@ -106,6 +107,7 @@ def rollout(
     seeds = np.asarray(list(seeds), dtype=np.int64)
     if seeds.size < 1:
         raise ValueError("need at least one seed (episodes >= 1)")
+    check_evaluation_seeds(seeds)
     if observation is None:
         observation = getattr(compensator, "observation", "full")
     if action_scale is None:

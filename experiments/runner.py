@@ -30,9 +30,6 @@ from quad_env.scenarios import (
 DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS)
 """The compare suite: the paper's runs, the training distribution (held-out seeds) and the
 evaluation families the policy never trained on."""
-TEST_SEED = 1_000_000
-"""Default first test seed of evaluate/compare: far from training sub-env seeds (0…) and from
-the validation seeds used during training (2,000,000…)."""
 T_SKIP = PAPER_T_SKIP
 
 

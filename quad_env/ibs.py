@@ -54,8 +54,14 @@ class IBSGains:
     lam4: float = 0.1
     lam5: float = 1.0
     lam6: float = 1.0
-    max_tilt: float = math.radians(40.0)
-    """Largest commanded tilt of the thrust direction [rad]."""
+    max_tilt: float = math.radians(50.0)
+    """Largest commanded tilt of the thrust direction [rad].
+
+    50°: at T/W ≈ 3.5 the thrust that holds altitude at 50° (mg/cos 50° = 1.56 mg) leaves the
+    rotors 1.75× the heaviest training payload's weight of vertical authority (T_max cos 50° =
+    2.27 mg against 1.3 mg), and the attitude loop 30° of overshoot before the 80° tilt
+    termination. 40° (the first release) capped the horizontal force at 0.84 of the vertical
+    one, which a third of the old wind draws exceeded (docs/model.md, "Authority")."""
     min_thrust_fraction: float = 0.1
     """Floor on the vertical desired force as a fraction of the nominal weight [-]."""
 
@@ -85,6 +91,21 @@ class IBSGains:
 
 PAPER_GAINS = IBSGains()
 """The paper's attitude and altitude gains with our position gains (2, 0.5, 1)."""
+
+
+@nb.njit(cache=True, error_model="numpy")
+def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
+    """Roll and pitch [rad] that point the thrust along the world force (fx, fy, fz) at yaw ψ.
+
+    The exact inversion of erratum 6: n = F/‖F‖, φ = asin(n_x sψ − n_y cψ),
+    θ = atan2(n_x cψ + n_y sψ, n_z). ``fz`` must be > 0.
+    """
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    nx, ny, nz = fx / norm, fy / norm, fz / norm
+    sp, cp = math.sin(psi), math.cos(psi)
+    phi = math.asin(min(max(nx * sp - ny * cp, -1.0), 1.0))
+    theta = math.atan2(nx * cp + ny * sp, nz)
+    return phi, theta
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -165,11 +186,7 @@ def ibs_row(
     if tilt_active:
         fx *= fh_max / fh
         fy *= fh_max / fh
-    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-    nx, ny, nz = fx / norm, fy / norm, fz / norm
-    sp, cp = math.sin(psi), math.cos(psi)
-    phi_d = math.asin(min(max(nx * sp - ny * cp, -1.0), 1.0))
-    theta_d = math.atan2(nx * cp + ny * sp, nz)
+    phi_d, theta_d = force_attitude(fx, fy, fz, psi)
     tilt = max(math.cos(phi) * math.cos(theta), math.cos(max_tilt))
     u_cmd[0] = fz / tilt
 

@@ -24,9 +24,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_env import references
-from quad_env.dynamics import INFLOW, OMEGA, hover_state, static_inflow
+from quad_env.authority import requirement
+from quad_env.dynamics import (
+    DPSI,
+    DX,
+    DY,
+    DZ,
+    INFLOW,
+    OMEGA,
+    PHI,
+    PSI,
+    STATE_SIZE,
+    THETA,
+    X,
+    Y,
+    Z,
+    static_inflow,
+)
+from quad_env.ibs import PAPER_GAINS, force_attitude
 from quad_env.params import (
     DEFAULT_PARAMS,
+    P_B,
+    P_G,
+    P_MASS,
+    P_MODEL,
     P_TAU1,
     P_THRUST_SCALE,
     P_TORQUE_SCALE,
@@ -53,6 +74,19 @@ TRAJECTORIES = ("paper", "paper-steps", "hover", "circle", "helix", "figure8", "
 (3–10 m at 5–22 s), so that training meets saturated climbs like the paper's at 25 s."""
 
 Range = tuple[float, float]
+
+START_MODES = ("reference", "rest")
+AUTHORITY_MODES = ("inside", "beyond", "any")
+MAX_ATTEMPTS = 1000
+"""Rounds of redraws before a family whose ranges miss its authority is reported."""
+MAX_STEP_HEIGHT = 10.0
+"""Largest reference altitude step of any trajectory family (the paper's 10 m) [m]."""
+STEP_TIMES = (5.0, 22.0)
+"""Range of the ``paper-steps`` step times [s]."""
+PAPER_STEP_TIME = 25.0
+"""Time of the paper trajectory's step [s]."""
+STEP_MARGIN = 5.0
+"""Termination rule: ``max_error`` ≥ the largest step + this [m] (a step is no termination)."""
 
 
 @dataclass(frozen=True)
@@ -92,12 +126,22 @@ class Scenario:
     """Per-rotor motor lag range [s]; None keeps the nominal value."""
     sensor_noise: float = 0.0
     """Std of the observation noise on e [m, rad] (ė gets 5× that per second)."""
+    start: str = "reference"
+    """``reference``: start on the reference — its position and velocity, the attitude and
+    rotor speeds that produce its acceleration (nominal model, no wind); ``rest``: at rest,
+    hovering at the reference's initial point (the paper's start)."""
     start_offset: float = 0.0
     """Largest random start offset from the reference's initial point, per axis [m]."""
     yaw_offset: Range = (0.0, 0.0)
     """Constant yaw reference offset [rad]."""
     max_error: float = 5.0
-    """Position error beyond which the episode terminates [m]."""
+    """Position error beyond which the episode terminates [m]; at least the largest reference
+    step the family can meet plus :data:`STEP_MARGIN`, so that a step never ends an episode."""
+    authority: str = "inside"
+    """Which draws are kept (quad_env.authority): ``inside`` the IBS's authority with margin,
+    deliberately ``beyond`` it, or ``any`` (deterministic paper runs, tests)."""
+    held_out: str = ""
+    """For evaluation families: the axis on which they lie outside the training distribution."""
     version: int = 0
     """Bumped whenever the distribution changes."""
 
@@ -109,6 +153,12 @@ class Scenario:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(
                 f"Scenario.duration = {self.duration!r} is invalid; valid: finite > 0 s"
+            )
+        if self.start not in START_MODES:
+            raise ValueError(f"Scenario.start = {self.start!r} is invalid; valid: {START_MODES}")
+        if self.authority not in AUTHORITY_MODES:
+            raise ValueError(
+                f"Scenario.authority = {self.authority!r} is invalid; valid: {AUTHORITY_MODES}"
             )
         bad = [t for t in self.trajectories if t not in TRAJECTORIES]
         if bad or not self.trajectories:
@@ -144,11 +194,61 @@ class Scenario:
                 )
         if self.motor_time_constant is not None and self.motor_time_constant[1] > 10.0:
             raise ValueError("Scenario.motor_time_constant is invalid; valid range is [0, 10] s")
+        if self.max_step > 0 and self.max_error < self.max_step + STEP_MARGIN:
+            raise ValueError(
+                f"Scenario.max_error = {self.max_error!r} m would end episodes at the "
+                f"{self.max_step:g} m reference step itself; valid: >= {self.max_step:g} + "
+                f"{STEP_MARGIN:g} m"
+            )
+
+    @property
+    def max_step(self) -> float:
+        """Largest reference altitude step an episode of this family meets [m]."""
+        steps = [MAX_STEP_HEIGHT for kind, first in (("paper", PAPER_STEP_TIME),
+                                                     ("paper-steps", STEP_TIMES[0]))
+                 if kind in self.trajectories and self.duration > first]
+        return max(steps, default=0.0)
 
     def sample(
-        self, rng: np.random.Generator, n: int = 1, params: QuadParams = DEFAULT_PARAMS
+        self,
+        rng: np.random.Generator,
+        n: int = 1,
+        params: QuadParams = DEFAULT_PARAMS,
+        max_tilt: float = PAPER_GAINS.max_tilt,
     ) -> EpisodeSpec:
-        """Draw ``n`` episodes from ``rng`` (always in the same order, so seeds reproduce)."""
+        """Draw ``n`` episodes from ``rng`` (always in the same order, so seeds reproduce).
+
+        Draws outside the family's :attr:`authority` (against the IBS tilt limit
+        ``max_tilt`` [rad]) are rejected and redrawn from the same generator.
+
+        Raises:
+            ValueError: if :data:`MAX_ATTEMPTS` rounds of draws leave rows unfilled.
+        """
+        out = self._draw(rng, n, params)
+        todo = np.flatnonzero(~self._keep(out, max_tilt))
+        for _ in range(MAX_ATTEMPTS):
+            if todo.size == 0:
+                return out
+            cand = self._draw(rng, todo.size, params)
+            keep = self._keep(cand, max_tilt)
+            rows = todo[: int(keep.sum())]
+            for name in ("ref", "plant", "dist", "state0"):
+                getattr(out, name)[rows] = getattr(cand, name)[keep]
+            todo = todo[rows.size:]
+        if todo.size == 0:
+            return out
+        raise ValueError(
+            f"scenario {self.name!r} drew no episode {self.authority} the IBS's authority in "
+            f"{MAX_ATTEMPTS} rounds (tilt limit {math.degrees(max_tilt):.0f}°): widen its ranges"
+        )
+
+    def _keep(self, spec: EpisodeSpec, max_tilt: float) -> np.ndarray:
+        if self.authority == "any":
+            return np.ones(spec.n, dtype=bool)
+        req = requirement(spec, self.duration)
+        return req.inside(max_tilt) if self.authority == "inside" else req.beyond(max_tilt)
+
+    def _draw(self, rng: np.random.Generator, n: int, params: QuadParams) -> EpisodeSpec:
         ref = _sample_trajectories(self, rng, n)
         plant = np.tile(pack_plant(params), (n, 1))
         plant[:, P_THRUST_SCALE] = rng.uniform(*self.thrust_scale, size=n)
@@ -178,18 +278,8 @@ class Scenario:
         dist[:, D_MASS_TIME] = _uniform(rng, self.mass_time, n)
         dist[:, D_MASS_SCALE] = rng.uniform(*self.mass_scale, size=n)
         dist[:, D_INERTIA_SCALE] = rng.uniform(*self.inertia_scale, size=n)
-        start = references.evaluate(ref, 0.0)[:, 0]
-        state0 = hover_state(n, pack_plant(params), z=0.0)
         offset = rng.uniform(-self.start_offset, self.start_offset, size=(n, 3))
-        state0[:, 8] = start[:, 0] + offset[:, 0]
-        state0[:, 10] = start[:, 1] + offset[:, 1]
-        z0 = np.maximum(start[:, 2] + offset[:, 2], 0.5)
-        state0[:, 6] = z0
-        state0[:, 4] = start[:, 3]
-        if params.model != 0:
-            p = pack_plant(params)
-            state0[:, INFLOW] = np.stack([static_inflow(state0[i, OMEGA], p, z0[i])
-                                          for i in range(n)])
+        state0 = _start_state(ref, offset, pack_plant(params), self.start == "reference")
         return EpisodeSpec(ref=ref, plant=plant, dist=dist, state0=state0)
 
     @property
@@ -231,6 +321,34 @@ _DOMAINS = (
 )
 
 
+def _start_state(ref: np.ndarray, offset: np.ndarray, p: np.ndarray,
+                 on_reference: bool) -> np.ndarray:
+    """Initial states ``(n, 20)``: on the reference (moving with it) or at rest at its start.
+
+    On the reference the rotor force m(a_d + g e_z) of the nominal model is produced exactly:
+    the attitude from the IBS's own inversion, each rotor at bΩ² = ‖F‖/4.
+    """
+    n = ref.shape[0]
+    r0 = references.evaluate(ref, 0.0)
+    acc = r0[:, 2, :3] if on_reference else np.zeros((n, 3))
+    force = p[P_MASS] * acc
+    force[:, 2] += p[P_MASS] * p[P_G]
+    x = np.zeros((n, STATE_SIZE))
+    x[:, X] = r0[:, 0, 0] + offset[:, 0]
+    x[:, Y] = r0[:, 0, 1] + offset[:, 1]
+    x[:, Z] = np.maximum(r0[:, 0, 2] + offset[:, 2], 0.5)
+    x[:, PSI] = r0[:, 0, 3]
+    if on_reference:
+        x[:, DX], x[:, DY], x[:, DZ] = r0[:, 1, 0], r0[:, 1, 1], r0[:, 1, 2]
+        x[:, DPSI] = r0[:, 1, 3]
+    for i in range(n):
+        x[i, PHI], x[i, THETA] = force_attitude(force[i, 0], force[i, 1], force[i, 2], x[i, PSI])
+        x[i, OMEGA] = math.sqrt(np.linalg.norm(force[i]) / (4.0 * p[P_B]))
+        if p[P_MODEL] != 0:
+            x[i, INFLOW] = static_inflow(x[i, OMEGA], p, x[i, Z])
+    return x
+
+
 def _uniform(rng: np.random.Generator, r: Range, n: int) -> np.ndarray:
     lo, hi = r
     if math.isinf(lo) and lo == hi:
@@ -250,8 +368,8 @@ def _sample_trajectories(s: Scenario, rng: np.random.Generator, n: int) -> np.nd
         elif kind == "paper-steps":
             c = references.circle(1, radius=1.0, omega=0.5, height=5.0,
                                   phase=rng.uniform(0, 2 * math.pi), z_amplitude=1.0,
-                                  step_time=rng.uniform(5.0, 22.0),
-                                  step_height=rng.uniform(3.0, 10.0))
+                                  step_time=rng.uniform(*STEP_TIMES),
+                                  step_height=rng.uniform(3.0, MAX_STEP_HEIGHT))
         elif kind == "hover":
             c = references.hover(1, position=(rng.uniform(-1, 1), rng.uniform(-1, 1),
                                               rng.uniform(2, 8)))
@@ -275,8 +393,30 @@ def _sample_trajectories(s: Scenario, rng: np.random.Generator, n: int) -> np.nd
     return out
 
 
-# The paper's 10 m altitude step is itself a 10 m error: terminate only well beyond it.
-_PAPER = dict(duration=50.0, trajectories=("paper",), max_error=15.0)
+# The paper's runs: its start (at rest), its 10 m step (hence the 15 m limit), no rejection.
+_PAPER = dict(duration=50.0, trajectories=("paper",), max_error=15.0, start="rest",
+              authority="any")
+
+TRAIN = Scenario(
+    "train",
+    duration=30.0,
+    trajectories=("paper", "paper-steps", "paper-steps", "circle", "helix", "figure8",
+                  "random", "hover"),
+    wind_box=((-10.0, 10.0), (-10.0, 10.0), (-8.0, 3.0)),
+    wind_on=(0.0, 20.0),
+    wind_duration=(5.0, 30.0),
+    gust_std=(0.0, 1.5),
+    mass_scale=(0.85, 1.3),
+    inertia_scale=(0.9, 1.2),
+    mass_time=(0.0, 25.0),
+    thrust_scale=(0.92, 1.08),
+    torque_scale=(0.85, 1.15),
+    motor_time_constant=(0.003, 0.007),
+    yaw_offset=(-0.5, 0.5),
+    max_error=15.0,
+    version=3,
+)
+"""The training distribution (every draw inside the IBS's authority)."""
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
@@ -286,42 +426,32 @@ SCENARIOS: dict[str, Scenario] = {
                  wind_duration=(30.0, 30.0), **_PAPER),
         Scenario("paper-mass", mass_scale=(1.3, 1.3), inertia_scale=(1.15, 1.15),
                  mass_time=(20.0, 20.0), **_PAPER),
-        Scenario(
-            "train",
-            duration=30.0,
-            trajectories=("paper", "paper-steps", "paper-steps", "circle", "helix", "figure8",
-                          "random", "hover"),
-            wind_box=((-10.0, 10.0), (-10.0, 10.0), (-10.0, 5.0)),
-            wind_on=(0.0, 20.0),
-            wind_duration=(5.0, 30.0),
-            gust_std=(0.0, 1.5),
-            mass_scale=(0.85, 1.3),
-            inertia_scale=(0.9, 1.2),
-            mass_time=(0.0, 25.0),
-            thrust_scale=(0.92, 1.08),
-            torque_scale=(0.85, 1.15),
-            motor_time_constant=(0.003, 0.007),
-            start_offset=0.1,
-            yaw_offset=(-0.5, 0.5),
-            max_error=10.0,
-            version=2,
-        ),
-        Scenario("hover", duration=10.0, trajectories=("hover",)),
-        # Evaluation families the training distribution never contains.
+        TRAIN,
+        Scenario("hover", duration=10.0, trajectories=("hover",), version=1),
+        # Held-out families: each lies outside `train` on the axis named in `held_out`.
         Scenario("eval-storm", duration=20.0, trajectories=("circle", "figure8"),
-                 wind_magnitude=(6.0, 10.0), gust_std=(2.5, 3.5), max_error=10.0),
+                 wind_magnitude=(1.0, 4.0), gust_std=(2.0, 2.5), max_error=10.0,
+                 held_out="gust_std", version=1),
         Scenario("eval-heavy", duration=20.0, trajectories=("circle", "figure8"),
-                 mass_scale=(1.35, 1.5), inertia_scale=(1.2, 1.3), mass_time=(2.0, 8.0)),
-        Scenario("eval-mismatch", duration=20.0, trajectories=("paper",),
-                 wind_magnitude=(4.0, 8.0), gust_std=(0.5, 1.5), thrust_scale=(0.85, 0.9),
-                 torque_scale=(1.15, 1.25), motor_time_constant=(0.007, 0.009)),
+                 mass_scale=(1.35, 1.5), inertia_scale=(1.2, 1.3), mass_time=(2.0, 8.0),
+                 held_out="mass_scale", version=1),
+        Scenario("eval-mismatch", duration=20.0, trajectories=("circle", "figure8", "random"),
+                 wind_magnitude=(2.0, 6.0), gust_std=(0.5, 1.5), thrust_scale=(0.85, 0.9),
+                 torque_scale=(1.18, 1.25), motor_time_constant=(0.0075, 0.009),
+                 held_out="thrust_scale, torque_scale, motor_time_constant", version=1),
+        # Deliberately infeasible: steady wind the IBS cannot lean into. Reported apart.
+        Scenario("beyond-authority", duration=20.0, trajectories=("circle", "figure8"),
+                 wind_magnitude=(8.0, 16.0), max_error=10.0, authority="beyond",
+                 held_out="authority", version=0),
     )
 }
 """The named scenarios: ``paper-*`` (the paper's runs), ``train`` (the default, randomised),
-``hover`` and the held-out ``eval-*`` families."""
+``hover``, the held-out ``eval-*`` families and ``beyond-authority``."""
 
 PAPER_SCENARIOS = ("paper-nominal", "paper-wind", "paper-mass")
 EVAL_SCENARIOS = ("eval-storm", "eval-heavy", "eval-mismatch")
+BEYOND_SCENARIOS = ("beyond-authority",)
+"""Families drawn outside the IBS's authority: every compensator is expected to fail them."""
 TRAIN_SCENARIO = "train"
 
 

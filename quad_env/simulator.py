@@ -69,6 +69,23 @@ def _external_force(dist: np.ndarray, t: float, out: np.ndarray) -> None:
         out[2] = 0.0
 
 
+@nb.njit(cache=True, error_model="numpy")
+def _external_force_grid(dist, t, out):
+    for r in range(dist.shape[0]):
+        for k in range(t.shape[0]):
+            _external_force(dist[r], t[k], out[r, k])
+
+
+def external_force(dist: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """World-frame wind + gust force ``(n, T, 3)`` [N] of disturbances ``(n, DIST_SIZE)`` at
+    times ``t (T,)`` [s] — the closed loop's own force model, evaluated on a grid."""
+    d = np.ascontiguousarray(dist, dtype=np.float64)
+    tt = np.ascontiguousarray(np.atleast_1d(t), dtype=np.float64)
+    out = np.empty((d.shape[0], tt.size, 3))
+    _external_force_grid(d, tt, out)
+    return out
+
+
 def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
              n_sub, n_rk4, u_out, sat_out):
     for r in nb.prange(state.shape[0]):
