@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.seeds import VALIDATION_SEED
 from quad_env.io import (
     atomic_path,
     atomic_write_json,
@@ -30,6 +29,7 @@ from quad_env.io import (
     package_versions,
     sha256,
 )
+from quad_env.seeds import VALIDATION_SEED
 
 
 @dataclass(frozen=True)
@@ -303,19 +303,22 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     """Deterministic policy on the validation seeds of the training scenario.
 
     Validation seeds (``eval_seed``…) differ from the test seeds of ``quadfibs compare``
-    (1,000,000…), so picking a checkpoint by ``eval.csv`` does not select on the test set.
+    and from the training streams (quad_env.seeds), so picking a checkpoint by ``eval.csv``
+    selects on neither. ``score_3d``: mean failure-aware 3-D RMSE over all episodes.
     """
     from experiments.evaluate import rollout
+    from experiments.metrics import PAPER_T_SKIP
 
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
-    return {"rmse_3d": roll.completed_rmse(), "crash_rate": float(roll.failed.mean())}
+    return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
 
 
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
-    """Zero and fuzzy compensators on the same held-out seeds (the learning curve's lines)."""
+    """Zero and fuzzy compensators on the same validation seeds (the learning curve's lines)."""
     from baselines import FuzzyCompensator, ZeroCompensator
     from experiments.evaluate import rollout
+    from experiments.metrics import PAPER_T_SKIP
     from quad_env.task import DEFAULT_ACTION_SCALE
 
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
@@ -323,10 +326,9 @@ def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     for name, comp in (("zero", ZeroCompensator()),
                        ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE))):
         roll = rollout(comp, cfg.scenario, seeds, observation=cfg.observation)
-        out[name] = roll.completed_rmse()
-        out[f"{name}_crash_rate"] = float(roll.failed.mean())
+        out[f"{name}_score_3d"] = roll.mean_score(PAPER_T_SKIP)
+        out[f"{name}_success_rate"] = float(roll.completed.mean())
     return out
-
 
 
 def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
@@ -334,12 +336,10 @@ def append_eval_row(path: Path, row: dict[str, float], references: dict[str, flo
     if path.exists():
         with open(path, newline="") as f:
             rows = list(csv.DictReader(f))
-    rows.append({"steps": row["steps"], "rmse_3d": row["rmse_3d"],
-                 "crash_rate": row["crash_rate"],
-                 "zero_rmse_3d": references.get("zero", float("nan")),
-                 "fuzzy_rmse_3d": references.get("fuzzy", float("nan")),
-                 "zero_crash_rate": references.get("zero_crash_rate", float("nan")),
-                 "fuzzy_crash_rate": references.get("fuzzy_crash_rate", float("nan"))})
+    keys = ("zero_score_3d", "fuzzy_score_3d", "zero_success_rate", "fuzzy_success_rate")
+    rows.append({"steps": row["steps"], "score_3d": row["score_3d"],
+                 "success_rate": row["success_rate"],
+                 **{k: references.get(k, float("nan")) for k in keys}})
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(rows[0]))
     writer.writeheader()

@@ -50,8 +50,10 @@ class QuadFIBSSB3VecEnv(VecEnv):
         return self.venv.action_scale
 
     def seed(self, seed: int | None = None) -> list[int | None]:
-        """Seed the sub-envs from the training stream (quad_env.seeds): for any ``seed`` their
-        episodes are never validation or test episodes. Applied at the next ``reset``."""
+        """Seed the sub-envs from the training stream (quad_env.seeds), at the next reset.
+
+        Whatever ``seed`` is, their episodes are never validation or test episodes.
+        """
         if seed is None:
             self._seeds = [None] * self.num_envs
         else:

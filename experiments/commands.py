@@ -31,7 +31,7 @@ def cmd_bench(args) -> int:
     from rich.table import Table
 
     from experiments.bench import machine, run_bench
-    from experiments.runner import make_console
+    from experiments.report import make_console
 
     console = make_console()
     info = machine()
@@ -70,7 +70,7 @@ def add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate one compensator on one scenario")
     p.add_argument("--compensator", default="fuzzy", help="zero | fuzzy | fuzzy-paper | ppo:PATH")
     p.add_argument("--scenario", default="paper-wind", help="scenario name")
-    p.add_argument("--episodes", type=_positive_int, default=32, help="episodes (seeds)")
+    p.add_argument("--episodes", type=_positive_int, default=256, help="episodes (seeds)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
     p.add_argument("--out", type=Path, default=Path("results/evaluate"), help="output directory")
@@ -90,10 +90,13 @@ def add_compare(sub) -> None:
     p.add_argument("--checkpoints", type=Path, nargs="+", default=None,
                    help="training run folder(s): evaluate every checkpoint (learning curve)")
     p.add_argument("--scenarios", nargs="+", default=None, help="scenario suite")
-    p.add_argument("--episodes", type=_positive_int, default=32, help="episodes per scenario")
+    p.add_argument("--episodes", type=_positive_int, default=256,
+                   help="episodes per randomised scenario (deterministic ones run once)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
-    p.add_argument("--out", type=Path, default=Path("results/compare"), help="output directory")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default results/compare, with --checkpoints "
+                        "results/learning-curve)")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
     p.set_defaults(func=cmd_compare)
 
@@ -101,4 +104,6 @@ def add_compare(sub) -> None:
 def cmd_compare(args) -> int:
     from experiments.runner import compare_command
 
+    if args.out is None:
+        args.out = Path("results/learning-curve" if args.checkpoints else "results/compare")
     return compare_command(args)

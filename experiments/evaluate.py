@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium.utils import seeding
 
-from experiments.metrics import episode_metrics
+from experiments.metrics import episode_metrics, failure_aware_rmse
+from quad_env.dynamics import X, Y, Z
 from quad_env.scenarios import Scenario, get_scenario
 from quad_env.seeds import check_evaluation_seeds
 from quad_env.task import (
@@ -36,6 +37,7 @@ class Rollout:
         compensation: physical compensation ``(n, T, 4)`` [N, N, N, N·m].
         saturation: fraction of physics steps with a rotor at its limit ``(n, T)``.
         code: termination code per episode ``(n,)`` (index into TERMINATION_REASONS).
+        error_limit: the scenario's termination limit on the position error [m].
         position, reference: ``(n, T, 3)`` [m] when recorded, else None.
     """
 
@@ -48,6 +50,7 @@ class Rollout:
     compensation: np.ndarray
     saturation: np.ndarray
     code: np.ndarray
+    error_limit: float
     position: np.ndarray | None = None
     reference: np.ndarray | None = None
 
@@ -70,16 +73,23 @@ class Rollout:
     def reasons(self) -> list[str]:
         return [TERMINATION_REASONS[c] for c in self.code]
 
-    def completed_rmse(self, t_skip: float = 0.0) -> float:
-        """Mean 3-D RMSE [m] over the completed episodes (NaN when none completed)."""
-        values = self.metrics(t_skip)["rmse_3d"][self.completed]
-        return float(values.mean()) if values.size else float("nan")
+    def score(self, t_skip: float = 0.0) -> np.ndarray:
+        """Failure-aware 3-D RMSE of every episode ``(n,)`` [m] (the headline score)."""
+        return failure_aware_rmse(self.errors, self.dt, self.error_limit, self.valid, t_skip)
+
+    def mean_score(self, t_skip: float = 0.0) -> float:
+        """Mean failure-aware 3-D RMSE over all episodes [m]."""
+        return float(self.score(t_skip).mean())
 
     def metrics(self, t_skip: float = 0.0) -> dict[str, np.ndarray]:
-        """Per-episode metrics (see :func:`experiments.metrics.episode_metrics`)."""
+        """Per-episode metrics, the failure-aware ``score_3d`` and ``crashed`` (1.0: failed).
+
+        See :func:`experiments.metrics.episode_metrics` and :func:`failure_aware_rmse`.
+        """
         m = episode_metrics(self.errors, self.dt, valid=self.valid,
                             compensation=self.compensation, saturation=self.saturation,
                             t_skip=t_skip)
+        m["score_3d"] = self.score(t_skip)
         m["crashed"] = self.failed.astype(np.float64)
         return m
 
@@ -124,6 +134,7 @@ def rollout(
         compensator=name or getattr(compensator, "name", type(compensator).__name__),
         seeds=seeds,
         dt=parts[0]["dt"],
+        error_limit=scen.max_error,
         **cat,
     )
 
@@ -157,7 +168,7 @@ def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, 
         sat[:, k] = task.loop.saturation
         if record:
             s = task.loop.state
-            position[:, k] = s[:, [8, 10, 6]]
+            position[:, k] = s[:, [X, Y, Z]]
             reference[:, k] = position[:, k] - task.error[:, :3]
         ended = alive & task.terminated
         code[ended] = task.code[ended]

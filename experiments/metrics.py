@@ -11,6 +11,8 @@ Which samples each metric uses:
   ``t_k > t_skip`` (the comparison allows for rounding, ``1e-9 * dt``, so ``t_skip = 2.0`` with
   ``dt = 0.01`` drops exactly the first 200 samples). A row with no included sample gets NaN
   for these metrics.
+* :func:`failure_aware_rmse` (the headline score) uses every sample of the horizon after
+  ``t_skip``: a sample after the episode ended counts at the termination limit.
 * ``control_effort``, ``saturation_fraction`` and ``duration`` use every valid sample
   (``t_skip`` does not apply). A row with no valid sample gets ``control_effort = 0``,
   ``duration = 0`` and ``saturation_fraction = NaN``.
@@ -203,3 +205,49 @@ def episode_metrics(
     )
     out["duration"] = n_valid * dt
     return {name: np.asarray(out[name], dtype=np.float64) for name in METRIC_NAMES}
+
+
+def failure_aware_rmse(
+    errors: np.ndarray,
+    dt: float,
+    limit: float,
+    valid: np.ndarray | None = None,
+    t_skip: float = 0.0,
+) -> np.ndarray:
+    """The headline score: 3-D RMSE over the whole horizon, failures held at the limit.
+
+    score = sqrt(mean over samples k with t_k > t_skip of min(‖e_xyz,k‖, L)²), where a
+    sample after the episode ended (``valid`` False) counts as ‖e‖ = L, the termination
+    limit. Every episode of a scenario is scored on the same horizon, so a failure is never
+    dropped: ending early costs the limit for the rest of the horizon. A completed episode's
+    score is its RMSE (its error stays within L, else it would have terminated).
+
+    Args:
+        errors: Tracking error (x, y, z, ψ) ``(n, T, 4)`` [m, m, m, rad], padded to the horizon.
+        dt: Control period [s].
+        limit: Termination limit L on the position error [m] (the scenario's ``max_error``).
+        valid: Bool mask ``(n, T)`` of the samples taken before the episode ended.
+        t_skip: Samples with ``t_k <= t_skip`` [s] are left out.
+
+    Returns:
+        ``(n,)`` scores [m]; NaN when no sample lies after ``t_skip``.
+    """
+    dt = _check_dt(dt)
+    t_skip = _check_t_skip(t_skip)
+    if not (np.isfinite(limit) and limit > 0):
+        raise ValueError(f"limit must be a positive finite distance in m, got {limit!r}")
+    err = np.asarray(errors, dtype=np.float64)
+    if err.ndim != 3 or err.shape[-1] != 4:
+        raise ValueError(f"errors must be shaped (n, T, 4), got {err.shape}")
+    n, steps, _ = err.shape
+    mask = np.ones((n, steps), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    if mask.shape != (n, steps):
+        raise ValueError(f"valid must be shaped (n, T) = {(n, steps)}, got {mask.shape}")
+    _check_finite_where_valid(err, mask, "errors")
+    t = np.arange(1, steps + 1, dtype=np.float64) * dt
+    horizon = t > t_skip + _T_SKIP_ROUNDING * dt
+    if not horizon.any():
+        return np.full(n, np.nan)
+    norm = np.sqrt((np.where(mask[..., None], err[..., :3], 0.0) ** 2).sum(axis=-1))
+    held = np.where(mask, np.minimum(norm, limit), limit)
+    return np.sqrt((held[:, horizon] ** 2).mean(axis=1))

@@ -18,8 +18,8 @@ from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from experiments import plots
 from experiments.evaluate import rollout
 from experiments.metrics import PAPER_T_SKIP as T_SKIP
-from experiments.runner import make_console
-from quad_env.io import atomic_write_json, atomic_write_text
+from experiments.report import make_console
+from quad_env.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
 from quad_env.scenarios import PAPER_SCENARIOS
 from quad_env.simulator import Rates
 from quad_env.task import DEFAULT_ACTION_SCALE
@@ -36,8 +36,8 @@ def run_paper(out: str | Path, fuzzy_gains: str = "retuned", seed: int = 0) -> l
     """
     if fuzzy_gains not in ("retuned", "paper"):
         raise ValueError(f"fuzzy_gains {fuzzy_gains!r} is invalid; valid: retuned, paper")
+    out = check_output_dir(out)
     console = make_console()
-    out = Path(out)
     t0 = time.perf_counter()
     if fuzzy_gains == "paper":
         kwargs = {"rates": Rates(physics_dt=0.002, substeps=2)}
@@ -48,29 +48,30 @@ def run_paper(out: str | Path, fuzzy_gains: str = "retuned", seed: int = 0) -> l
         scale = DEFAULT_ACTION_SCALE
         fuzzy = FuzzyCompensator(action_scale=scale)
     records = []
-    for scen in PAPER_SCENARIOS:
-        rolls = {name: rollout(comp, scen, [seed], name=name, record=True, action_scale=scale,
-                               **kwargs)
-                 for name, comp in (("zero", ZeroCompensator()), ("fuzzy", fuzzy))}
-        plots.paper_figures(rolls, out / scen, scen)
-        for name, roll in rolls.items():
-            m = roll.metrics(t_skip=T_SKIP)
-            records.append({
-                "scenario": scen,
-                "compensator": name,
-                **{k: float(m[k][0]) for k in ("rmse_x", "rmse_y", "rmse_z", "rmse_3d",
-                                               "max_abs_error_xyz")},
-                "crashed": bool(roll.failed[0]),
-                "termination_reason": roll.reasons[0],
-                "slot_hz": round(1.0 / roll.dt, 3),
-                "fuzzy_gains": fuzzy_gains,
-            })
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=[*FIELDS, "fuzzy_gains"])
-    writer.writeheader()
-    writer.writerows(records)
-    atomic_write_text(out / "summary.csv", text.getvalue())
-    atomic_write_json(out / "summary.json", records)
+    with atomic_dir(out) as tmp:
+        for scen in PAPER_SCENARIOS:
+            rolls = {name: rollout(comp, scen, [seed], name=name, record=True,
+                                   action_scale=scale, **kwargs)
+                     for name, comp in (("zero", ZeroCompensator()), ("fuzzy", fuzzy))}
+            plots.paper_figures(rolls, tmp / scen, scen)
+            for name, roll in rolls.items():
+                m = roll.metrics(t_skip=T_SKIP)
+                records.append({
+                    "scenario": scen,
+                    "compensator": name,
+                    **{k: float(m[k][0]) for k in ("rmse_x", "rmse_y", "rmse_z", "rmse_3d",
+                                                   "max_abs_error_xyz")},
+                    "crashed": bool(roll.failed[0]),
+                    "termination_reason": roll.reasons[0],
+                    "slot_hz": round(1.0 / roll.dt, 3),
+                    "fuzzy_gains": fuzzy_gains,
+                })
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=[*FIELDS, "fuzzy_gains"])
+        writer.writeheader()
+        writer.writerows(records)
+        atomic_write_text(tmp / "summary.csv", text.getvalue())
+        atomic_write_json(tmp / "summary.json", records)
     table = Table(title=f"quadfibs paper — IBS vs FIBS ({fuzzy_gains} fuzzy gains, "
                   f"{time.perf_counter() - t0:.1f} s)")
     for col in ("scenario", "compensator", "RMSE x [m]", "RMSE y [m]", "RMSE z [m]",

@@ -72,79 +72,118 @@ def paper_figures(rollouts: Mapping[str, object], out: Path, scenario: str) -> l
     return paths
 
 
-def bar_chart(summary: Sequence[dict], out: Path, metric: str = "rmse_3d") -> Path:
-    """IQM of ``metric`` with 95% bootstrap intervals, compensators grouped by scenario."""
+def bar_chart(summary: Sequence[dict], out: Path) -> Path:
+    """Mean failure-aware 3-D RMSE with 95 % bootstrap intervals, grouped by scenario.
+
+    The statistic of the tables beside it (``score_3d_mean``); bars on fewer than 10 episodes
+    are hatched.
+    """
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
     comps = list(dict.fromkeys(r["compensator"] for r in summary))
     width = 0.8 / max(len(comps), 1)
-    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(scenarios)), 3.8))
+    fig, ax = plt.subplots(figsize=(max(7, 1.3 * len(scenarios)), 4.0))
     for j, comp in enumerate(comps):
-        xs, ys, lo, hi = [], [], [], []
         for i, scen in enumerate(scenarios):
             rec = next((r for r in summary if r["scenario"] == scen and r["compensator"] == comp),
                        None)
             if rec is None:
                 continue
-            xs.append(i + (j - (len(comps) - 1) / 2) * width)
-            ys.append(rec[f"{metric}_iqm"])
-            lo.append(rec[f"{metric}_iqm"] - rec[f"{metric}_iqm_ci95"][0])
-            hi.append(rec[f"{metric}_iqm_ci95"][1] - rec[f"{metric}_iqm"])
-        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, color=_colour(comp, j),
-               label=_label(comp))
+            x = i + (j - (len(comps) - 1) / 2) * width
+            y = rec["score_3d_mean"]
+            lo, hi = rec["score_3d_mean_ci95"]
+            err = None if lo is None or not np.isfinite(lo) else [[y - lo], [hi - y]]
+            ax.bar(x, y, width, yerr=err, capsize=3, color=_colour(comp, j),
+                   hatch="//" if rec["unreliable"] else None, edgecolor="white",
+                   label=_label(comp) if i == 0 else None)
     ax.set_xticks(range(len(scenarios)), scenarios, rotation=20, ha="right")
-    ax.set_ylabel(f"{metric} IQM [m] (95% bootstrap CI)")
-    ax.set_yscale("log")
+    ax.set_ylabel("failure-aware 3-D RMSE,\nmean over all episodes [m]")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
-    ax.set_title("3-D position RMSE by scenario")
-    return save(fig, out / f"bars_{metric}.png")
+    ax.set_title("Tracking score by scenario (lower is better; 95 % bootstrap CI; "
+                 "hatched: n < 10)", fontsize=10)
+    return save(fig, out / "bars_score_3d.png")
 
 
-def robustness_map(winds: np.ndarray, masses: np.ndarray, values: Mapping[str, np.ndarray],
-                   out: Path) -> Path:
-    """Heat maps of mean RMSE [m] over wind magnitude × mass scale, one panel a compensator."""
-    names = list(values)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.6), squeeze=False)
-    vmax = max(float(np.nanmax(v)) for v in values.values())
-    vmin = max(min(float(np.nanmin(v)) for v in values.values()), 1e-3)
+def performance_profiles(rolls: Mapping[tuple[str, str], object], out: Path,
+                         t_skip: float = 2.0) -> Path:
+    """P(success and 3-D RMSE ≤ τ) against τ per randomised scenario, Wilson bands."""
+    from experiments.stats import performance_profile, wilson_interval
+
+    scenarios = [s for s in dict.fromkeys(s for s, _ in rolls)
+                 if rolls[next(k for k in rolls if k[0] == s)].seeds.size > 1]
+    cols = min(3, max(len(scenarios), 1))
+    rows = -(-len(scenarios) // cols) if scenarios else 1
+    fig, axes = plt.subplots(rows, cols, figsize=(4.3 * cols, 3.2 * rows), squeeze=False)
+    for ax in axes.flat[len(scenarios):]:
+        ax.set_visible(False)
+    for ax, scen in zip(axes.flat, scenarios, strict=False):
+        group = {c: r for (s, c), r in rolls.items() if s == scen}
+        top = max(float(np.nanmax(r.score(t_skip))) for r in group.values())
+        taus = np.linspace(0.0, top, 200)
+        for j, (name, roll) in enumerate(group.items()):
+            n = roll.seeds.size
+            prof = performance_profile(roll.score(t_skip), roll.completed, taus)
+            band = np.array([wilson_interval(round(p * n), n) for p in prof])
+            ax.plot(taus, prof, color=_colour(name, j), lw=1.4, label=_label(name))
+            ax.fill_between(taus, band[:, 0], band[:, 1], color=_colour(name, j), alpha=0.15)
+        ax.set_title(f"{scen} (n = {next(iter(group.values())).seeds.size})", fontsize=9)
+        ax.set_xlabel("τ: 3-D RMSE threshold [m]")
+        ax.set_ylabel("P(success and RMSE ≤ τ)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return save(fig, out / "performance_profiles.png")
+
+
+def robustness_map(winds: np.ndarray, masses: np.ndarray, score: Mapping[str, np.ndarray],
+                   success: Mapping[str, np.ndarray], out: Path) -> Path:
+    """Heat maps of the mean failure-aware score [m] over wind × payload, success rate in text."""
+    names = list(score)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 4.0), squeeze=False,
+                             gridspec_kw={"wspace": 0.35})
+    vmax = max(float(np.nanmax(v)) for v in score.values())
+    vmin = max(min(float(np.nanmin(v)) for v in score.values()), 1e-3)
     norm = matplotlib.colors.LogNorm(vmin=vmin, vmax=vmax)
+    cmap = plt.get_cmap("viridis")
+    dm = (masses[-1] - masses[0]) / max(len(masses) - 1, 1)
+    dw = (winds[-1] - winds[0]) / max(len(winds) - 1, 1)
     for ax, name in zip(axes[0], names, strict=True):
-        dm = (masses[-1] - masses[0]) / max(len(masses) - 1, 1)
-        dw = (winds[-1] - winds[0]) / max(len(winds) - 1, 1)
-        # Cells centred on the grid values.
-        im = ax.imshow(values[name], origin="lower", aspect="auto", norm=norm, cmap="viridis",
+        im = ax.imshow(score[name], origin="lower", aspect="auto", norm=norm, cmap=cmap,
                        extent=(masses[0] - dm / 2, masses[-1] + dm / 2,
                                winds[0] - dw / 2, winds[-1] + dw / 2))
         ax.set_xticks(masses)
         ax.set_yticks(winds)
         ax.set_title(_label(name))
-        ax.set_xlabel("mass scale after payload [-]")
+        ax.set_xlabel("mass scale after the payload [-]")
         ax.set_ylabel("wind force magnitude [N]")
         for i, w in enumerate(winds):
             for j, m in enumerate(masses):
-                ax.text(m, w, f"{values[name][i, j]:.2f}", ha="center", va="center", fontsize=6,
-                        color="w")
-    fig.colorbar(im, ax=axes[0].tolist(), label="3-D RMSE [m]")
+                r, g, b, _ = cmap(norm(score[name][i, j]))
+                ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"
+                ax.text(m, w, f"{score[name][i, j]:.2f} m\n{100 * success[name][i, j]:.0f} %",
+                        ha="center", va="center", fontsize=7, color=ink)
+    fig.colorbar(im, ax=axes[0].tolist(), label="failure-aware 3-D RMSE, mean [m]")
     return save(fig, out / "robustness_map.png")
 
 
-def learning_curve(runs: Mapping[str, np.ndarray], steps: np.ndarray,
-                   references: Mapping[str, float], out: Path, name: str = "learning_curve.png",
-                   ylabel: str = "3-D RMSE [m]") -> Path:
-    """RMSE against training steps, one line per run, mean ± range, zero/fuzzy lines."""
-    fig, ax = plt.subplots(figsize=(6.5, 3.6))
-    curves = np.array(list(runs.values()))
-    for i, (label, curve) in enumerate(runs.items()):
-        ax.plot(steps, curve, color="C2", alpha=0.35 if len(runs) > 1 else 1.0, lw=1,
-                label=None if len(runs) > 1 else f"PPO {label}")
-        del i
-    if len(runs) > 1:
-        ax.plot(steps, curves.mean(axis=0), color="C2", lw=2, label=f"PPO (mean of {len(runs)})")
-        ax.fill_between(steps, curves.min(axis=0), curves.max(axis=0), color="C2", alpha=0.15)
-    for comp, value in references.items():
+def learning_curve(scores: Mapping[str, np.ndarray], success: Mapping[str, np.ndarray],
+                   steps: np.ndarray, references: Mapping[str, tuple[float, float]], out: Path,
+                   episodes: int, scenario: str, name: str = "learning_curve.png") -> Path:
+    """Mean score and success rate against training steps: one line per run, zero/fuzzy lines."""
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6.5, 5.4), sharex=True,
+                                  gridspec_kw={"height_ratios": [2, 1]})
+    for k, (label, curve) in enumerate(scores.items()):
+        ax.plot(steps, curve, marker="o", ms=3, color=f"C{2 + k}", lw=1.2, label=f"PPO {label}")
+        ax2.plot(steps, 100 * success[label], marker="o", ms=3, color=f"C{2 + k}", lw=1.2)
+    for comp, (value, rate) in references.items():
         ax.axhline(value, color=_colour(comp, 0), ls="--", lw=1.2, label=_label(comp))
-    ax.set_xlabel("training steps")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+        ax2.axhline(100 * rate, color=_colour(comp, 0), ls="--", lw=1.2)
+    ax.set_ylabel("failure-aware 3-D RMSE,\nmean [m]")
+    ax.set_title(f"{scenario}, {episodes} test episodes per checkpoint", fontsize=10)
+    ax2.set_ylabel("success [%]")
+    ax2.set_xlabel("training steps")
+    for a in (ax, ax2):
+        a.grid(alpha=0.3)
+    ax.legend(fontsize=7)
     return save(fig, out / name)

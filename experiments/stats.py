@@ -306,3 +306,113 @@ def summarize(x: Any, n_boot: int = 2000, seed: int | np.random.Generator = 0) -
         "std": float(arr.std(ddof=1)) if n > 1 else float("nan"),
         "n": n,
     }
+
+
+def _z(confidence: float) -> float:
+    from statistics import NormalDist
+
+    return NormalDist().inv_cdf(0.5 + confidence / 2.0)
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``successes / n``.
+
+    (p̂ + z²/2n ± z·sqrt(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n): unlike the normal (Wald)
+    interval it stays inside [0, 1] and keeps its coverage at p̂ = 0 or 1.
+
+    Returns:
+        ``(low, high)``; ``(nan, nan)`` for ``n = 0``.
+    """
+    k, n = int(successes), int(n)
+    if n < 0 or not 0 <= k <= max(n, 0):
+        raise ValueError(f"need 0 <= successes <= n, got successes={successes}, n={n}")
+    if n == 0:
+        return (float("nan"), float("nan"))
+    conf = float(confidence)
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    z = _z(conf)
+    p = k / n
+    centre = p + z * z / (2 * n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    denom = 1 + z * z / n
+    # The bounds are exactly 0 at k = 0 and 1 at k = n (no round-off either side).
+    low = 0.0 if k == 0 else max(0.0, float((centre - half) / denom))
+    high = 1.0 if k == n else min(1.0, float((centre + half) / denom))
+    return (low, high)
+
+
+def mcnemar_exact(a_success: Any, b_success: Any) -> dict[str, Any]:
+    """Exact McNemar test of paired successes: does A succeed where B fails more often?
+
+    Only discordant pairs carry information: ``a_only`` (A succeeded, B failed) and
+    ``b_only``. Under H0 both are equally likely, so ``a_only ~ Binomial(a_only + b_only, ½)``;
+    the two-sided p-value is min(1, 2·P(X ≤ min(a_only, b_only))), 1 with no discordant pair.
+
+    Returns:
+        ``{"a_only", "b_only", "p_value", "success_diff", "n"}`` with ``success_diff`` the
+        paired difference of success rates (a_only − b_only) / n.
+    """
+    a = np.asarray(a_success, dtype=bool)
+    b = np.asarray(b_success, dtype=bool)
+    if a.ndim != 1 or a.shape != b.shape:
+        raise ValueError(f"need paired 1-D success masks of equal length, got {a.shape}, {b.shape}")
+    a_only = int((a & ~b).sum())
+    b_only = int((b & ~a).sum())
+    m = a_only + b_only
+    if m == 0:
+        p = 1.0
+    else:
+        from math import comb
+
+        tail = sum(comb(m, i) for i in range(min(a_only, b_only) + 1)) / 2.0**m
+        p = min(1.0, 2.0 * tail)
+    n = int(a.size)
+    return {"a_only": a_only, "b_only": b_only, "p_value": float(p),
+            "success_diff": (a_only - b_only) / n if n else float("nan"), "n": n}
+
+
+def paired_probability_of_improvement(
+    a: Any,
+    b: Any,
+    lower_is_better: bool = True,
+    n_boot: int = 2000,
+    confidence: float = 0.95,
+    seed: int | np.random.Generator = 0,
+) -> dict[str, Any]:
+    """Share of paired episodes on which A beats B (ties count ½), with a bootstrap CI over pairs.
+
+    P = mean_i [1(a_i better than b_i) + ½·1(a_i = b_i)]. Unlike rliable's unpaired
+    P(X > Y) (:func:`probability_of_improvement`, every ``a_i`` against every ``b_j``), it
+    compares each episode only with itself under the other compensator: the question is "on
+    how many of the same episodes does A do better", not "how do the two score distributions
+    overlap".
+
+    Returns:
+        ``{"estimate", "ci95": (low, high), "confidence", "n"}``; ``ci95`` is ``(nan, nan)``
+        for fewer than two pairs.
+    """
+    a_arr = _as_sample(a, "a")
+    b_arr = _as_sample(b, "b")
+    if a_arr.shape != b_arr.shape or a_arr.size == 0:
+        raise ValueError(f"a and b must be non-empty paired samples, got {a_arr.size} and "
+                         f"{b_arr.size}")
+    better = a_arr < b_arr if lower_is_better else a_arr > b_arr
+    wins = better.astype(np.float64) + 0.5 * (a_arr == b_arr)
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    ci = bootstrap_ci(wins, "mean", n_boot=n_boot, confidence=confidence, seed=seed)
+    return {"estimate": float(wins.mean()), "ci95": ci, "confidence": confidence,
+            "n": int(wins.size)}
+
+
+def performance_profile(scores: Any, success: Any, taus: Any) -> np.ndarray:
+    """P(success and score ≤ τ) for every τ of ``taus``, shaped ``(len(taus),)``.
+
+    rliable's performance profile for a cost; a failed episode never reaches any τ.
+    """
+    s = _as_sample(scores, "scores")
+    ok = np.asarray(success, dtype=bool)
+    if ok.shape != s.shape:
+        raise ValueError(f"success must match scores, got {ok.shape} and {s.shape}")
+    t = np.asarray(taus, dtype=np.float64)
+    return ((s[None, :] <= t[:, None]) & ok[None, :]).mean(axis=1)

@@ -9,8 +9,10 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import platform
+import shutil
 import subprocess
 import tempfile
 from collections.abc import Iterator
@@ -39,6 +41,64 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             tmp_path.unlink()
 
 
+RESULT_MARKER = ".quadfibs-results"
+"""File inside every result set: a folder without it is never replaced."""
+
+
+def check_output_dir(path: str | Path) -> Path:
+    """Fail early, before any work, unless ``path`` can receive a result set.
+
+    Valid: a missing folder whose nearest existing parent is a writable folder, an empty
+    folder, or a previous result set (it holds :data:`RESULT_MARKER`).
+
+    Raises:
+        ValueError: naming what is wrong with ``path``.
+    """
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise ValueError(f"--out {str(target)!r} is a file; valid: a folder (new, empty or a "
+                         "previous result set)")
+    if target.is_dir() and any(target.iterdir()) and not (target / RESULT_MARKER).exists():
+        raise ValueError(f"--out {str(target)!r} is a non-empty folder that is not a quadfibs "
+                         "result set; valid: a new or empty folder, or a previous result set")
+    parent = target.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {str(target)!r}: cannot write in {str(parent)!r}")
+    return target
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | Path) -> Iterator[Path]:
+    """Yield an empty temporary folder beside ``path``; on success it replaces ``path`` whole.
+
+    A reader only ever sees one complete result set: an interrupted run leaves the previous
+    folder as it was (and no stale files of an older run beside the new ones). ``path`` is
+    checked with :func:`check_output_dir` first, so a folder that is not a result set is
+    never replaced.
+    """
+    target = check_output_dir(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".partial", dir=target.parent))
+    try:
+        yield tmp
+        (tmp / RESULT_MARKER).write_text("written by quadfibs; replaced whole by the next run\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)
+        old = None
+        if target.exists():
+            old = target.parent / f".{target.name}.{os.getpid()}.old"
+            os.replace(target, old)
+        os.replace(tmp, target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
@@ -51,8 +111,20 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+def strict_json(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, ±inf) replaced by None, recursively."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict_json(v) for v in obj]
+    return obj
+
+
 def atomic_write_json(path: str | Path, obj: Any) -> Path:
-    return atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=True) + "\n")
+    """Strict JSON (RFC 8259): undefined numbers (NaN, inf) are written as ``null``."""
+    return atomic_write_text(path, json.dumps(strict_json(obj), indent=2, allow_nan=False) + "\n")
 
 
 def sha256(path: str | Path) -> str:

@@ -77,8 +77,10 @@ def _external_force_grid(dist, t, out):
 
 
 def external_force(dist: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """World-frame wind + gust force ``(n, T, 3)`` [N] of disturbances ``(n, DIST_SIZE)`` at
-    times ``t (T,)`` [s] — the closed loop's own force model, evaluated on a grid."""
+    """World-frame wind + gust force ``(n, T, 3)`` [N] at times ``t (T,)`` [s].
+
+    The closed loop's own force model for disturbances ``(n, DIST_SIZE)``, on a time grid.
+    """
     d = np.ascontiguousarray(dist, dtype=np.float64)
     tt = np.ascontiguousarray(np.atleast_1d(t), dtype=np.float64)
     out = np.empty((d.shape[0], tt.size, 3))

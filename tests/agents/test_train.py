@@ -129,13 +129,14 @@ def test_run_writes_checkpoints_manifest_and_eval(tiny_run):
         rows = list(csv.DictReader(f))
     assert [int(r["steps"]) for r in rows] == [512, 1024]
     for r in rows:
-        assert float(r["rmse_3d"]) >= 0.0
-        assert float(r["crash_rate"]) == 0.0
+        assert float(r["score_3d"]) > 0.0
+        assert float(r["success_rate"]) == 1.0
     refs = json.loads((tiny_run / "references.json").read_text())
-    assert set(refs) == {"zero", "fuzzy", "zero_crash_rate", "fuzzy_crash_rate"}
-    assert float(rows[0]["zero_rmse_3d"]) == pytest.approx(refs["zero"])
+    assert set(refs) == {"zero_score_3d", "fuzzy_score_3d", "zero_success_rate",
+                         "fuzzy_success_rate"}
+    assert float(rows[0]["zero_score_3d"]) == pytest.approx(refs["zero_score_3d"])
     # The 512-step checkpoint is the untrained policy: zero compensation = the bare IBS.
-    assert float(rows[0]["rmse_3d"]) == pytest.approx(refs["zero"], rel=1e-9)
+    assert float(rows[0]["score_3d"]) == pytest.approx(refs["zero_score_3d"], rel=1e-9)
 
 
 def test_final_checkpoint_holds_the_trained_steps(tiny_run):

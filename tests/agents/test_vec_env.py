@@ -9,6 +9,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 from agents.vec_env import QuadFIBSSB3VecEnv
 from quad_env import Scenario
 from quad_env.env import QuadFIBSEnv
+from quad_env.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE, VALIDATION_SEED, training_seeds
 from quad_env.vector_env import QuadFIBSVectorEnv
 
 # Randomised start (so seeds show in the first observation) and sensor noise (so each sub-env
@@ -55,16 +56,34 @@ def test_seed_reproduces_reset_and_other_seeds_differ():
     a = QuadFIBSSB3VecEnv(N, scenario=RANDOM)
     b = QuadFIBSSB3VecEnv(N, scenario=RANDOM)
     c = QuadFIBSSB3VecEnv(N, scenario=RANDOM)
-    assert a.seed(7) == [7, 8, 9, 10]
+    assert a.seed(7) == training_seeds(7, N)
     b.seed(7)
     c.seed(8)
     oa, ob, oc = a.reset(), b.reset(), c.reset()
     np.testing.assert_array_equal(oa, ob)
     assert not np.array_equal(oa, oc)
-    # Sub-env i with seed s + i: seed 8's sub-env 0 is seed 7's sub-env 1.
-    np.testing.assert_array_equal(oc[0], oa[1])
+    # Sub-env i is the single env reset with the i-th training seed.
+    single = QuadFIBSEnv(scenario=RANDOM)
+    np.testing.assert_array_equal(single.reset(seed=training_seeds(7, N)[1])[0], oa[1])
     # Sub-envs differ from one another.
     assert len({row.tobytes() for row in oa}) == N
+
+
+@pytest.mark.parametrize("seed", [0, 1, 999_999, 1_000_000, 2_000_000, 16_000_000])
+def test_training_seeds_never_meet_validation_or_test_seeds(seed):
+    """A run resumed at step k reseeds with seed + k (train.py): still the training stream.
+
+    The first release seeded sub-env i with seed + i, so a run resumed at 1 M steps replayed
+    exactly the test episodes 1,000,000….
+    """
+    venv = QuadFIBSSB3VecEnv(N, scenario=RANDOM)
+    seeds = venv.seed(seed)
+    assert min(seeds) >= TRAIN_SEED_BASE
+    for first in (TEST_SEED, VALIDATION_SEED):
+        assert not set(seeds) & set(range(first, first + STREAM_SIZE))
+    # And the episodes differ: sub-env 0's first observation is not the test seed's.
+    test_obs = QuadFIBSEnv(scenario=RANDOM).reset(seed=TEST_SEED)[0]
+    assert not np.array_equal(venv.reset()[0], test_obs)
 
 
 def test_seed_is_consumed_by_one_reset():
@@ -85,7 +104,7 @@ def test_truncation_same_step_reset_and_terminal_observation():
     native = QuadFIBSVectorEnv(N, autoreset_mode="same_step", **kwargs)
     venv.seed(11)
     obs = venv.reset()
-    nobs, _ = native.reset(seed=11)
+    nobs, _ = native.reset(seed=training_seeds(11, N))
     np.testing.assert_array_equal(obs, nobs)
     zeros = np.zeros((N, 4), dtype=np.float32)
     total = np.zeros(N)
@@ -150,6 +169,7 @@ def test_matches_dummy_vec_env_over_single_envs(scenario):
     ref = DummyVecEnv([lambda: QuadFIBSEnv(**kwargs) for _ in range(N)])
     ours.seed(100)
     ref.seed(100)
+    ref._seeds = list(ours._seeds)  # the adapter maps run seeds to the training stream
     np.testing.assert_array_equal(ours.reset(), ref.reset())
     rng = np.random.default_rng(5)
     n_done = n_term = 0
@@ -179,7 +199,7 @@ def test_episode_info_matches_sb3_monitor():
     ours = QuadFIBSSB3VecEnv(2, **kwargs)
     ref = DummyVecEnv([lambda: Monitor(QuadFIBSEnv(**kwargs)) for _ in range(2)])
     ours.seed(1)
-    ref.seed(1)
+    ref._seeds = list(ours._seeds)
     ours.reset()
     ref.reset()
     rng = np.random.default_rng(2)

@@ -14,8 +14,20 @@ from quad_env import io as qio
 from quad_env.scenarios import PAPER_SCENARIOS
 
 SUBCOMMANDS = ("paper", "evaluate", "compare", "train", "bench")
-SUMMARY_KEYS = ("compensator", "scenario", "episodes", "rmse_3d_mean", "rmse_3d_iqm",
-                "rmse_3d_ci95", "crash_rate")
+SUMMARY_KEYS = ("compensator", "scenario", "episodes", "successes", "success_rate",
+                "success_ci95", "score_3d_mean", "score_3d_mean_ci95", "score_3d_iqm",
+                "score_3d_iqm_ci95", "unreliable", "episodes_common", "rmse_3d_common_mean")
+PAIRED_KEYS = ("pairs", "score_3d_diff_mean", "score_3d_diff_mean_ci95", "score_3d_diff_iqm",
+               "score_3d_diff_iqm_ci95", "probability_of_improvement",
+               "probability_of_improvement_ci95", "success_rate_diff", "mcnemar_p",
+               "both_completed", "rmse_3d_both_completed_diff_mean")
+
+
+def _strict_json(path: pathlib.Path):
+    """Parse as a strict parser would: NaN, Infinity and -Infinity are not JSON."""
+    def reject(token):
+        raise AssertionError(f"{path.name} holds the non-JSON token {token}")
+    return json.loads(path.read_text(), parse_constant=reject)
 
 
 def _evaluate(out, *extra: str) -> int:
@@ -82,17 +94,20 @@ def test_evaluate_writes_episodes_and_summary(tmp_path):
     header = lines[0].split(",")
     assert header[:3] == ["scenario", "compensator", "seed"]
     assert lines[1].startswith("hover,fuzzy,1000000,")
-    records = json.loads((tmp_path / "summary.json").read_text())
+    records = _strict_json(tmp_path / "summary.json")
     assert isinstance(records, list) and len(records) == 1
     rec = records[0]
     for key in SUMMARY_KEYS:
         assert key in rec, key
     assert (rec["compensator"], rec["scenario"], rec["episodes"]) == ("fuzzy", "hover", 1)
     assert rec["compensator_spec"] == "fuzzy"
-    assert math.isfinite(rec["rmse_3d_mean"]) and rec["rmse_3d_mean"] >= 0
-    assert rec["rmse_3d_iqm"] == pytest.approx(rec["rmse_3d_mean"])  # one episode
-    assert len(rec["rmse_3d_ci95"]) == 2
-    assert rec["crash_rate"] == 0.0
+    assert 0.0 < rec["score_3d_mean"] < 0.5
+    assert rec["score_3d_iqm"] == pytest.approx(rec["score_3d_mean"])  # one episode
+    assert rec["score_3d_mean_ci95"] == [None, None]  # undefined for one episode: null
+    assert rec["unreliable"] is True
+    assert (rec["successes"], rec["success_rate"]) == (1, 1.0)
+    # Wilson for 1 of 1: [1 / (1 + z²), 1].
+    assert rec["success_ci95"] == pytest.approx([1 / (1 + 1.959964**2), 1.0], abs=1e-6)
     _no_temp_files(tmp_path)
 
 
@@ -108,9 +123,9 @@ def test_evaluate_is_reproducible(tmp_path):
 
 def test_evaluate_a_trained_policy(tiny_run, tmp_path):
     assert _evaluate(tmp_path, "--compensator", f"ppo:{tiny_run / 'policy.pt'}") == 0
-    rec = json.loads((tmp_path / "summary.json").read_text())[0]
+    rec = _strict_json(tmp_path / "summary.json")[0]
     assert rec["compensator"] == "ppo"
-    assert math.isfinite(rec["rmse_3d_mean"])
+    assert math.isfinite(rec["score_3d_mean"])
 
 
 @pytest.mark.parametrize("args,fragments", [
@@ -164,24 +179,30 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
     rc = main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
                "--policy", str(tiny_run / "policy.pt"), "--out", str(out)])
     assert rc == 0
-    records = json.loads((out / "summary.json").read_text())
+    records = _strict_json(out / "summary.json")
     assert {(r["scenario"], r["compensator"]) for r in records} == {
         ("hover", "zero"), ("hover", "fuzzy"), ("hover", "ppo")}
     for r in records:
         assert r["episodes"] == 2
         for key in SUMMARY_KEYS:
             assert key in r
-        assert len(r["rmse_3d_ci95"]) == 2 and all(math.isfinite(v) for v in r["rmse_3d_ci95"])
-    paired = json.loads((out / "paired.json").read_text())
+        lo, hi = r["score_3d_mean_ci95"]
+        assert lo <= r["score_3d_mean"] <= hi
+        assert r["unreliable"] is True  # 2 < 10 episodes
+    paired = _strict_json(out / "paired.json")
     assert {(p["compensator"], p["against"]) for p in paired} == {
         ("fuzzy", "zero"), ("ppo", "zero"), ("ppo", "fuzzy")}  # each pair once
     for p in paired:
-        assert 0.0 <= p["probability_of_improvement"] <= 1.0
-        assert len(p["rmse_3d_diff_iqm_ci95"]) == 2
+        for key in PAIRED_KEYS:
+            assert key in p, key
+        assert p["mcnemar_p"] == 1.0  # hover: every compensator completes every episode
     report = (out / "report.md").read_text()
     assert report.startswith("# quadfibs compare")
-    assert "| hover | ppo |" in report and "bars_rmse_3d.png" in report
-    assert (out / "figures" / "bars_rmse_3d.png").stat().st_size > 1000
+    assert "## What it found" in report and "**hover** (2 episodes)" in report
+    assert "| hover | ppo |" in report and "bars_score_3d.png" in report
+    assert "†" in report  # 2 episodes: flagged unreliable
+    assert (out / "figures" / "bars_score_3d.png").stat().st_size > 1000
+    assert (out / "figures" / "performance_profiles.png").stat().st_size > 1000
     assert not (out / "robustness_map.json").exists()
     episodes = (out / "episodes.csv").read_text().splitlines()
     assert len(episodes) == 1 + 3 * 2
@@ -196,13 +217,60 @@ def test_compare_checkpoints_learning_curve(tiny_run, tmp_path):
                "--episodes", "1", "--out", str(out)])
     assert rc == 0
     assert (out / "learning_curve.png").stat().st_size > 1000
-    data = json.loads((out / "checkpoints.json").read_text())
+    data = _strict_json(out / "checkpoints.json")
     assert data["scenario"] == "hover" and data["seeds"] == [1_000_000]
     assert set(data["references"]) == {"zero", "fuzzy"}
     assert [r["steps"] for r in data["records"]] == [512, 1024]
     assert all(r["run"] == str(tiny_run) for r in data["records"])
+    assert all(r["success_rate"] == 1.0 for r in data["records"])
     # The 512-step checkpoint is the untrained (zero) policy: it scores as the bare IBS.
-    assert data["records"][0]["rmse_3d_mean"] == pytest.approx(data["references"]["zero"])
+    assert data["records"][0]["score_3d_mean"] == pytest.approx(
+        data["references"]["zero"]["score_3d_mean"])
+
+
+def test_compare_checkpoints_defaults_to_its_own_folder(tiny_run, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["compare", "--checkpoints", str(tiny_run), "--scenarios", "hover",
+                 "--episodes", "1"]) == 0
+    assert (tmp_path / "results" / "learning-curve" / "checkpoints.json").exists()
+    assert not (tmp_path / "results" / "compare").exists()
+
+
+@pytest.mark.parametrize("command", ["evaluate", "compare", "paper"])
+def test_bad_output_paths_fail_at_the_start_with_one_line(tmp_path, capsys, command):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("mine")
+    foreign = tmp_path / "notes"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("mine")
+    extra = {"evaluate": ["--scenario", "hover", "--episodes", "1"],
+             "compare": ["--scenarios", "hover", "--episodes", "1", "--no-map"],
+             "paper": []}[command]
+    for out, fragment in ((a_file, "is a file"), (foreign, "not a quadfibs result set")):
+        assert main([command, *extra, "--out", str(out)]) == EXIT_USAGE
+        _one_line_error(capsys, command, fragment)
+    assert a_file.read_text() == "mine" and (foreign / "thesis.tex").read_text() == "mine"
+    assert sorted(p.name for p in foreign.iterdir()) == ["thesis.tex"]
+
+
+def test_interrupted_compare_keeps_the_previous_complete_set(tiny_run, tmp_path, monkeypatch,
+                                                              capsys):
+    from experiments import plots
+
+    out = tmp_path / "cmp"
+    args = ["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
+            "--policy", str(tiny_run / "policy.pt"), "--out", str(out)]
+    assert main(args) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "performance_profiles", interrupted)
+    assert main([*args[:4], "3", *args[5:]]) == 130
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cmp"]  # no partial set left
 
 
 def test_compare_checkpoints_of_an_empty_folder(tmp_path, capsys):

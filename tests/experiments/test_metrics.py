@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments.metrics import METRIC_NAMES, METRIC_UNITS, episode_metrics
+from experiments.metrics import METRIC_NAMES, METRIC_UNITS, episode_metrics, failure_aware_rmse
 
 DT = 0.5  # sample times t_k = 0.5, 1.0, 1.5, 2.0
 
@@ -179,3 +179,37 @@ def test_nan_in_errors_at_valid_sample_raises():
     comp[0, 0, 3] = np.nan
     with pytest.raises(ValueError, match="compensation"):
         episode_metrics(ERRORS, DT, valid=VALID, compensation=comp)
+
+
+# --------------------------------------------------------------------------- headline score
+
+
+def test_failure_aware_rmse_hand_example():
+    """Two samples at ‖e‖ = 5 m, then a failure: the last two count at the 10 m limit."""
+    errors = np.zeros((2, 4, 4))
+    errors[:, :, :3] = [3.0, 4.0, 0.0]
+    valid = np.array([[True, True, False, False], [True, True, True, True]])
+    score = failure_aware_rmse(errors, dt=1.0, limit=10.0, valid=valid)
+    assert score[0] == pytest.approx(math.sqrt((25 + 25 + 100 + 100) / 4))
+    assert score[1] == pytest.approx(5.0)  # a completed episode: its plain RMSE
+    # ψ never counts, padding values never count, and t_skip drops the first samples.
+    errors[0, 2:] = np.nan
+    errors[:, :, 3] = 7.0
+    assert failure_aware_rmse(errors, 1.0, 10.0, valid)[0] == pytest.approx(score[0])
+    late = failure_aware_rmse(errors, 1.0, 10.0, valid, t_skip=2.0)
+    assert late == pytest.approx([10.0, 5.0])
+
+
+def test_failure_aware_rmse_caps_at_the_limit_and_equals_rmse_when_completed():
+    rng = np.random.default_rng(0)
+    errors = rng.normal(size=(5, 50, 4))
+    score = failure_aware_rmse(errors, 0.02, limit=100.0)
+    np.testing.assert_allclose(score, episode_metrics(errors, 0.02)["rmse_3d"], rtol=1e-12)
+    capped = failure_aware_rmse(errors * 100, 0.02, limit=1.0)
+    np.testing.assert_allclose(capped, 1.0)
+
+
+@pytest.mark.parametrize("limit", [0.0, -1.0, math.nan, math.inf])
+def test_failure_aware_rmse_bad_limit(limit):
+    with pytest.raises(ValueError, match="limit"):
+        failure_aware_rmse(np.zeros((1, 3, 4)), 0.02, limit)

@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
+from experiments import stats
+
 from experiments.stats import (
     bootstrap_ci,
     iqm,
@@ -196,3 +198,74 @@ def test_summarize_small_and_bad():
     assert empty["n"] == 0 and math.isnan(empty["mean"]) and math.isnan(empty["iqm"])
     with pytest.raises(ValueError):
         summarize([1.0, np.nan])
+
+
+# --------------------------------------------------------------------------- success, pairs
+
+
+@pytest.mark.parametrize("k,n", [(0, 10), (3, 10), (10, 10), (128, 256), (1, 1), (250, 256)])
+def test_wilson_interval_by_hand(k, n):
+    z = 1.959963984540054
+    p = k / n
+    centre = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+    half = z / (1 + z**2 / n) * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2))
+    lo, hi = stats.wilson_interval(k, n)
+    assert lo == pytest.approx(max(0.0, centre - half), abs=1e-12)
+    assert hi == pytest.approx(min(1.0, centre + half), abs=1e-12)
+    assert 0.0 <= lo <= p <= hi <= 1.0
+
+
+def test_wilson_interval_matches_scipy_and_rejects_bad_counts():
+    from scipy.stats import binomtest
+
+    ci = binomtest(37, 80).proportion_ci(confidence_level=0.95, method="wilson")
+    assert stats.wilson_interval(37, 80) == pytest.approx((ci.low, ci.high), abs=1e-12)
+    assert all(math.isnan(v) for v in stats.wilson_interval(0, 0))
+    for k, n in ((5, 3), (-1, 3)):
+        with pytest.raises(ValueError, match="successes"):
+            stats.wilson_interval(k, n)
+
+
+@pytest.mark.parametrize("a_only,b_only,both,neither", [(9, 2, 40, 5), (0, 7, 10, 0),
+                                                        (5, 5, 3, 3), (30, 12, 200, 14)])
+def test_mcnemar_exact_matches_scipy_binomtest(a_only, b_only, both, neither):
+    from scipy.stats import binomtest
+
+    a = np.array([1] * a_only + [0] * b_only + [1] * both + [0] * neither, dtype=bool)
+    b = np.array([0] * a_only + [1] * b_only + [1] * both + [0] * neither, dtype=bool)
+    perm = np.random.default_rng(0).permutation(a.size)
+    res = stats.mcnemar_exact(a[perm], b[perm])
+    assert (res["a_only"], res["b_only"]) == (a_only, b_only)
+    expected = binomtest(a_only, a_only + b_only, 0.5).pvalue
+    assert res["p_value"] == pytest.approx(expected, rel=1e-12)
+    assert res["success_diff"] == pytest.approx((a_only - b_only) / a.size)
+
+
+def test_mcnemar_without_discordant_pairs_and_bad_shapes():
+    assert stats.mcnemar_exact([True, False], [True, False])["p_value"] == 1.0
+    with pytest.raises(ValueError, match="paired"):
+        stats.mcnemar_exact([True], [True, False])
+
+
+def test_paired_probability_of_improvement_counts_pairs_not_cross_pairs():
+    # A beats B on 3 of 4 episodes, one tie... but every a_i beats no b_j across episodes.
+    a = np.array([1.0, 2.0, 3.0, 9.0])
+    b = np.array([1.5, 2.5, 3.0, 8.0])
+    res = stats.paired_probability_of_improvement(a, b, n_boot=500)
+    assert res["estimate"] == pytest.approx((1 + 1 + 0.5 + 0) / 4)
+    lo, hi = res["ci95"]
+    assert 0.0 <= lo <= res["estimate"] <= hi <= 1.0 and res["n"] == 4
+    # The unpaired (rliable) statistic differs on the same numbers.
+    assert stats.probability_of_improvement(a, b) != pytest.approx(res["estimate"])
+    big = np.random.default_rng(1).normal(size=400)
+    res = stats.paired_probability_of_improvement(big - 0.1, big, n_boot=200)
+    assert res["estimate"] == 1.0  # shifted down on every episode: better on every pair
+    with pytest.raises(ValueError, match="paired"):
+        stats.paired_probability_of_improvement([1.0, 2.0], [1.0])
+
+
+def test_performance_profile_counts_only_successes():
+    scores = np.array([0.1, 0.2, 0.3, 5.0])
+    success = np.array([True, True, False, True])
+    prof = stats.performance_profile(scores, success, [0.0, 0.15, 0.3, 10.0])
+    np.testing.assert_allclose(prof, [0.0, 0.25, 0.5, 0.75])

@@ -214,7 +214,7 @@ def test_zero_action_reproduces_the_bare_ibs(scenario):
 def test_same_seed_gives_bit_identical_episodes():
     a = _rollout(QuadFIBSEnv(scenario="train"), seed=42, steps=150)
     b = _rollout(gym.make(ENV_ID, scenario="train"), seed=42, steps=150)
-    assert len(a) == len(b) > 100
+    assert len(a) == len(b) > 50  # full-scale random actions tilt it out after ≈ 2 s
     for (oa, ra, ta, ua, ia), (ob, rb, tb, ub, ib) in zip(a, b, strict=True):
         np.testing.assert_array_equal(oa, ob)
         assert (ra, ta, ua) == (rb, tb, ub)

@@ -149,9 +149,6 @@ def test_train_draws_stay_in_their_ranges(train_draws):
     assert np.all((std >= 0.0) & (std <= 1.5 + 1e-12))
     freq = gust[..., 1]
     assert np.all((freq >= 0.2 - 1e-12) & (freq <= 3.0 + 1e-12))
-    start = references.evaluate(spec.ref, 0.0)[:, 0]
-    offset = spec.state0[:, [X, Y, Z]] - start[:, :3]
-    assert np.abs(offset).max() <= 0.1 + 1e-12 and np.abs(offset).max() > 0.05
     yaw = spec.ref[:, 3, references.R_OFFSET]
     assert np.all(np.abs(yaw) <= 0.5 + 1e-12) and np.ptp(yaw) > 0.5
 
@@ -170,24 +167,78 @@ def test_train_draws_all_trajectory_families(train_draws):
     assert min(counts) > 10, f"hover, helix, figure8, random, circle: {counts}"
 
 
-def test_evaluation_families_lie_outside_the_training_distribution():
-    train = get_scenario("train")
-    storm, heavy, mismatch = (get_scenario(n) for n in ("eval-storm", "eval-heavy",
-                                                        "eval-mismatch"))
-    assert storm.wind_magnitude[0] > train.wind_magnitude[1]
-    assert storm.gust_std[0] > train.gust_std[1]
-    assert heavy.mass_scale[0] > train.mass_scale[1]
-    assert mismatch.thrust_scale[1] < train.thrust_scale[0]
-    assert mismatch.torque_scale[0] >= train.torque_scale[1]
-    assert mismatch.motor_time_constant[0] >= train.motor_time_constant[1]
-    # And the draws themselves.
-    rng = np.random.default_rng(9)
-    s = storm.sample(rng, 50)
-    assert np.linalg.norm(_wind(s), axis=1).min() > train.wind_magnitude[1]
-    h = heavy.sample(rng, 50)
-    assert h.dist[:, D_MASS_SCALE].min() > train.mass_scale[1]
-    m = mismatch.sample(rng, 50)
-    assert m.plant[:, P_THRUST_SCALE].max() < train.thrust_scale[0]
+def _gust_std(spec) -> np.ndarray:
+    gust = spec.dist[:, D_GUST:].reshape(spec.n, 3, N_GUST_SINES, 3)
+    return gust[:, 0, 0, 0] * math.sqrt(N_GUST_SINES / 2.0)
+
+
+HELD_OUT = {
+    # family: (axis, value of a draw, held out above (True) or below (False) every train draw)
+    "eval-storm": [("gust_std", _gust_std, True)],
+    "eval-heavy": [("mass_scale", lambda s: s.dist[:, D_MASS_SCALE], True)],
+    "eval-mismatch": [("thrust_scale", lambda s: s.plant[:, P_THRUST_SCALE], False),
+                      ("torque_scale", lambda s: s.plant[:, P_TORQUE_SCALE], True),
+                      ("motor_time_constant", lambda s: s.plant[:, P_TAU1:P_TAU1 + 4].min(1),
+                       True)],
+}
+
+
+@pytest.fixture(scope="module")
+def many_train_draws():
+    return get_scenario("train").sample(np.random.default_rng(1), 2000)
+
+
+@pytest.mark.parametrize("name", EVAL_SCENARIOS)
+def test_evaluation_families_lie_outside_the_training_draws_on_their_axis(name,
+                                                                          many_train_draws):
+    """Draws against draws: 2000 of `train`, 200 of the family, on the axis it names."""
+    family = get_scenario(name)
+    draws = family.sample(np.random.default_rng(2), 200)
+    for axis, value, above in HELD_OUT[name]:
+        assert axis in family.held_out
+        train_v, eval_v = value(many_train_draws), value(draws)
+        if axis == "motor_time_constant":
+            train_v = many_train_draws.plant[:, P_TAU1:P_TAU1 + 4].max(axis=1)
+        if above:
+            assert eval_v.min() > train_v.max(), axis
+        else:
+            assert eval_v.max() < train_v.min(), axis
+
+
+def test_randomised_episodes_start_on_the_reference(train_draws):
+    """Position and velocity of the reference at t = 0; thrust along m(a_d + g e_z)."""
+    from scipy.spatial.transform import Rotation
+
+    spec = train_draws
+    r0 = references.evaluate(spec.ref, 0.0)
+    x = spec.state0
+    np.testing.assert_allclose(x[:, [X, Y, Z]], r0[:, 0, :3], atol=1e-12)
+    np.testing.assert_allclose(x[:, [DX, DY, DZ]], r0[:, 1, :3], atol=1e-12)
+    np.testing.assert_allclose(x[:, PSI], r0[:, 0, 3], atol=1e-12)
+    assert np.abs(x[:, [DX, DY, DZ]]).max() > 0.3  # moving references are met moving
+    p = DEFAULT_PARAMS.vehicle
+    force = p.mass * r0[:, 2, :3] + [0.0, 0.0, p.mass * p.gravity]
+    rot = Rotation.from_euler("ZYX", np.stack([x[:, PSI], x[:, THETA], x[:, PHI]], axis=1))
+    thrust_axis = rot.apply([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(thrust_axis, force / np.linalg.norm(force, axis=1)[:, None],
+                               atol=1e-12)
+    thrust = p.thrust_coefficient * x[:, 12:16] ** 2
+    np.testing.assert_allclose(thrust.sum(axis=1), np.linalg.norm(force, axis=1), rtol=1e-12)
+    np.testing.assert_array_equal(x[:, [DPHI, DTHETA]], 0.0)
+
+
+def test_a_reference_step_can_never_be_a_termination():
+    """The rule: max_error >= the largest step the family meets + STEP_MARGIN."""
+    from quad_env.scenarios import MAX_STEP_HEIGHT, STEP_MARGIN
+
+    for s in SCENARIOS.values():
+        if s.max_step > 0:
+            assert s.max_error >= s.max_step + STEP_MARGIN, s.name
+    assert get_scenario("train").max_step == MAX_STEP_HEIGHT
+    with pytest.raises(ValueError, match="max_error.*10 m reference step"):
+        Scenario("bad", duration=30.0, trajectories=("paper",), max_error=10.0)
+    # A 20 s paper trajectory ends before its step at 25 s: any limit will do.
+    assert Scenario("short", duration=20.0, trajectories=("paper",), max_error=1.0).max_step == 0
 
 
 def test_draw_order_does_not_depend_on_infinite_ranges():

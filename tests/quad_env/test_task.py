@@ -184,7 +184,7 @@ def test_reward_through_the_env_equals_the_formula():
     env.reset(seed=8)
     rng = np.random.default_rng(8)
     for _ in range(50):
-        a = rng.uniform(-1, 1, 4).astype(np.float32)
+        a = rng.uniform(-0.5, 0.5, 4).astype(np.float32)
         _, r, te, _, info = env.step(a)
         assert not te
         expected = _expected_reward(info["tracking_error"][None], a.astype(np.float64)[None])

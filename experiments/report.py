@@ -1,0 +1,189 @@
+"""Terminal tables, the markdown report and its plain-language conclusion, from the records."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from experiments.records import MIN_RELIABLE, T_SKIP
+from quad_env.io import git_commit, package_versions
+from quad_env.scenarios import BEYOND_SCENARIOS
+
+DAGGER = "†"
+"""Marks an interval from fewer than MIN_RELIABLE episodes or pairs."""
+NAMES = {"zero": "bare IBS", "fuzzy": "fuzzy", "ppo": "PPO"}
+
+
+def make_console() -> Console:
+    """A rich console; wide enough for the tables when output goes to a file or a pipe."""
+    probe = Console()
+    return probe if probe.is_terminal else Console(width=180)
+
+
+def num(x: float | None, digits: int = 3, sign: bool = False) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{x:+.{digits}f}" if sign else f"{x:.{digits}f}"
+
+
+def interval(ci: Sequence[float | None], digits: int = 3, sign: bool = False,
+             unreliable: bool = False) -> str:
+    lo, hi = ci
+    if lo is None or hi is None or not (math.isfinite(lo) and math.isfinite(hi)):
+        return "–"
+    return f"[{num(lo, digits, sign)}, {num(hi, digits, sign)}]" + (DAGGER if unreliable else "")
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f} %"
+
+
+SUMMARY_COLUMNS = ("scenario", "compensator", "n", "success", "success 95% CI",
+                   "score mean [m]", "95% CI", "score IQM [m]", "IQM 95% CI",
+                   "RMSE 3-D, common completed [m] (n)", "x", "y", "z")
+
+
+def summary_rows(records: Sequence[dict]) -> list[list[str]]:
+    rows = []
+    for r in records:
+        u = r["unreliable"]
+        rows.append([r["scenario"], r["compensator"], str(r["episodes"]),
+                     _pct(r["success_rate"]), interval(r["success_ci95"], 3, unreliable=u),
+                     num(r["score_3d_mean"], 4), interval(r["score_3d_mean_ci95"], 4,
+                                                          unreliable=u),
+                     num(r["score_3d_iqm"], 4), interval(r["score_3d_iqm_ci95"], 4,
+                                                         unreliable=u),
+                     f"{num(r['rmse_3d_common_mean'], 4)} ({r['episodes_common']})",
+                     num(r["rmse_x_common_mean"], 4), num(r["rmse_y_common_mean"], 4),
+                     num(r["rmse_z_common_mean"], 4)])
+    return rows
+
+
+PAIRED_COLUMNS = ("scenario", "compensator", "vs", "pairs", "Δ score mean [m]", "95% CI",
+                  "Δ score IQM [m]", "95% CI ", "P(better), paired", "95% CI  ",
+                  "Δ success", "McNemar p", "Δ RMSE both completed [m] (n)")
+
+
+def paired_rows(paired: Sequence[dict]) -> list[list[str]]:
+    rows = []
+    for p in paired:
+        u = p["unreliable"]
+        rows.append([p["scenario"], p["compensator"], p["against"], str(p["pairs"]),
+                     num(p["score_3d_diff_mean"], 4, True),
+                     interval(p["score_3d_diff_mean_ci95"], 4, True, u),
+                     num(p["score_3d_diff_iqm"], 4, True),
+                     interval(p["score_3d_diff_iqm_ci95"], 4, True, u),
+                     num(p["probability_of_improvement"], 2),
+                     interval(p["probability_of_improvement_ci95"], 2, unreliable=u),
+                     num(p["success_rate_diff"], 3, True), _p(p["mcnemar_p"]),
+                     f"{num(p['rmse_3d_both_completed_diff_mean'], 4, True)} "
+                     f"({p['both_completed']}{DAGGER if p['both_completed_unreliable'] else ''})"])
+    return rows
+
+
+def _p(p: float) -> str:
+    return "–" if p is None or not math.isfinite(p) else (f"{p:.2g}" if p < 0.01 else f"{p:.2f}")
+
+
+def rich_table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]]) -> Table:
+    table = Table(title=title)
+    for col in columns:
+        table.add_column(col, justify="left" if col in ("scenario", "compensator", "vs")
+                         else "right")
+    for row in rows:
+        table.add_row(*row)
+    return table
+
+
+def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    out = ["| " + " | ".join(c.strip() for c in columns) + " |",
+           "|" + "---|" * len(columns)]
+    out += ["| " + " | ".join(row) + " |" for row in rows]
+    return out
+
+
+def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
+    """Plain-language findings, one bullet per scenario, generated from the numbers."""
+    lines = []
+    for scen in dict.fromkeys(r["scenario"] for r in records):
+        recs = {r["compensator"]: r for r in records if r["scenario"] == scen}
+        pairs = {(p["compensator"], p["against"]): p for p in paired if p["scenario"] == scen}
+        n = next(iter(recs.values()))["episodes"]
+        best = min(recs.values(), key=lambda r: r["score_3d_mean"])
+        succ = ", ".join(f"{NAMES.get(c, c)} {_pct(r['success_rate'])}" for c, r in recs.items())
+        text = f"**{scen}** ({n} episode{'s' if n > 1 else ''}"
+        text += ", deterministic)" if n == 1 else ")"
+        if scen in BEYOND_SCENARIOS:
+            lines.append(f"- {text}, beyond the IBS's authority by construction: success "
+                         f"{succ}. Reported apart; no compensator is expected to hold it.")
+            continue
+        winner = NAMES.get(best["compensator"], best["compensator"])
+        text += f": lowest failure-aware score {winner}"
+        text += f" ({num(best['score_3d_mean'])} m mean)"
+        for key in (("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero")):
+            p = pairs.get(key)
+            if p is None:
+                continue
+            a, b = NAMES.get(key[0], key[0]), NAMES.get(key[1], key[1])
+            d = p["score_3d_diff_mean"]
+            lo, hi = p["score_3d_diff_mean_ci95"]
+            if n == 1:
+                text += f"; {a} − {b} {num(d, 4, True)} m (one episode, no interval)"
+            elif lo is not None and hi is not None and (hi < 0 or lo > 0):
+                word = "better" if hi < 0 else "worse"
+                text += (f"; {a} {word} than {b} by {num(abs(d))} m "
+                         f"[{num(lo, 3, True)}, {num(hi, 3, True)}]")
+            else:
+                text += (f"; {a} vs {b} not distinguishable ({num(d, 3, True)} m "
+                         f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
+            if p["mcnemar_p"] is not None and p["mcnemar_p"] < 0.05:
+                more = "more" if p["success_rate_diff"] > 0 else "less"
+                text += (f", {a} succeeds {more} often (Δ {num(p['success_rate_diff'], 3, True)},"
+                         f" McNemar p = {_p(p['mcnemar_p'])})")
+        text += f". Success: {succ}."
+        if n < MIN_RELIABLE and n > 1:
+            text += f" Fewer than {MIN_RELIABLE} episodes: intervals unreliable."
+        lines.append("- " + text)
+    return lines
+
+
+def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
+                    elapsed: float) -> str:
+    """The ``report.md`` of ``quadfibs compare``: conclusion, tables, captioned figures."""
+    main = [r for r in records if r["scenario"] not in BEYOND_SCENARIOS]
+    beyond = [r for r in records if r["scenario"] in BEYOND_SCENARIOS]
+    lines = ["# quadfibs compare", "",
+             f"Policy `{policy}`; test seeds {seeds[0]}–{seeds[-1]} ({len(seeds)} episodes per "
+             "randomised scenario, the same episodes for every compensator; deterministic "
+             f"scenarios run once); scores after the first {T_SKIP:g} s; {elapsed:.0f} s on "
+             "this machine.", "",
+             f"Versions: {package_versions()}; commit {git_commit()}.", "",
+             "## What it found", "", *conclusion(records, paired), "",
+             "**Score**: the failure-aware 3-D RMSE — RMSE of the position error over the whole "
+             "horizon, with every sample after a failure (crash, tilt, divergence) counted at "
+             "the scenario's termination limit; lower is better, every episode counts. "
+             f"Intervals are 95 % bootstrap (Wilson for success rates); {DAGGER} marks "
+             f"intervals from fewer than {MIN_RELIABLE} episodes or pairs (unreliable).", "",
+             "## Per compensator", "",
+             *markdown_table(SUMMARY_COLUMNS, summary_rows(main)), "",
+             "The RMSE columns are over the episodes every compensator completed on that "
+             "scenario (n in brackets): the same episodes for all three.", ""]
+    if beyond:
+        lines += ["## Beyond the IBS's authority (reported apart)", "",
+                  "Episodes drawn so that the steady wind needs more tilt or thrust than the "
+                  "IBS can command: a test of graceful failure, not of tracking.", "",
+                  *markdown_table(SUMMARY_COLUMNS, summary_rows(beyond)), ""]
+    lines += ["## Paired differences (compensator − reference, same episodes)", "",
+              *markdown_table(PAIRED_COLUMNS, paired_rows(paired)), "",
+              "Δ < 0: the compensator scores better. P(better), paired: the share of the same "
+              "episodes on which it scores better (ties ½) — not rliable's unpaired P(X < Y). "
+              "Δ success and the exact McNemar test use the discordant episodes.", "",
+              "## Figures", ""]
+    for path, caption in figures:
+        rel = Path(path).relative_to(out)
+        lines += [f"![{rel.stem}]({rel.as_posix()})", "", f"*{caption}*", ""]
+    return "\n".join(lines) + "\n"
