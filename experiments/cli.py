@@ -103,8 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"quadfibs {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"quadfibs {args.command}: interrupted (no result set written; a previous one is unchanged)",
-              file=sys.stderr)
+        print(f"quadfibs {args.command}: interrupted (no result set written; a previous one "
+              "is unchanged)", file=sys.stderr)
         return 130
 
 

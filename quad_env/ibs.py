@@ -54,14 +54,15 @@ class IBSGains:
     lam4: float = 0.1
     lam5: float = 1.0
     lam6: float = 1.0
-    max_tilt: float = math.radians(50.0)
+    max_tilt: float = math.radians(45.0)
     """Largest commanded tilt of the thrust direction [rad].
 
-    50°: at T/W ≈ 3.5 the thrust that holds altitude at 50° (mg/cos 50° = 1.56 mg) leaves the
-    rotors 1.75× the heaviest training payload's weight of vertical authority (T_max cos 50° =
-    2.27 mg against 1.3 mg), and the attitude loop 30° of overshoot before the 80° tilt
-    termination. 40° (the first release) capped the horizontal force at 0.84 of the vertical
-    one, which a third of the old wind draws exceeded (docs/model.md, "Authority")."""
+    45°, limited by the attitude loop, not the rotors. T/W ≈ 3.5 would allow more (at 45° the
+    thrust that holds altitude is 1.41 mg, leaving T_max cos 45° = 2.5 mg of vertical
+    authority), but the paper's attitude gains give a lightly damped loop (ζ ≈ 0.16): a
+    position step that saturates the tilt command peaks at 60°, 67° and 74° for limits of
+    40°, 45° and 50° (docs/model.md, "Authority"). 45° keeps that peak 13° below the 80° tilt
+    termination and lets the horizontal force reach the vertical one (40°: 0.84 of it)."""
     min_thrust_fraction: float = 0.1
     """Floor on the vertical desired force as a fraction of the nominal weight [-]."""
 

@@ -6,7 +6,6 @@ import pytest
 from scipy import stats as sps
 
 from experiments import stats
-
 from experiments.stats import (
     bootstrap_ci,
     iqm,
