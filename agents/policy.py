@@ -17,6 +17,7 @@ training statistics, the tanh MLP, the mean action head, clip to [-1, 1].
 from __future__ import annotations
 
 import json
+import pickle
 import math
 from pathlib import Path
 from typing import Any
@@ -136,7 +137,14 @@ class PPOCompensator:
                 raise CheckpointError(
                     f"{cfg_path.name}: format {config.get('format')!r}, expected {WEIGHTS_FORMAT!r}"
                 )
-            state = torch.load(p, map_location="cpu", weights_only=True)
+            try:
+                state = torch.load(p, map_location="cpu", weights_only=True)
+            except pickle.UnpicklingError:
+                # torch's own message suggests weights_only=False: never, for a policy file.
+                raise CheckpointError(
+                    f"{str(p)!r} is not a weights-only policy (it holds objects other than "
+                    "tensors, or is no torch file); it was not loaded"
+                ) from None
             layers = [
                 (state[f"{name}.weight"].double().numpy(), state[f"{name}.bias"].double().numpy())
                 for name in config["layers"]

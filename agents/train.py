@@ -102,6 +102,15 @@ class TrainConfig:
             )
         if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
             raise ValueError(f"TrainConfig.net_arch = {self.net_arch!r}; valid: positive sizes")
+        rollout = self.n_steps * self.n_envs
+        if self.total_timesteps < rollout:
+            raise ValueError(
+                f"TrainConfig.total_timesteps = {self.total_timesteps:,} is below one rollout "
+                f"(n_steps × n_envs = {rollout:,}); valid: >= {rollout:,}"
+            )
+        from quad_env.scenarios import get_scenario
+
+        get_scenario(self.scenario)  # an unknown name lists the valid ones
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -288,6 +297,11 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
         "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
         "files": files,
     }
+    previous = out / "manifest.json"
+    if extra is None and previous.exists():
+        # Later saves of a resumed run keep what it was resumed with.
+        kept = json.loads(previous.read_text()).get("resume_overrides")
+        extra = {"resume_overrides": kept} if kept else None
     if extra:
         manifest.update(extra)
     atomic_write_json(out / "manifest.json", manifest)
@@ -347,42 +361,88 @@ def append_eval_row(path: Path, row: dict[str, float], references: dict[str, flo
     atomic_write_text(path, text.getvalue())
 
 
-def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
-    """Train (or resume) and return the exported weights-only policy path ``out/policy.pt``."""
+RESUME_OVERRIDABLE = ("total_timesteps", "progress", "checkpoint_every", "eval_episodes",
+                      "torch_threads")
+"""Settings a resumed run may change; the others define the run and stay as saved."""
+
+
+def resumed_config(out: str | Path, overrides: dict[str, Any] | None = None
+                   ) -> tuple[TrainConfig, dict[str, Any]]:
+    """The saved config of the run in ``out`` with ``overrides`` applied, and what changed.
+
+    Raises:
+        ValueError: if the run has no manifest, or an override would change what the run is.
+    """
+    manifest = Path(out) / "manifest.json"
+    if not manifest.exists():
+        raise ValueError(f"cannot resume {str(out)!r}: no manifest.json (not a training run)")
+    saved = json.loads(manifest.read_text())["config"]
+    saved.pop("action_scale", None)
+    base = TrainConfig.from_dict(saved)
+    changed = {k: v for k, v in (overrides or {}).items()
+               if k in saved and getattr(base, k) != (tuple(v) if k == "net_arch" else v)}
+    fixed = sorted(k for k in changed if k not in RESUME_OVERRIDABLE)
+    if fixed:
+        raise ValueError(f"a resumed run keeps its own {fixed} (saved: "
+                         f"{ {k: saved[k] for k in fixed} }); valid overrides on --resume: "
+                         f"{', '.join(RESUME_OVERRIDABLE)}")
+    return dataclasses.replace(base, **changed), changed
+
+
+def check_run_dir(out: str | Path) -> Path:
+    """Fail before any work unless ``out`` can hold a training run (a folder, writable)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file; valid: a folder for the run")
+    parent = out
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    import os
+
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {str(out)!r}: cannot write in {str(parent)!r}")
+    return out
+
+
+def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
+          overrides: dict[str, Any] | None = None) -> Path:
+    """Train (or resume) and return the exported weights-only policy path ``out/policy.pt``.
+
+    With ``resume`` and a checkpoint in ``out`` the run continues with its *saved* config;
+    ``overrides`` (only :data:`RESUME_OVERRIDABLE` fields) are applied, printed and recorded
+    in the manifest under ``resume_overrides``; ``cfg`` is used only when there is nothing to
+    resume. A run interrupted by Ctrl-C writes a checkpoint at its current step first.
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.policy import save_weights
 
+    out = check_run_dir(out)
+    checkpoints = list_checkpoints(out) if out.exists() else []
+    changed: dict[str, Any] = {}
+    if resume and checkpoints:
+        cfg, changed = resumed_config(out, overrides)
+        print(f"resuming {out} at {checkpoints[-1][0]:,} steps with its saved config"
+              + (f"; overridden: {changed}" if changed else ""), file=sys.stderr)
+    elif overrides:
+        cfg = dataclasses.replace(cfg, **overrides)
+    rollout = cfg.n_steps * cfg.n_envs
+    if cfg.total_timesteps % rollout:
+        print(f"PPO trains in whole rollouts of {rollout:,} steps: {cfg.total_timesteps:,} "
+              f"becomes {-(-cfg.total_timesteps // rollout) * rollout:,}", file=sys.stderr)
     torch.set_num_threads(cfg.torch_threads)
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tb = str(out / "tb")
-    checkpoints = list_checkpoints(out)
     if resume and checkpoints:
-        manifest = out / "manifest.json"
-        if manifest.exists():
-            saved = json.loads(manifest.read_text())["config"]
-            saved.pop("action_scale", None)
-            saved["total_timesteps"] = cfg.total_timesteps
-            saved["progress"] = cfg.progress
-            resumed = TrainConfig.from_dict(saved)
-            ignored = [f.name for f in dataclasses.fields(TrainConfig)
-                       if f.name not in ("total_timesteps", "progress", "extra")
-                       and getattr(cfg, f.name) != getattr(resumed, f.name)
-                       and getattr(cfg, f.name) != getattr(TrainConfig(), f.name)]
-            if ignored:
-                print(f"--resume keeps the run's own settings; ignoring {ignored}",
-                      file=sys.stderr)
-            cfg = resumed
         steps, zip_path = checkpoints[-1]
         from agents.policy import vecnormalize_path
 
         base = make_env(cfg).venv
         env = VecNormalize.load(str(vecnormalize_path(zip_path)), base)
         model = PPO.load(zip_path, env=env, device="cpu", tensorboard_log=tb)
-        model.set_random_seed(cfg.seed + steps)
+        model.set_random_seed(cfg.seed + steps)  # mapped to the training stream (seeds.py)
         remaining = cfg.total_timesteps - model.num_timesteps
         reset = False
     else:
@@ -398,11 +458,20 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
     else:
         references = reference_scores(cfg)
         atomic_write_json(refs_path, references)
-    write_manifest(out, cfg)
+    extra = {"resume_overrides": changed} if changed else None
+    write_manifest(out, cfg, extra)
     callback = _make_callback(cfg, out, references)
     if remaining > 0:
-        model.learn(remaining, callback=callback, reset_num_timesteps=reset,
-                    progress_bar=cfg.progress, tb_log_name="PPO")
+        try:
+            model.learn(remaining, callback=callback, reset_num_timesteps=reset,
+                        progress_bar=cfg.progress, tb_log_name="PPO")
+        except KeyboardInterrupt:
+            norm = model.get_vec_normalize_env()
+            if not list_checkpoints(out) or list_checkpoints(out)[-1][0] != model.num_timesteps:
+                save_checkpoint(model, norm, out, cfg, model.num_timesteps)
+            print(f"interrupted: checkpoint at {model.num_timesteps:,} steps in {out}; "
+                  "continue with --resume", file=sys.stderr)
+            raise
     norm = model.get_vec_normalize_env()
     saved = list_checkpoints(out)
     if not saved or saved[-1][0] != model.num_timesteps:
@@ -413,6 +482,48 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False) -> Path:
     policy, _ = save_weights(model, norm, out / "policy.pt", cfg.observation,
                              norm.venv.action_scale.tolist(),
                              extra={"steps": int(model.num_timesteps), "config": cfg.to_dict()})
+    export_selected(out, cfg)
     write_manifest(out, cfg)
     env.close()
     return policy
+
+
+SELECTED = "selected_policy.pt"
+"""The checkpoint chosen on validation seeds, exported weights-only (what gets shipped)."""
+
+
+def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
+    """The checkpoint with the lowest mean failure-aware score on the validation seeds.
+
+    Read from ``eval.csv`` (validation seeds only, never test seeds); ties go to the later
+    checkpoint. Returns its step count and its eval row.
+    """
+    with open(Path(out) / "eval.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{out}/eval.csv has no evaluation rows")
+    best = min(reversed(rows), key=lambda r: float(r["score_3d"]))
+    return int(best["steps"]), best
+
+
+def export_selected(out: str | Path, cfg: TrainConfig) -> Path:
+    """Export the validation-selected checkpoint as ``out/selected_policy.pt`` (+ .json)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.policy import save_weights, vecnormalize_path
+
+    out = Path(out)
+    steps, row = select_checkpoint(out)
+    zip_path = out / f"{cfg.prefix}_{steps}_steps.zip"
+    model = PPO.load(zip_path, device="cpu")
+    norm = VecNormalize.load(str(vecnormalize_path(zip_path)), make_env(cfg).venv)
+    reason = (f"lowest mean failure-aware score on the {cfg.eval_episodes} validation episodes "
+              f"(seeds {cfg.eval_seed}…) of {cfg.scenario}: {float(row['score_3d']):.4f} m, "
+              f"success {float(row['success_rate']):.3f}")
+    path, _ = save_weights(model, norm, out / SELECTED, cfg.observation,
+                           norm.venv.action_scale.tolist(),
+                           extra={"steps": steps, "config": cfg.to_dict(), "selected_by": reason,
+                                  "trained_steps": int(list_checkpoints(out)[-1][0])})
+    norm.venv.close()
+    return path

@@ -64,15 +64,18 @@ def _add_train(sub) -> None:
 
 
 def cmd_train(args) -> int:
-    from agents.train import TrainConfig, load_toml, train
+    from agents.train import TrainConfig, list_checkpoints, load_toml, resumed_config, train
 
     options = load_toml(args.config) if args.config else {}
     for f in dataclasses.fields(TrainConfig):
         value = getattr(args, f.name, None)
         if value is not None:
-            options[f.name] = value
-    cfg = TrainConfig.from_dict(options)
-    policy = train(cfg, args.out, resume=args.resume)
+            options[f.name] = tuple(value) if f.name == "net_arch" else value
+    if args.resume and list_checkpoints(args.out):
+        # A resumed run continues its saved config; the options given here are overrides.
+        policy = train(resumed_config(args.out)[0], args.out, resume=True, overrides=options)
+    else:
+        policy = train(TrainConfig.from_dict(options), args.out, resume=args.resume)
     print(f"trained policy: {policy}")
     return 0
 

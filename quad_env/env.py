@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from quad_env.dynamics import X, Y, Z
 from quad_env.task import DEFAULT_ACTION_SCALE, TrackingTask
 
 
@@ -54,17 +55,21 @@ class QuadFIBSEnv(gym.Env):
 
     ## Rewards
     r = ½ exp(−‖e_xyz‖ / 3 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking
-    terms give 1 for perfect tracking, keep a slope out to the 10 m divergence limit and reward
+    terms give 1 for perfect tracking, keep a slope out to the 10–15 m divergence limit and reward
     centimetre precision; a termination subtracts 10 (see ``RewardConfig``).
 
     ## Starting State
-    At rest, hovering at the reference's initial point (plus a uniform offset of up to
-    ``start_offset`` per axis in randomised scenarios), rotors at the nominal hover speed.
+    Randomised scenarios start on the reference: its position and velocity at t = 0, the
+    attitude and rotor speeds that produce its acceleration (nominal model). The paper runs
+    (``Scenario.start = "rest"``) start at rest, hovering at the reference's initial point.
+    Every randomised draw lies inside the IBS's authority (``quad_env.authority``) except in
+    ``beyond-authority``.
 
     ## Episode End
     Terminated on a crash (floor hit faster than 3 m/s), a non-finite state, tilt beyond 80°,
-    or position error beyond the scenario's ``max_error`` (5 m; 10 m in ``train`` and
-    ``eval-storm``, 15 m in the paper runs, whose 10 m altitude step is itself an error);
+    or position error beyond the scenario's ``max_error`` (at least the largest reference step
+    plus 5 m: 15 m in ``train`` and the paper runs, whose 10 m altitude step is itself an
+    error; 10 m in the held-out families);
     ``info["termination_reason"]`` says which. Truncated after ``max_episode_steps`` control
     steps (default: scenario duration / control period, e.g. 1500 steps = 30 s for ``train``,
     2500 = 50 s for the paper scenarios). ``gym.make(..., max_episode_steps=N)`` adds
@@ -80,7 +85,8 @@ class QuadFIBSEnv(gym.Env):
     control period in seconds (0.02 by default: 50 Hz slot, 500 Hz physics and IBS).
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release. Scenario versions count the changes of each distribution since
+      (``train`` v3: draws inside the IBS's authority, start on the reference, 15 m limit).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
@@ -109,6 +115,7 @@ class QuadFIBSEnv(gym.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.task.obs_dim,), np.float32)
         self._rows = np.zeros(1, dtype=np.int64)
         self._renderer = None
+        self._trail: list[np.ndarray] = []
 
     @property
     def scenario(self):
@@ -117,14 +124,17 @@ class QuadFIBSEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.task.reset_rows(self._rows, [self.task.sample(self.np_random)])
+        if self.render_mode is not None:
+            # The trail is recorded from the simulation, whether or not render() is called.
+            self._trail = [self.task.loop.state[0, [X, Y, Z]].copy()]
         if self._renderer is not None:
             self._renderer.reset(self.task, 0)
         return self._obs(), self.task.info_row(0)
 
     def step(self, action):
         self.task.step(action, single=True)
-        if self._renderer is not None:
-            self._renderer.record(self.task, 0)
+        if self.render_mode is not None:
+            self._trail.append(self.task.loop.state[0, [X, Y, Z]].copy())
         if self.render_mode == "human":
             self.render()
         return (self._obs(), float(self.task.reward[0]), bool(self.task.terminated[0]),
@@ -142,7 +152,7 @@ class QuadFIBSEnv(gym.Env):
 
             self._renderer = Renderer(self.render_mode)
             self._renderer.reset(self.task, 0)
-        return self._renderer.draw(self.task, 0)
+        return self._renderer.draw(self.task, 0, np.array(self._trail))
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from quad_env import references
-from quad_env.dynamics import rotation_matrix
+from quad_env.dynamics import PHI, PSI, THETA, X, Y, Z, rotation_matrix
 
 
 class Renderer:
@@ -23,32 +23,25 @@ class Renderer:
         dpi = 80
         self.fig = plt.figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
         self.ax = self.fig.add_subplot(projection="3d")
-        self.trail: list[np.ndarray] = []
         self.ref_path = np.zeros((0, 3))
 
     def reset(self, task, r: int) -> None:
-        """Forget the trail and sample the episode's reference path."""
+        """Sample the episode's reference path."""
         steps = task.max_episode_steps
         t = np.linspace(0.0, steps * task.dt, min(steps, 500) + 1)
         coeffs = np.repeat(task.loop.ref[r:r + 1], t.size, axis=0)
         self.ref_path = references.evaluate(coeffs, t)[:, 0, :3]
-        self.trail = []
-        self.record(task, r)
 
-    def record(self, task, r: int) -> None:
-        s = task.loop.state[r]
-        self.trail.append(np.array([s[8], s[10], s[6]]))
-
-    def draw(self, task, r: int):
+    def draw(self, task, r: int, trail: np.ndarray):
+        """The frame: reference, ``trail (k, 3)`` [m] flown so far (x, y, z), the vehicle."""
         ax = self.ax
         ax.cla()
         ref = self.ref_path
         ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1, label="reference")
-        trail = np.array(self.trail)
         ax.plot(trail[:, 0], trail[:, 1], trail[:, 2], "C0", lw=1.5, label="flown")
         s = task.loop.state[r]
-        pos = np.array([s[8], s[10], s[6]])
-        rot = rotation_matrix(s[0], s[2], s[4])
+        pos = s[[X, Y, Z]]
+        rot = rotation_matrix(s[PHI], s[THETA], s[PSI])
         arm = task.params.vehicle.arm_length * 3.0
         for axis, colour in ((0, "C3"), (1, "C2")):
             tip = rot[:, axis] * arm

@@ -1,4 +1,5 @@
-"""The shipped policy: small, weights-only, made by the documented config, better than fuzzy."""
+"""The shipped policy: small, weights-only, made by the documented config, chosen on validation
+seeds; what it does and does not beat, on the failure-aware score."""
 
 import json
 import sys
@@ -11,6 +12,7 @@ from agents.policy import WEIGHTS_FORMAT, PPOCompensator
 from experiments import stats
 from experiments.compensators import make_compensator, shipped_policy
 from experiments.evaluate import rollout
+from quad_env.seeds import TEST_SEED, VALIDATION_SEED
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -19,7 +21,7 @@ else:  # pragma: no cover
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = shipped_policy()
-SEEDS = list(range(1_000_000, 1_000_032))  # the compare command's held-out seeds
+SEEDS = list(range(TEST_SEED, TEST_SEED + 64))  # test seeds, never seen in selection
 
 
 def test_shipped_policy_is_small_and_weights_only():
@@ -34,29 +36,48 @@ def test_shipped_policy_is_small_and_weights_only():
     assert out.shape == (3, 4) and out.dtype == np.float32 and np.all(np.abs(out) <= 1)
 
 
-def test_shipped_policy_was_made_by_the_documented_config():
+def test_shipped_policy_was_made_by_the_documented_config_and_chosen_on_validation():
     documented = tomllib.loads((ROOT / "experiments/configs/ppo_shipped.toml").read_text())["train"]
     meta = json.loads(SHIPPED.with_suffix(".json").read_text())["meta"]
     for key, value in documented.items():
         assert meta["config"][key] == value, key
-    assert meta["steps"] >= documented["total_timesteps"]
+    assert meta["trained_steps"] >= documented["total_timesteps"]
+    assert 0 < meta["steps"] <= meta["trained_steps"]
+    assert f"validation episodes (seeds {VALIDATION_SEED}" in meta["selected_by"]
+    manifest = json.loads((ROOT / "agents/shipped/manifest.json").read_text())
+    assert manifest["shipped"]["steps"] == meta["steps"]
 
 
-def _rmse(comp, scenario, seeds):
+def _scores(comp, scenario, seeds):
     roll = rollout(comp, scenario, seeds)
-    return roll.metrics(t_skip=2.0)["rmse_3d"], roll.failed
+    return roll.score(2.0), roll.completed
 
 
-@pytest.mark.parametrize("scenario", ["train", "paper-wind"])
-def test_shipped_policy_beats_the_fuzzy_compensator(scenario):
-    """Lower 3-D RMSE (IQM of paired differences, 95% CI below zero) and no more failures."""
-    seeds = SEEDS if scenario == "train" else SEEDS[:1]
-    ppo, ppo_failed = _rmse(make_compensator("ppo"), scenario, seeds)
-    fuzzy, fuzzy_failed = _rmse(make_compensator("fuzzy"), scenario, seeds)
-    assert ppo_failed.sum() <= fuzzy_failed.sum()
-    ok = np.isfinite(ppo) & np.isfinite(fuzzy)
-    diff = stats.paired_difference(ppo[ok], fuzzy[ok], "iqm", n_boot=2000, seed=0)
-    if ok.sum() > 1:
-        assert diff["ci95"][1] < 0.0, diff
+@pytest.mark.parametrize("scenario,margin", [("eval-heavy", 0.2), ("paper-wind", 0.02)])
+def test_shipped_policy_beats_the_fuzzy_compensator(scenario, margin):
+    """Failure-aware score, mean paired difference: the whole interval below −margin [m].
+
+    Measured (README): −0.27 m on eval-heavy (256 test seeds, interval ±0.004 m) — the margin
+    leaves room for a harmless change of the random stream — and −0.047 m on the
+    deterministic paper-wind run.
+    """
+    seeds = SEEDS if scenario.startswith("eval") else SEEDS[:1]
+    ppo, ppo_ok = _scores(make_compensator("ppo"), scenario, seeds)
+    fuzzy, fuzzy_ok = _scores(make_compensator("fuzzy"), scenario, seeds)
+    diff = stats.paired_difference(ppo, fuzzy, "mean", n_boot=2000, seed=0)
+    if len(seeds) > 1:
+        assert diff["ci95"][1] < -margin, diff
+        assert ppo_ok.sum() >= fuzzy_ok.sum()
     else:  # paper-wind is deterministic: one episode, no interval
-        assert diff["estimate"] < 0.0, diff
+        assert diff["estimate"] < -margin, diff
+
+
+def test_shipped_policy_wins_most_train_episodes_but_fails_some_that_fuzzy_completes():
+    """What the README reports on `train`: PPO scores better on most paired episodes, yet it
+    tilts out of a few that fuzzy and bare IBS complete (256 test seeds: 3 of 256)."""
+    ppo, ppo_ok = _scores(make_compensator("ppo"), "train", SEEDS)
+    fuzzy, fuzzy_ok = _scores(make_compensator("fuzzy"), "train", SEEDS)
+    poi = stats.paired_probability_of_improvement(ppo, fuzzy, n_boot=2000)
+    assert poi["ci95"][0] > 0.8, poi
+    assert fuzzy_ok.all()
+    assert ppo_ok.mean() >= 0.9

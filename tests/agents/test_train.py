@@ -166,8 +166,8 @@ def test_resume_continues_steps_and_schedule(tiny_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
     before = PPO.load(run / "rl_model_1024_steps.zip", device="cpu")
-    cfg = dataclasses.replace(TrainConfig(**TINY_TRAIN), total_timesteps=2048)
-    policy = train(cfg, run, resume=True)
+    policy = train(TrainConfig(**TINY_TRAIN), run, resume=True,
+                   overrides={"total_timesteps": 2048})
     assert [s for s, _ in list_checkpoints(run)] == [512, 1024, 1536, 2048]
     for steps in (1536, 2048):
         assert (run / f"rl_model_vecnormalize_{steps}_steps.pkl").is_file()
@@ -194,6 +194,7 @@ def test_resume_continues_steps_and_schedule(tiny_run, tmp_path):
         assert [int(r["steps"]) for r in csv.DictReader(f)] == [512, 1024, 1536, 2048]
     manifest = json.loads((run / "manifest.json").read_text())
     assert manifest["config"]["total_timesteps"] == 2048
+    assert manifest["resume_overrides"] == {"total_timesteps": 2048}
     for name, digest in manifest["files"].items():
         assert sha256(run / name) == digest, name
     assert json.loads((run / "policy.json").read_text())["meta"]["steps"] == 2048
@@ -266,5 +267,50 @@ def test_resume_after_an_interrupted_checkpoint(tiny_run, tmp_path, monkeypatch)
         _interrupt_vecnormalize_save(m)
         with pytest.raises(KeyboardInterrupt):
             save_checkpoint(model, norm, run, cfg, 1536)
-    train(dataclasses.replace(cfg, total_timesteps=2048), run, resume=True)
+    train(cfg, run, resume=True, overrides={"total_timesteps": 2048})
     assert [s for s, _ in list_checkpoints(run)][-1] == 2048
+
+
+def test_resume_keeps_the_saved_budget_and_settings(tiny_run, tmp_path, capsys):
+    """A default config passed on resume does not turn a 1,024-step run into 3 M steps."""
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    train(TrainConfig(), run, resume=True)
+    assert [s for s, _ in list_checkpoints(run)] == [512, 1024]
+    assert json.loads((run / "manifest.json").read_text())["config"]["total_timesteps"] == 1024
+    assert "saved config" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=r"keeps its own \['n_envs'\]"):
+        train(TrainConfig(), run, resume=True, overrides={"n_envs": 8})
+
+
+def test_budget_below_one_rollout_is_an_error():
+    with pytest.raises(ValueError, match="below one rollout"):
+        TrainConfig(**{**TINY_TRAIN, "total_timesteps": 1})
+
+
+def test_unknown_scenario_fails_before_anything_is_written(tmp_path):
+    with pytest.raises(ValueError, match="unknown scenario 'nosuch'"):
+        TrainConfig(**{**TINY_TRAIN, "scenario": "nosuch"})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_writes_a_checkpoint_that_resumes(tmp_path, monkeypatch, capsys):
+    from stable_baselines3 import PPO
+
+    calls = []
+    real = PPO.train
+
+    def interrupted_after_one_update(self):
+        real(self)
+        calls.append(self.num_timesteps)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(PPO, "train", interrupted_after_one_update)
+    cfg = TrainConfig(**{**TINY_TRAIN, "checkpoint_every": 1024})
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path)
+    assert [s for s, _ in list_checkpoints(tmp_path)] == [512]  # not lost: saved on Ctrl-C
+    assert "interrupted" in capsys.readouterr().err
+    train(cfg, tmp_path, resume=True)
+    assert [s for s, _ in list_checkpoints(tmp_path)] == [512, 1024]

@@ -157,12 +157,24 @@ def test_evaluate_corrupted_checkpoint_exits_2(tiny_run, tmp_path, capsys):
     _one_line_error(capsys, "evaluate", "corrupted")
 
 
+def test_evaluate_pickled_objects_are_not_a_policy(tiny_run, tmp_path, capsys):
+    import torch
+
+    bad = tmp_path / "objects.pt"
+    torch.save({"layer": {1, 2, 3}, "fn": print}, bad)
+    (tmp_path / "objects.json").write_text((tiny_run / "policy.json").read_text())
+    assert _evaluate(tmp_path / "out", "--compensator", f"ppo:{bad}") == EXIT_USAGE
+    err = _one_line_error(capsys, "evaluate", "not a weights-only policy")
+    assert "weights_only" not in err and "trust" not in err
+
+
 def test_evaluate_random_bytes_checkpoint_gives_one_line(tiny_run, tmp_path, capsys):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(np.random.default_rng(0).bytes(4096))
     (tmp_path / "bad.json").write_text((tiny_run / "policy.json").read_text())
     assert _evaluate(tmp_path / "out", "--compensator", f"ppo:{bad}") == EXIT_USAGE
-    _one_line_error(capsys, "evaluate", "corrupted")
+    err = _one_line_error(capsys, "evaluate", "not a weights-only policy")
+    assert "weights_only" not in err  # never torch's advice to unpickle it anyway
 
 
 def test_evaluate_ppo_without_a_path(tmp_path, capsys, monkeypatch):
@@ -351,11 +363,40 @@ def test_train_flags_override_the_toml_config(tmp_path):
     (["--n-envs", "0"], "n_envs"),
     (["--observation", "pixels"], "observation"),
     (["--config", "/nonexistent.toml"], "not found"),
-], ids=["n-envs", "observation", "config"])
+    (["--scenario", "nosuch"], "unknown scenario 'nosuch'"),
+    (["--total-timesteps", "1"], "below one rollout"),
+], ids=["n-envs", "observation", "config", "scenario", "budget"])
 def test_train_bad_options_exit_2(tmp_path, capsys, args, fragment):
     assert main(["train", "--out", str(tmp_path / "run"), *args]) == EXIT_USAGE
     _one_line_error(capsys, "train", fragment)
     assert not (tmp_path / "run").exists()
+
+
+def test_train_out_that_is_a_file_exits_2_at_once(tmp_path, capsys):
+    a_file = tmp_path / "run"
+    a_file.write_text("mine")
+    assert main(["train", "--out", str(a_file), "--scenario", "hover"]) == EXIT_USAGE
+    _one_line_error(capsys, "train", "is a file")
+    assert a_file.read_text() == "mine"
+
+
+def test_train_resume_through_the_cli_keeps_the_saved_budget(tiny_run, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    assert main(["train", "--resume", "--out", str(run)]) == 0
+    cfg = json.loads((run / "manifest.json").read_text())["config"]
+    assert cfg["total_timesteps"] == 1024  # not the CLI default of 3,000,000
+    assert main(["train", "--resume", "--out", str(run), "--total-timesteps", "1536",
+                 "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "overridden: {'total_timesteps': 1536" in err
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert manifest["config"]["total_timesteps"] == 1536
+    assert manifest["resume_overrides"]["total_timesteps"] == 1536
+    assert main(["train", "--resume", "--out", str(run), "--n-envs", "8"]) == EXIT_USAGE
+    _one_line_error(capsys, "train", "keeps its own ['n_envs']")
 
 
 def test_train_bad_flag_type_is_an_argparse_error(tmp_path):

@@ -107,8 +107,10 @@ def test_authority_holds_for_every_named_scenario():
         req = requirement(s.sample(np.random.default_rng(0), 20), s.duration)
         if s.authority == "beyond":
             assert not req.inside(LIMIT).any(), s.name
-        else:
-            assert req.inside(LIMIT).all(), s.name  # the paper's runs too
+        elif s.authority == "inside":
+            assert req.inside(LIMIT).all(), s.name
+        else:  # the paper's runs: within the limits (paper-wind needs 36.3° of 45°)
+            assert np.all(req.tilt <= LIMIT) and np.all(req.thrust <= req.thrust_max), s.name
 
 
 def test_rejection_reproduces_and_reports_an_impossible_family():

@@ -480,3 +480,21 @@ def test_bad_render_mode(mode):
     with pytest.raises(ValueError, match=rf"render_mode '{mode}' is invalid; valid: None, "
                        r"rgb_array, human"):
         QuadFIBSEnv(render_mode=mode)
+
+
+def test_the_trail_comes_from_the_simulation_not_from_render_calls():
+    """Rendering once at the end shows the whole flown trail, as rendering every step does."""
+    frames = []
+    for render_every_step in (False, True):
+        env = QuadFIBSEnv(scenario="train", render_mode="rgb_array")
+        env.reset(seed=3)
+        for _ in range(60):
+            env.step(np.zeros(4, np.float32))
+            if render_every_step:
+                env.render()
+        frames.append(env.render())
+        env.close()
+    np.testing.assert_array_equal(frames[0], frames[1])
+    fresh = QuadFIBSEnv(scenario="train", render_mode="rgb_array")
+    fresh.reset(seed=3)
+    assert not np.array_equal(fresh.render(), frames[0])  # the trail is in the picture
