@@ -17,8 +17,8 @@ training statistics, the tanh MLP, the mean action head, clip to [-1, 1].
 from __future__ import annotations
 
 import json
-import pickle
 import math
+import pickle
 from pathlib import Path
 from typing import Any
 
