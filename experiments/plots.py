@@ -76,31 +76,41 @@ def bar_chart(summary: Sequence[dict], out: Path) -> Path:
     """Mean failure-aware 3-D RMSE with 95 % bootstrap intervals, grouped by scenario.
 
     The statistic of the tables beside it (``score_3d_mean``); bars on fewer than 10 episodes
-    are hatched.
+    are hatched; beyond-authority families get their own panel (their scale is another).
     """
+    from quad_env.scenarios import BEYOND_SCENARIOS
+
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
+    groups = [g for g in ([s for s in scenarios if s not in BEYOND_SCENARIOS],
+                          [s for s in scenarios if s in BEYOND_SCENARIOS]) if g]
     comps = list(dict.fromkeys(r["compensator"] for r in summary))
     width = 0.8 / max(len(comps), 1)
-    fig, ax = plt.subplots(figsize=(max(7, 1.3 * len(scenarios)), 4.0))
-    for j, comp in enumerate(comps):
-        for i, scen in enumerate(scenarios):
-            rec = next((r for r in summary if r["scenario"] == scen and r["compensator"] == comp),
-                       None)
-            if rec is None:
-                continue
-            x = i + (j - (len(comps) - 1) / 2) * width
-            y = rec["score_3d_mean"]
-            lo, hi = rec["score_3d_mean_ci95"]
-            err = None if lo is None or not np.isfinite(lo) else [[y - lo], [hi - y]]
-            ax.bar(x, y, width, yerr=err, capsize=3, color=_colour(comp, j),
-                   hatch="//" if rec["unreliable"] else None, edgecolor="white",
-                   label=_label(comp) if i == 0 else None)
-    ax.set_xticks(range(len(scenarios)), scenarios, rotation=20, ha="right")
-    ax.set_ylabel("failure-aware 3-D RMSE,\nmean over all episodes [m]")
-    ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
-    ax.set_title("Tracking score by scenario (lower is better; 95 % bootstrap CI; "
+    fig, axes = plt.subplots(1, len(groups), squeeze=False,
+                             figsize=(max(7, 1.3 * len(scenarios) + 1), 4.0),
+                             gridspec_kw={"width_ratios": [len(g) for g in groups]})
+    for ax, group in zip(axes[0], groups, strict=True):
+        for j, comp in enumerate(comps):
+            for i, scen in enumerate(group):
+                rec = next((r for r in summary
+                            if r["scenario"] == scen and r["compensator"] == comp), None)
+                if rec is None:
+                    continue
+                x = i + (j - (len(comps) - 1) / 2) * width
+                y = rec["score_3d_mean"]
+                lo, hi = rec["score_3d_mean_ci95"]
+                err = None if lo is None or not np.isfinite(lo) else [[y - lo], [hi - y]]
+                ax.bar(x, y, width, yerr=err, capsize=3, color=_colour(comp, j),
+                       hatch="//" if rec["unreliable"] else None, edgecolor="white",
+                       label=_label(comp) if i == 0 else None)
+        ax.set_xticks(range(len(group)), group, rotation=20, ha="right")
+        ax.grid(alpha=0.3, axis="y")
+        if group[0] in BEYOND_SCENARIOS:
+            ax.set_title("beyond authority\n(reported apart)", fontsize=9)
+    axes[0, 0].set_ylabel("failure-aware 3-D RMSE,\nmean over all episodes [m]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Tracking score by scenario (lower is better; 95 % bootstrap CI; "
                  "hatched: n < 10)", fontsize=10)
+    fig.tight_layout()
     return save(fig, out / "bars_score_3d.png")
 
 
@@ -118,7 +128,9 @@ def performance_profiles(rolls: Mapping[tuple[str, str], object], out: Path,
         ax.set_visible(False)
     for ax, scen in zip(axes.flat, scenarios, strict=False):
         group = {c: r for (s, c), r in rolls.items() if s == scen}
-        top = max(float(np.nanmax(r.score(t_skip))) for r in group.values())
+        # Up to the worst completed episode: failures never reach any τ anyway.
+        done = [r.score(t_skip)[r.completed] for r in group.values() if r.completed.any()]
+        top = 1.1 * max((float(d.max()) for d in done), default=1.0)
         taus = np.linspace(0.0, top, 200)
         for j, (name, roll) in enumerate(group.items()):
             n = roll.seeds.size

@@ -135,8 +135,8 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
                 text += f"; {a} − {b} {num(d, 4, True)} m (one episode, no interval)"
             elif lo is not None and hi is not None and (hi < 0 or lo > 0):
                 word = "better" if hi < 0 else "worse"
-                text += (f"; {a} {word} than {b} by {num(abs(d))} m "
-                         f"[{num(lo, 3, True)}, {num(hi, 3, True)}]")
+                text += (f"; {a} {word} than {b} (Δ {num(d, 3, True)} m "
+                         f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
             else:
                 text += (f"; {a} vs {b} not distinguishable ({num(d, 3, True)} m "
                          f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
@@ -156,6 +156,10 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
     """The ``report.md`` of ``quadfibs compare``: conclusion, tables, captioned figures."""
     main = [r for r in records if r["scenario"] not in BEYOND_SCENARIOS]
     beyond = [r for r in records if r["scenario"] in BEYOND_SCENARIOS]
+    try:
+        policy = str(Path(policy).resolve().relative_to(Path.cwd()))
+    except ValueError:
+        pass
     lines = ["# quadfibs compare", "",
              f"Policy `{policy}`; test seeds {seeds[0]}–{seeds[-1]} ({len(seeds)} episodes per "
              "randomised scenario, the same episodes for every compensator; deterministic "

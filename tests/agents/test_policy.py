@@ -159,14 +159,14 @@ def test_unknown_file_type(tmp_path):
 def test_random_bytes_weights(tiny_run, tmp_path):
     pt = _copy_pt(tiny_run, tmp_path)
     pt.write_bytes(np.random.default_rng(0).bytes(4096))
-    _expect_checkpoint_error(pt, "corrupted", one_line=False)
+    _expect_checkpoint_error(pt, "not a weights-only policy", one_line=False)
 
 
 def test_random_bytes_weights_message_is_one_clear_line(tiny_run, tmp_path):
     pt = _copy_pt(tiny_run, tmp_path)
     pt.write_bytes(np.random.default_rng(0).bytes(4096))
-    msg = _expect_checkpoint_error(pt, "corrupted")
-    assert "weights_only set to `False`" not in msg  # never advise unpickling a bad file
+    msg = _expect_checkpoint_error(pt, "not a weights-only policy")
+    assert "weights_only" not in msg  # never advise unpickling a bad file
 
 
 def test_truncated_weights(tiny_run, tmp_path):

@@ -521,3 +521,24 @@ def test_interrupted_evaluate_keeps_the_previous_summary(tmp_path, monkeypatch, 
     assert "interrupted" in capsys.readouterr().err
     assert (tmp_path / "summary.json").read_bytes() == before
     _no_temp_files(tmp_path)
+
+
+def test_every_result_file_is_strict_json(tiny_run, tmp_path, monkeypatch):
+    """compare (with its robustness map), paper, evaluate and a training run: no NaN tokens."""
+    from experiments import runner
+
+    monkeypatch.setattr(runner, "ROBUSTNESS_EPISODES", 1)
+    out = tmp_path / "cmp"
+    assert main(["compare", "--scenarios", "hover", "--episodes", "1",
+                 "--policy", str(tiny_run / "policy.pt"), "--out", str(out)]) == 0
+    assert main(["paper", "--out", str(tmp_path / "paper")]) == 0
+    assert _evaluate(tmp_path / "ev") == 0
+    files = [*out.rglob("*.json"), *(tmp_path / "paper").rglob("*.json"),
+             *(tmp_path / "ev").rglob("*.json"), *tiny_run.glob("*.json")]
+    names = {p.name for p in files}
+    assert {"summary.json", "paired.json", "robustness_map.json", "manifest.json",
+            "references.json", "policy.json"} <= names
+    for path in files:
+        _strict_json(path)
+    # One episode: intervals are undefined, written as null (not NaN).
+    assert _strict_json(out / "summary.json")[0]["score_3d_mean_ci95"] == [None, None]
