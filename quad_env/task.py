@@ -255,8 +255,8 @@ class TrackingTask:
         self.code[rows] = T_NONE
 
     def sample(self, rng: np.random.Generator) -> EpisodeSpec:
-        """One episode of the scenario drawn from ``rng``."""
-        return self.scenario.sample(rng, 1, self.params)
+        """One episode of the scenario drawn from ``rng``, inside this IBS's tilt authority."""
+        return self.scenario.sample(rng, 1, self.params, self.loop.gains.max_tilt)
 
     def check_action(self, action: np.ndarray, single: bool = False) -> np.ndarray:
         """Validate ``action`` — ``(4,)`` if ``single`` else ``(n, 4)``; clip it to [-1, 1].

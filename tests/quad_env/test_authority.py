@@ -124,3 +124,16 @@ def test_rejection_reproduces_and_reports_an_impossible_family():
     # A stricter tilt limit rejects more: the sampler uses the IBS's own limit.
     strict = s.sample(np.random.default_rng(5), 30, max_tilt=math.radians(20.0))
     assert np.all(requirement(strict, s.duration).tilt <= TILT_MARGIN * math.radians(20.0))
+
+
+def test_the_task_samples_against_its_own_ibs_tilt_limit():
+    import dataclasses
+
+    from quad_env.task import TrackingTask
+
+    strict = dataclasses.replace(PAPER_GAINS, max_tilt=math.radians(20.0))
+    task = TrackingTask(1, "train", gains=strict)
+    s = get_scenario("train")
+    for seed in range(20):
+        spec = task.sample(np.random.default_rng(seed))
+        assert requirement(spec, s.duration).tilt[0] <= TILT_MARGIN * math.radians(20.0)
