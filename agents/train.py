@@ -1,4 +1,4 @@
-"""PPO training of the residual compensator (DESIGN §7).
+"""PPO training of the residual compensator (README, The learned residual).
 
 Reads top to bottom: a :class:`TrainConfig`, the batched env behind the SB3 adapter and
 VecNormalize, PPO with a residual-friendly start (zero action mean, low log-std: an untrained

@@ -1,4 +1,4 @@
-"""The compensation-slot contract shared by every compensator (DESIGN §4).
+"""The compensation-slot contract shared by every compensator (docs/model.md, Compensation slot).
 
 A compensator maps observations to actions in ``[-1, 1]^4``. The environment multiplies the
 action by its ``action_scale`` (ΔFx, ΔFy, ΔFz in N, world frame, z up; ΔMψ in N·m) and adds the

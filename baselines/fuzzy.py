@@ -1,4 +1,4 @@
-"""The paper's fuzzy compensator (Shraim et al. 2017, §4; DESIGN §4).
+"""The paper's fuzzy compensator (Shraim et al. 2017, §4; docs/model.md, Compensation slot).
 
 Four independent zero-order Sugeno fuzzy logic controllers, one per channel (x, y, z, ψ). Each
 takes the scaled error e′ = G1·e and its scaled derivative Δe′ = G2·ė, fuzzifies both with three
@@ -15,7 +15,7 @@ positive (−) or both negative (+). Near zero the controller is therefore a PD 
 Kp = G1·G3 and Kd = G2·G3 (see :attr:`FuzzyGains.kp`, :attr:`FuzzyGains.kd`).
 
 Figure 5 of the paper (the membership functions) is missing from the available text; the
-shoulder/triangle shapes here are our reading of it (DESIGN §4).
+shoulder/triangle shapes here are our reading of it (docs/model.md, Compensation slot).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``quadfibs bench``: throughput of every layer, measured in one run (DESIGN §8).
+"""``quadfibs bench``: throughput of every layer, measured in one run (docs/benchmarks.md).
 
 Ratios inside one run are what to compare on a noisy 2-core machine; each figure is the best
 of ``repeats`` timings.

@@ -1,4 +1,4 @@
-"""Batched, paired evaluation of compensators (DESIGN §6).
+"""Batched, paired evaluation of compensators (docs/evaluation.md).
 
 Episode ``i`` of a run with seeds ``s`` is drawn exactly as ``env.reset(seed=s[i])`` draws it,
 so every compensator meets the same episodes (common random numbers) and a single

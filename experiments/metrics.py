@@ -1,4 +1,4 @@
-"""Per-episode tracking metrics (DESIGN §6), pure numpy.
+"""Per-episode tracking metrics (docs/evaluation.md), pure numpy.
 
 Inputs are batches of ``n`` episodes sampled at ``T`` control steps. Sample ``k`` is the state
 after ``k + 1`` control periods, so it sits at time ``t_k = (k + 1) * dt``. Episodes that end

@@ -1,4 +1,4 @@
-"""Aggregate statistics over episodes (DESIGN §6): IQM, bootstrap CIs, paired comparisons.
+"""Aggregate statistics over episodes (docs/evaluation.md): IQM, bootstrap CIs, paired comparisons.
 
 Pure numpy and seeded: the same inputs and seed always give the same numbers. Bootstrap
 intervals are percentile intervals over resamples drawn with replacement from the sample

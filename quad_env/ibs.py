@@ -1,4 +1,4 @@
-"""Integral back-stepping (IBS) base controller, paper §3 as corrected in DESIGN §2.
+"""Integral back-stepping (IBS) base controller, paper §3 as corrected in docs/model.md.
 
 The controller knows only the nominal design model (:func:`quad_env.params.pack_nominal`),
 never the plant's true parameters. Per loop (c, c′, λ) the error dynamics have the
@@ -34,7 +34,7 @@ N_INTEGRATORS = 6
 
 @dataclass(frozen=True)
 class IBSGains:
-    """IBS gains (paper §3; c9–c12, λ5, λ6 are our choice, DESIGN §2) and output limits."""
+    """IBS gains (paper §3; c9–c12, λ5, λ6 are our choice, docs/model.md) and output limits."""
 
     c1: float = 10.0
     c2: float = 2.0
@@ -174,7 +174,8 @@ def ibs_row(
     e8 = c7 * e7 + ref_buf[1, 2] + lam4 * integ[3] - dz
     az = (1.0 - c7 * c7 + lam4) * e7 + (c7 + c8) * e8 - c7 * lam4 * integ[3] + ref_buf[2, 2]
 
-    # Desired force with the compensation added before the inversion (DESIGN §4).
+    # Desired force, the compensation added before the inversion (docs/model.md, Compensation
+    # slot).
     fx = m * ax + comp[0]
     fy = m * ay + comp[1]
     fz = m * (g + az) + comp[2]

@@ -1,4 +1,4 @@
-"""Physical parameters of the quadrotor as frozen dataclasses in SI units (DESIGN §3).
+"""Physical parameters of the quadrotor as frozen dataclasses in SI units (docs/model.md).
 
 The dataclasses are the human-facing description; :func:`pack_plant` and :func:`pack_nominal`
 turn them into flat float64 vectors that the compiled core reads by the index constants below.
@@ -27,7 +27,7 @@ def _check(obj: object, name: str, low: float, high: float = math.inf, *, closed
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Rigid body and rotor-map constants of the paper (§2.3; units per DESIGN §2 item 9)."""
+    """Rigid body and rotor-map constants of the paper (§2.3; units: docs/model.md, erratum 9)."""
 
     mass: float = 1.0
     """Vehicle mass m [kg]."""
@@ -70,7 +70,7 @@ class VehicleParams:
 
 @dataclass(frozen=True)
 class AeroParams:
-    """Blade-element and body-drag terms (not in the paper; OS4 values + our refit, DESIGN §3)."""
+    """Blade-element and body-drag terms (not in the paper: OS4 values, refit; docs/model.md)."""
 
     rotor_radius: float = 0.15
     """Rotor radius R [m] (OS4 glob.m)."""
@@ -116,7 +116,7 @@ class AeroParams:
 
 @dataclass(frozen=True)
 class ActuatorParams:
-    """Rotor-speed limits and motor lag (not in the paper; DESIGN §3)."""
+    """Rotor-speed limits and motor lag (not in the paper; docs/model.md, Parameters)."""
 
     omega_min: float = 0.0
     """Lowest rotor speed Ω_min [rad/s]."""

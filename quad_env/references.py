@@ -1,4 +1,4 @@
-"""Reference trajectories with analytic velocity and acceleration, batched (DESIGN §5).
+"""Reference trajectories with analytic velocity and acceleration, batched (README, Scenarios).
 
 Every trajectory is one coefficient block per axis (x, y, z, ψ)::
 

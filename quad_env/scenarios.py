@@ -1,4 +1,4 @@
-"""Named, versioned disturbance scenarios (DESIGN §5).
+"""Named, versioned disturbance scenarios (docs/model.md, Authority; README, Scenarios).
 
 A :class:`Scenario` is a frozen description of the distributions an episode is drawn from;
 :meth:`Scenario.sample` turns a seeded generator into an :class:`~quad_env.simulator.EpisodeSpec`.

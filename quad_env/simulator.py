@@ -1,4 +1,4 @@
-"""Batched closed-loop simulator: plant + IBS + the compensation slot (DESIGN §1, §4).
+"""Batched closed-loop simulator: plant + IBS + the compensation slot (docs/model.md).
 
 One compiled kernel advances every vehicle by one control period: at each physics step the
 IBS computes U from the state, the reference and the held compensation, the mixer turns it

@@ -203,14 +203,17 @@ def test_episode_info_matches_sb3_monitor():
     ours.reset()
     ref.reset()
     rng = np.random.default_rng(2)
-    for _ in range(5):
+    ends = 0
+    for _ in range(15):  # three episodes each: the return must restart after every one
         a = _actions(rng, n=2, scale=0.3)
         _, _, d1, i1 = ours.step(a)
         _, _, d2, i2 = ref.step(a)
-    assert d1.all() and d2.all()
-    for k in range(2):
-        assert i1[k]["episode"]["l"] == i2[k]["episode"]["l"] == 5
-        assert i1[k]["episode"]["r"] == pytest.approx(i2[k]["episode"]["r"], abs=1e-5)
+        np.testing.assert_array_equal(d1, d2)
+        for k in np.flatnonzero(d1):
+            ends += 1
+            assert i1[k]["episode"]["l"] == i2[k]["episode"]["l"] == 5
+            assert i1[k]["episode"]["r"] == pytest.approx(i2[k]["episode"]["r"], abs=1e-5)
+    assert ends == 6
 
 
 def test_vec_normalize_wraps_the_adapter():

@@ -311,7 +311,7 @@ def test_paper_writes_summary_and_the_18_figures(tmp_path):
     for r in records:
         for key in ("rmse_x", "rmse_y", "rmse_z", "max_abs_error_xyz"):
             assert math.isfinite(r[key]) and r[key] >= 0, (r, key)
-        assert isinstance(r["crashed"], bool)
+        assert r["crashed"] is False and r["termination_reason"] == ""  # the paper's runs fly
         assert r["max_abs_error_xyz"] >= max(r["rmse_x"], r["rmse_y"], r["rmse_z"])
     pngs = sorted(tmp_path.rglob("*.png"))
     assert len(pngs) == 18

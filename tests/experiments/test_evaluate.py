@@ -108,7 +108,13 @@ def test_metrics_and_failures():
     assert roll.failed.all()
     ok = rollout(ZeroCompensator(), TINY, [0, 1])
     assert not ok.failed.any() and ok.reasons == ["", ""]
-    assert np.all(ok.metrics()["rmse_3d"] >= 0)
+    m = ok.metrics()
+    # The headline score of a completed episode is its RMSE; a failed one's is held at the
+    # limit after the failure (and its errors are capped there).
+    np.testing.assert_allclose(m["score_3d"], m["rmse_3d"], rtol=1e-12)
+    assert np.all((m["rmse_3d"] > 1e-4) & (m["rmse_3d"] < 1.0))
+    failed = roll.metrics()["score_3d"]
+    assert np.all((failed <= TIGHT.max_error + 1e-15) & (failed > 0.5 * TIGHT.max_error))
 
 
 def test_progress_counts_the_episodes():

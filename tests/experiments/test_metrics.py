@@ -213,3 +213,29 @@ def test_failure_aware_rmse_caps_at_the_limit_and_equals_rmse_when_completed():
 def test_failure_aware_rmse_bad_limit(limit):
     with pytest.raises(ValueError, match="limit"):
         failure_aware_rmse(np.zeros((1, 3, 4)), 0.02, limit)
+
+
+def test_max_abs_error_xyz_leaves_out_psi():
+    errors = np.zeros((1, 3, 4))
+    errors[0, :, :3] = [[0.1, -0.2, 0.05], [0.3, 0.0, -0.4], [0.0, 0.1, 0.0]]
+    errors[0, :, 3] = 3.0  # a large yaw error must not count
+    assert episode_metrics(errors, 0.1)["max_abs_error_xyz"][0] == pytest.approx(0.4)
+
+
+def test_reported_rmse_skips_exactly_the_paper_s_first_2_s():
+    """Records and the CLI skip 2 s (the paper's §4.6), not 1 s: a 100 m error in the first
+    2 s and a 1 m error after must give exactly 1 m."""
+    from experiments.evaluate import Rollout
+    from experiments.records import summary_record
+
+    dt, steps = 0.02, 250  # 5 s
+    t = (np.arange(steps) + 1) * dt
+    errors = np.zeros((1, steps, 4))
+    errors[0, :, 0] = np.where(t <= 2.0 + 1e-9, 100.0, 1.0)
+    roll = Rollout(scenario="x", compensator="zero", seeds=np.array([0]), dt=dt,
+                   errors=errors, valid=np.ones((1, steps), bool),
+                   compensation=np.zeros((1, steps, 4)), saturation=np.zeros((1, steps)),
+                   code=np.zeros(1, np.int64), error_limit=200.0)
+    rec = summary_record(roll)
+    assert rec["rmse_3d_common_mean"] == pytest.approx(1.0, rel=1e-12)
+    assert rec["score_3d_mean"] == pytest.approx(1.0, rel=1e-12)

@@ -1,4 +1,4 @@
-"""The plant (DESIGN §2–3): hover, kinematics, free fall, gyro terms, RK4 accuracy, batching,
+"""The plant (docs/model.md): hover, kinematics, free fall, gyro terms, RK4 accuracy, batching,
 ground effect, floor contact and input validation.
 
 References are independent of the code: scipy's rotations, closed-form free fall, the paper's
@@ -35,7 +35,7 @@ from quad_env.params import (
     pack_plant,
 )
 
-# State layout from the module docstring / DESIGN §2 (written out, not imported).
+# State layout from the module docstring / docs/model.md (written out, not imported).
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
 OMEGA = slice(12, 16)
 INFLOW = slice(16, 20)
@@ -124,7 +124,7 @@ def test_hover_full_plant_yaw_torque_matches_paper_d():
 
 
 def test_static_inflow_at_hover_matches_momentum_theory():
-    """DESIGN §3: v_h ≈ 3.663 m/s, λ_h = v_h/(Ω_h R) ≈ 0.1148; and T = 2ρA v² per rotor."""
+    """docs/model.md: v_h ≈ 3.663 m/s, λ_h = v_h/(Ω_h R) ≈ 0.1148; and T = 2ρA v² per rotor."""
     v = static_inflow(np.full(4, OMEGA_H), FULL, 10.0)
     assert v.shape == (4,)
     np.testing.assert_allclose(v, 3.663, atol=1e-3)

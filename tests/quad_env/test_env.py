@@ -1,4 +1,4 @@
-"""The single Gymnasium env ``QuadFIBS-v0`` (DESIGN §4–5): registration, API, rendering."""
+"""The single Gymnasium env ``QuadFIBS-v0`` (docs/model.md): registration, API, rendering."""
 
 from __future__ import annotations
 

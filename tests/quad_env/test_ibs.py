@@ -1,7 +1,7 @@
-"""The IBS base controller (paper §3 as corrected in DESIGN §2).
+"""The IBS base controller (paper §3 as corrected in docs/model.md).
 
 Checks against independent references: the error polynomial
-s³ + (c + c′)s² + (cc′ + 1 + λ)s + λc′ of DESIGN §2 (numpy's roots) against numeric
+s³ + (c + c′)s² + (cc′ + 1 + λ)s + λc′ of docs/model.md (numpy's roots) against numeric
 Jacobians of the closed loop (design-model derivative + IBS law + integrators), the Lyapunov
 function of eq. (14) along a simulated step, the error-dynamics identity ė2 = −e1 − c′e2 at
 random states (gyroscopic terms included), scipy's rotations for the force inversion, and
@@ -21,7 +21,7 @@ from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
 from quad_env.params import DESIGN_PARAMS, pack_nominal, pack_plant
 from quad_env.simulator import ClosedLoop, EpisodeSpec, Rates, no_disturbance
 
-# State layout (DESIGN §2 / quad_env.dynamics docstring), written out rather than imported.
+# State layout (docs/model.md / quad_env.dynamics docstring), written out rather than imported.
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
 OMEGA = slice(12, 16)
 
@@ -357,7 +357,7 @@ def test_yaw_and_altitude_error_dynamics_identity_with_moving_reference(seed):
         assert dep == pytest.approx(-e - cp * ep, rel=1e-8, abs=1e-8), f"loop {loop}"
 
 
-# --- force inversion and compensation slot (DESIGN §2 erratum 6, §4) ---------------------------
+# --- force inversion and compensation slot (docs/model.md, erratum 6) ---------------------------
 
 
 def _desired_attitude(ibs: _Ibs, x, ref, comp):

@@ -1,4 +1,4 @@
-"""The rotor map U ↔ Ω² and its clipped inverse (DESIGN §2 erratum 2)."""
+"""The rotor map U ↔ Ω² and its clipped inverse (docs/model.md, erratum 2)."""
 
 import dataclasses
 
@@ -15,7 +15,7 @@ OMEGA_MIN, OMEGA_MAX = 0.0, 400.0
 
 
 def reference_u(omega):
-    """U from Ω written out from DESIGN §2 (independent of the code's rotor_map)."""
+    """U from Ω written out from docs/model.md (independent of the code's rotor_map)."""
     w = np.asarray(omega, dtype=float) ** 2
     w1, w2, w3, w4 = w[..., 0], w[..., 1], w[..., 2], w[..., 3]
     return np.stack(

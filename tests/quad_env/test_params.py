@@ -1,4 +1,4 @@
-"""Parameter dataclasses, presets, validation and the packed vectors (DESIGN §3)."""
+"""Parameter dataclasses, presets, validation and the packed vectors (docs/model.md, Parameters)."""
 
 import dataclasses
 import math
@@ -41,7 +41,7 @@ def test_presets_are_frozen(preset):
 
 
 def test_paper_values():
-    """DESIGN §3: the paper's vehicle constants."""
+    """docs/model.md, Parameters: the paper's vehicle constants."""
     v = VehicleParams()
     assert (v.mass, v.arm_length) == (1.0, 0.235)
     assert (v.inertia_xx, v.inertia_yy, v.inertia_zz) == (8.1e-3, 8.1e-3, 14.2e-3)
@@ -69,7 +69,7 @@ def test_preset_contents():
 
 
 def test_hover_speed():
-    # √(1 · 9.81 / (4 · 54.2e-6)) = 212.718 rad/s (DESIGN §3: 212.7).
+    # √(1 · 9.81 / (4 · 54.2e-6)) = 212.718 rad/s (docs/model.md, Parameters: 212.7).
     assert VehicleParams().hover_speed == pytest.approx(212.718305, rel=1e-8)
     assert VehicleParams().hover_speed == pytest.approx(212.7, abs=0.05)
     heavy = VehicleParams(mass=2.0)
@@ -77,7 +77,7 @@ def test_hover_speed():
 
 
 def test_max_thrust_matches_design_note():
-    """DESIGN §3: Ω_max = 400 rad/s gives ≈34.7 N, thrust/weight ≈ 3.5."""
+    """docs/model.md, Parameters: Ω_max = 400 rad/s gives ≈34.7 N, thrust/weight ≈ 3.5."""
     v, act = VehicleParams(), ActuatorParams()
     total = 4 * v.thrust_coefficient * act.omega_max**2
     assert total == pytest.approx(34.69, abs=0.01)

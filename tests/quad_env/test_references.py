@@ -1,4 +1,4 @@
-"""Reference trajectories (DESIGN §5): the paper's formulas, each family's closed form, and
+"""Reference trajectories (README, Scenarios): the paper's formulas, each family's closed form, and
 analytic velocity/acceleration against central finite differences of the position."""
 
 import math

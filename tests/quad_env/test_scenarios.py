@@ -1,5 +1,5 @@
-"""Named scenarios (DESIGN §5): reproducibility, the paper's stated choices, the evaluation
-families kept outside the training distribution, sampled ranges and field validation."""
+"""Named scenarios (docs/model.md, Authority): reproducibility, the paper's stated choices, the
+evaluation families kept outside the training distribution, sampled ranges and validation."""
 
 import dataclasses
 import math
@@ -128,20 +128,25 @@ def train_draws():
 
 
 def test_train_draws_stay_in_their_ranges(train_draws):
-    s, spec = get_scenario("train"), train_draws
+    """Against the documented ranges written out here (README), not the scenario's own fields:
+    a typo in a range must fail."""
+    spec = train_draws
     wind = _wind(spec)
-    box = np.asarray(s.wind_box)
+    box = np.array([[-10.0, 10.0], [-10.0, 10.0], [-8.0, 3.0]])
     assert np.all((wind >= box[:, 0] - 1e-12) & (wind <= box[:, 1] + 1e-12))
-    assert np.all(wind.max(axis=0) > box[:, 1] - 2.0) and np.all(wind.min(axis=0) < box[:, 0] + 2.0)
+    # The authority filter trims the strongest draws; the box is still spanned widely.
+    assert np.all(wind.max(axis=0) > box[:, 1] - 4.0) and np.all(wind.min(axis=0) < box[:, 0] + 4.0)
     on = spec.dist[:, D_WIND_ON]
     off = spec.dist[:, D_WIND_OFF]
     assert np.all((on >= 0.0) & (on <= 20.0))
     assert np.all((off - on >= 5.0 - 1e-9) & (off - on <= 30.0 + 1e-9))
-    for index, (lo, hi) in ((D_MASS_SCALE, s.mass_scale), (D_INERTIA_SCALE, s.inertia_scale),
-                            (D_MASS_TIME, s.mass_time)):
-        assert np.all((spec.dist[:, index] >= lo) & (spec.dist[:, index] <= hi))
-    for index, (lo, hi) in ((P_THRUST_SCALE, s.thrust_scale), (P_TORQUE_SCALE, s.torque_scale)):
-        assert np.all((spec.plant[:, index] >= lo) & (spec.plant[:, index] <= hi))
+    for index, (lo, hi) in ((D_MASS_SCALE, (0.85, 1.3)), (D_INERTIA_SCALE, (0.9, 1.2)),
+                            (D_MASS_TIME, (0.0, 25.0))):
+        v = spec.dist[:, index]
+        assert np.all((v >= lo) & (v <= hi)) and np.ptp(v) > 0.6 * (hi - lo)
+    for index, (lo, hi) in ((P_THRUST_SCALE, (0.92, 1.08)), (P_TORQUE_SCALE, (0.85, 1.15))):
+        v = spec.plant[:, index]
+        assert np.all((v >= lo) & (v <= hi)) and np.ptp(v) > 0.6 * (hi - lo)
     tau = spec.plant[:, P_TAU1:P_TAU1 + 4]
     assert np.all((tau >= 0.003) & (tau <= 0.007)) and np.unique(tau).size == tau.size
     gust = spec.dist[:, D_GUST:].reshape(N_DRAWS, 3, N_GUST_SINES, 3)
@@ -288,3 +293,36 @@ def test_invalid_fields_raise_naming_the_field(kwargs, field):
 def test_out_of_domain_fields_raise_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=rf"Scenario\.{field}"):
         Scenario("bad", **kwargs)
+
+
+# Pinned draws: a fingerprint of each named scenario's first episodes from a fixed seed. A
+# change to a distribution (a range, a family, the draw order, the authority filter) changes
+# it: then bump the scenario's version and re-pin, on purpose.
+PINNED = {
+    # name: (version, Σ ref, Σ plant, Σ dist, Σ state0), finite entries
+    "beyond-authority": (0, 76.842252, 1694.786665, 212.517065, 3484.119866),
+    "eval-heavy": (1, 77.957466, 1694.786665, 210.8771, 3485.106086),
+    "eval-mismatch": (1, 76.438973, 1695.21619, 239.059342, 3485.171618),
+    "eval-storm": (1, 96.750014, 1694.786665, 309.632094, 3498.788227),
+    "hover": (1, 11.821962, 1694.786665, 173.170967, 3473.924036),
+    "paper-mass": (0, 190.566371, 1694.786665, 260.167446, 3490.102073),
+    "paper-nominal": (0, 190.566371, 1694.786665, 178.367446, 3490.102073),
+    "paper-wind": (0, 190.566371, 1694.786665, 419.110119, 3490.102073),
+    "train": (3, 111.911697, 1694.870727, 339.136587, 3468.355394),
+}
+
+
+def _fingerprint(name: str) -> tuple:
+    s = get_scenario(name)
+    spec = s.sample(np.random.default_rng(2024), 4)
+    def total(a):
+        return round(float(a[np.isfinite(a)].sum()), 6)
+
+    return (s.version, total(spec.ref), total(spec.plant), total(spec.dist), total(spec.state0))
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_pinned_draws_of_every_named_scenario(name):
+    got = _fingerprint(name)
+    assert got[0] == PINNED[name][0] and got[1:] == pytest.approx(PINNED[name][1:], rel=1e-9), (
+        f"{name}'s draws changed: if on purpose, bump Scenario.version and re-pin {got}")
