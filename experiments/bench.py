@@ -57,7 +57,7 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
         steps = max(int(steps * scale), 10)
         x = dynamics.hover_state(n, p, z=5.0)
         x[:, 12] += 1.0
-        cmd = x[:, 12:16].copy()
+        cmd = x[:, dynamics.OMEGA].copy()
         dynamics.rk4(x, cmd, p, 0.002, 2)
         t = _best(lambda x=x, cmd=cmd, steps=steps: dynamics.rk4(x, cmd, p, 0.002, steps), repeats)
         rows.append({"what": "full plant + RK4", "n": n, "value": n * steps / t,

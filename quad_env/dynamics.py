@@ -4,7 +4,7 @@ State layout ``(20,)`` per vehicle, the paper's order plus rotor speeds and indu
 (z up, ZYX Euler): ``[φ, φ̇, θ, θ̇, ψ, ψ̇, z, ż, x, ẋ, y, ẏ, Ω1..Ω4, v1..v4]`` in rad, rad/s, m,
 m/s, rad/s, m/s.
 
-Two models share this file (DESIGN §2–3):
+Two models share this file (docs/model.md):
 
 * the **design model**, eq. (7) with the corrected b1 = 1/Ixx, b2 = 1/Iyy, b3 = 1/Izz and the
   rotor map U ↔ Ω² — what the IBS controller assumes;
@@ -72,7 +72,7 @@ INFLOW = slice(16, 20)
 SPIN = np.array([1.0, -1.0, 1.0, -1.0])
 """Spin signs sᵢ: rotor i turns with angular velocity sᵢΩᵢ about body z (Ω_r = Σ sᵢΩᵢ)."""
 ROTOR_X = np.array([-1.0, 0.0, 1.0, 0.0])
-"""Rotor x positions in units of the arm length (DESIGN §2: 1 at −l, 3 at +l)."""
+"""Rotor x positions in units of the arm length (docs/model.md: 1 at −l, 3 at +l)."""
 ROTOR_Y = np.array([0.0, -1.0, 0.0, 1.0])
 """Rotor y positions in units of the arm length (2 at −l, 4 at +l)."""
 

@@ -23,11 +23,29 @@ from dataclasses import astuple, dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.dynamics import wrap_angle
+from quad_env.dynamics import (
+    DPHI,
+    DPSI,
+    DTHETA,
+    DX,
+    DY,
+    DZ,
+    OMEGA,
+    PHI,
+    PSI,
+    SPIN,
+    THETA,
+    X,
+    Y,
+    Z,
+    wrap_angle,
+)
 from quad_env.mixer import mix_row
 from quad_env.params import N_G, N_IXX, N_IYY, N_IZZ, N_JTP, N_MASS
 from quad_env.references import reference_row
 
+OMEGA0 = OMEGA.start
+"""State index of Ω1 (rotor speeds Ω1..Ω4 follow)."""
 N_INTEGRATORS = 6
 """Integrator states X1..X6 = ∫e1, ∫e3, ∫e5, ∫e7, ∫e9, ∫e11."""
 
@@ -159,9 +177,11 @@ def ibs_row(
     a5 = (ixx - iyy) / izz
 
     reference_row(ref_coeffs, t, ref_buf)
-    phi, dphi, theta, dtheta, psi, dpsi = x[0], x[1], x[2], x[3], x[4], x[5]
-    z, dz, px, dpx, py, dpy = x[6], x[7], x[8], x[9], x[10], x[11]
-    omega_r = x[12] - x[13] + x[14] - x[15]
+    phi, dphi, theta, dtheta, psi, dpsi = x[PHI], x[DPHI], x[THETA], x[DTHETA], x[PSI], x[DPSI]
+    z, dz, px, dpx, py, dpy = x[Z], x[DZ], x[X], x[DX], x[Y], x[DY]
+    omega_r = 0.0
+    for i in range(4):
+        omega_r += SPIN[i] * x[OMEGA0 + i]
 
     # Position and altitude loops (eqs. 19–23 with the missing feed-forward restored).
     e9 = ref_buf[0, 0] - px

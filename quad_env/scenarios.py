@@ -54,18 +54,7 @@ from quad_env.params import (
     QuadParams,
     pack_plant,
 )
-from quad_env.simulator import (
-    D_GUST,
-    D_INERTIA_SCALE,
-    D_MASS_SCALE,
-    D_MASS_TIME,
-    D_WIND,
-    D_WIND_OFF,
-    D_WIND_ON,
-    N_GUST_SINES,
-    EpisodeSpec,
-    no_disturbance,
-)
+from quad_env.simulator import N_GUST_SINES, EpisodeSpec, pack_disturbance
 
 TRAJECTORIES = ("paper", "paper-steps", "hover", "circle", "helix", "figure8", "random")
 """Trajectory families a scenario can draw from (a family listed twice is drawn twice as often).
@@ -255,29 +244,28 @@ class Scenario:
         plant[:, P_TORQUE_SCALE] = rng.uniform(*self.torque_scale, size=n)
         if self.motor_time_constant is not None:
             plant[:, P_TAU1:P_TAU1 + 4] = rng.uniform(*self.motor_time_constant, size=(n, 4))
-        dist = no_disturbance(n)
         if self.wind is not None:
-            dist[:, D_WIND:D_WIND + 3] = np.asarray(self.wind, dtype=np.float64)
+            wind = np.tile(np.asarray(self.wind, dtype=np.float64), (n, 1))
         else:
             direction = rng.normal(size=(n, 3))
             direction[:, 2] *= 0.5
             direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-9)
-            dist[:, D_WIND:D_WIND + 3] = direction * rng.uniform(*self.wind_magnitude, size=(n, 1))
+            wind = direction * rng.uniform(*self.wind_magnitude, size=(n, 1))
         if self.wind_box is not None:
             for axis, r in enumerate(self.wind_box):
-                dist[:, D_WIND + axis] += rng.uniform(*r, size=n)
+                wind[:, axis] += rng.uniform(*r, size=n)
         on = rng.uniform(*self.wind_on, size=n)
-        dist[:, D_WIND_ON] = on
-        dist[:, D_WIND_OFF] = on + _uniform(rng, self.wind_duration, n)
+        off = on + _uniform(rng, self.wind_duration, n)
         gust = rng.uniform(*self.gust_std, size=(n, 1, 1))
         k = (n, 3, N_GUST_SINES)
         amp = gust * math.sqrt(2.0 / N_GUST_SINES) * np.ones(k)
         freq = np.exp(rng.uniform(*np.log(self.gust_frequency), size=k))
         phase = rng.uniform(0.0, 2 * math.pi, size=k)
-        dist[:, D_GUST:] = np.stack([amp, freq, phase], axis=-1).reshape(n, -1)
-        dist[:, D_MASS_TIME] = _uniform(rng, self.mass_time, n)
-        dist[:, D_MASS_SCALE] = rng.uniform(*self.mass_scale, size=n)
-        dist[:, D_INERTIA_SCALE] = rng.uniform(*self.inertia_scale, size=n)
+        dist = pack_disturbance(
+            wind=wind, wind_on=on, wind_off=off, gust_amplitude=amp, gust_frequency=freq,
+            gust_phase=phase, mass_time=_uniform(rng, self.mass_time, n),
+            mass_scale=rng.uniform(*self.mass_scale, size=n),
+            inertia_scale=rng.uniform(*self.inertia_scale, size=n))
         offset = rng.uniform(-self.start_offset, self.start_offset, size=(n, 3))
         state0 = _start_state(ref, offset, pack_plant(params), self.start == "reference")
         return EpisodeSpec(ref=ref, plant=plant, dist=dist, state0=state0)

@@ -16,7 +16,20 @@ import numba as nb
 import numpy as np
 
 from quad_env import references
-from quad_env.dynamics import PARALLEL_MIN_BATCH, STATE_SIZE, rk4_row, serial_and_parallel
+from quad_env.dynamics import (
+    DPSI,
+    DX,
+    DY,
+    DZ,
+    PARALLEL_MIN_BATCH,
+    PSI,
+    STATE_SIZE,
+    X,
+    Y,
+    Z,
+    rk4_row,
+    serial_and_parallel,
+)
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
 from quad_env.params import (
     DEFAULT_PARAMS,
@@ -50,6 +63,43 @@ def no_disturbance(n: int) -> np.ndarray:
     d[:, D_MASS_TIME] = np.inf
     d[:, D_MASS_SCALE] = 1.0
     d[:, D_INERTIA_SCALE] = 1.0
+    return d
+
+
+def pack_disturbance(
+    wind: np.ndarray,
+    wind_on: np.ndarray,
+    wind_off: np.ndarray,
+    gust_amplitude: np.ndarray,
+    gust_frequency: np.ndarray,
+    gust_phase: np.ndarray,
+    mass_time: np.ndarray,
+    mass_scale: np.ndarray,
+    inertia_scale: np.ndarray,
+) -> np.ndarray:
+    """Disturbance rows ``(n, DIST_SIZE)`` — the one place the layout is filled.
+
+    Args:
+        wind: constant world-frame wind force ``(n, 3)`` [N].
+        wind_on: start of the window in which wind and gusts act ``(n,)`` [s].
+        wind_off: its end (exclusive) ``(n,)`` [s].
+        gust_amplitude: per axis and sinusoid ``(n, 3, N_GUST_SINES)`` [N].
+        gust_frequency: likewise [rad/s].
+        gust_phase: likewise [rad].
+        mass_time: time of the payload change ``(n,)`` [s] (inf: never).
+        mass_scale: mass multiplier from then on ``(n,)`` [-].
+        inertia_scale: inertia multiplier from then on ``(n,)`` [-].
+    """
+    n = np.asarray(wind).shape[0]
+    d = no_disturbance(n)
+    d[:, D_WIND:D_WIND + 3] = wind
+    d[:, D_WIND_ON] = wind_on
+    d[:, D_WIND_OFF] = wind_off
+    d[:, D_GUST:] = np.stack([gust_amplitude, gust_frequency, gust_phase],
+                             axis=-1).reshape(n, -1)
+    d[:, D_MASS_TIME] = mass_time
+    d[:, D_MASS_SCALE] = mass_scale
+    d[:, D_INERTIA_SCALE] = inertia_scale
     return d
 
 
@@ -283,8 +333,8 @@ class ClosedLoop:
         """E = q − q_d and ė ``(n, 8)`` for (x, y, z, ψ) — the paper's sign, ψ wrapped."""
         r = self.reference() if ref is None else ref
         s = self.state
-        pos = np.stack([s[:, 8], s[:, 10], s[:, 6], s[:, 4]], axis=1)
-        vel = np.stack([s[:, 9], s[:, 11], s[:, 7], s[:, 5]], axis=1)
+        pos = s[:, [X, Y, Z, PSI]]
+        vel = s[:, [DX, DY, DZ, DPSI]]
         e = pos - r[:, 0]
         e[:, 3] = (e[:, 3] + np.pi) % (2 * np.pi) - np.pi
         return np.concatenate([e, vel - r[:, 1]], axis=1)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.dynamics import wrap_angle
+from quad_env.dynamics import DPHI, DPSI, DTHETA, DX, DY, DZ, PHI, PSI, THETA, X, Y, Z, wrap_angle
 from quad_env.ibs import PAPER_GAINS, IBSGains
 from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
 from quad_env.references import reference_row
@@ -85,6 +85,35 @@ class RewardConfig:
             raise ValueError("RewardConfig.max_tilt must be in (0, π) rad")
 
 
+# Packed reward/termination config read by the compiled observer (one slot each).
+C_ERROR_SCALE, C_YAW_WEIGHT, C_EFFORT_WEIGHT, C_PENALTY, C_MAX_TILT, C_MAX_ERROR = range(6)
+C_FINE_SCALE, C_FINE_WEIGHT = 6, 7
+CONFIG_SIZE = 8
+
+# Observation layout beyond the 8 tracking errors (names and units in OBS_NAMES, OBS_UNITS).
+O_PHI, O_THETA, O_DPHI, O_DTHETA, O_DPSI = range(8, 13)
+O_REF_ACC = 13
+"""Reference acceleration ẍ_d, ÿ_d, z̈_d: entries 13–15."""
+O_IBS = 16
+"""IBS command U1 − mg, U2, U3, U4: entries 16–19."""
+O_PREV_ACTION = 20
+"""Previous action: entries 20–23."""
+
+
+def pack_config(reward: RewardConfig, max_error: float) -> np.ndarray:
+    """The ``(CONFIG_SIZE,)`` vector the compiled observer reads (slots ``C_*``)."""
+    cfg = np.empty(CONFIG_SIZE)
+    cfg[C_ERROR_SCALE] = reward.error_scale
+    cfg[C_YAW_WEIGHT] = reward.yaw_weight
+    cfg[C_EFFORT_WEIGHT] = reward.effort_weight
+    cfg[C_PENALTY] = reward.termination_penalty
+    cfg[C_MAX_TILT] = reward.max_tilt
+    cfg[C_MAX_ERROR] = max_error
+    cfg[C_FINE_SCALE] = reward.fine_error_scale
+    cfg[C_FINE_WEIGHT] = reward.fine_weight
+    return cfg
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, obs, err, reward,
              code):
@@ -93,55 +122,55 @@ def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, 
         x = state[r]
         reference_row(ref[r], step[r] * dt, ref_buf)
         e = err[r]
-        e[0] = x[8] - ref_buf[0, 0]
-        e[1] = x[10] - ref_buf[0, 1]
-        e[2] = x[6] - ref_buf[0, 2]
-        e[3] = wrap_angle(x[4] - ref_buf[0, 3])
-        e[4] = x[9] - ref_buf[1, 0]
-        e[5] = x[11] - ref_buf[1, 1]
-        e[6] = x[7] - ref_buf[1, 2]
-        e[7] = x[5] - ref_buf[1, 3]
+        e[0] = x[X] - ref_buf[0, 0]
+        e[1] = x[Y] - ref_buf[0, 1]
+        e[2] = x[Z] - ref_buf[0, 2]
+        e[3] = wrap_angle(x[PSI] - ref_buf[0, 3])
+        e[4] = x[DX] - ref_buf[1, 0]
+        e[5] = x[DY] - ref_buf[1, 1]
+        e[6] = x[DZ] - ref_buf[1, 2]
+        e[7] = x[DPSI] - ref_buf[1, 3]
         o = obs[r]
-        for j in range(8):
+        for j in range(OBS_ERRORS):
             o[j] = e[j]
-        if o.shape[0] > 8:
-            o[8] = x[0]
-            o[9] = x[2]
-            o[10] = x[1]
-            o[11] = x[3]
-            o[12] = x[5]
-            o[13] = ref_buf[2, 0]
-            o[14] = ref_buf[2, 1]
-            o[15] = ref_buf[2, 2]
-            o[16] = u_applied[r, 0] - weight
-            o[17] = u_applied[r, 1]
-            o[18] = u_applied[r, 2]
-            o[19] = u_applied[r, 3]
+        if o.shape[0] > OBS_ERRORS:
+            o[O_PHI] = x[PHI]
+            o[O_THETA] = x[THETA]
+            o[O_DPHI] = x[DPHI]
+            o[O_DTHETA] = x[DTHETA]
+            o[O_DPSI] = x[DPSI]
+            for j in range(3):
+                o[O_REF_ACC + j] = ref_buf[2, j]
+            o[O_IBS] = u_applied[r, 0] - weight
+            for j in range(1, 4):
+                o[O_IBS + j] = u_applied[r, j]
             for j in range(4):
-                o[20 + j] = prev_action[r, j]
+                o[O_PREV_ACTION + j] = prev_action[r, j]
         pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         a2 = 0.0
         for j in range(4):
             a2 += prev_action[r, j] * prev_action[r, j]
         dist = math.sqrt(pos2)
-        rew = ((1.0 - cfg[7]) * math.exp(-dist / cfg[0]) + cfg[7] * math.exp(-dist / cfg[6])
-               - cfg[1] * abs(e[3]) - cfg[2] * a2)
-        c = 0
+        w_fine = cfg[C_FINE_WEIGHT]
+        rew = ((1.0 - w_fine) * math.exp(-dist / cfg[C_ERROR_SCALE])
+               + w_fine * math.exp(-dist / cfg[C_FINE_SCALE])
+               - cfg[C_YAW_WEIGHT] * abs(e[3]) - cfg[C_EFFORT_WEIGHT] * a2)
+        c = T_NONE
         if status[r] == STATUS_CRASHED:
-            c = 1
+            c = T_CRASH
         elif status[r] == STATUS_NONFINITE:
-            c = 2
-        elif math.cos(x[0]) * math.cos(x[2]) < math.cos(cfg[4]):
-            c = 3
-        elif math.sqrt(pos2) > cfg[5]:
-            c = 4
-        if c == 2:
+            c = T_NONFINITE
+        elif math.cos(x[PHI]) * math.cos(x[THETA]) < math.cos(cfg[C_MAX_TILT]):
+            c = T_TILT
+        elif dist > cfg[C_MAX_ERROR]:
+            c = T_ERROR
+        if c == T_NONFINITE:
             # Never let a NaN state travel into an observation.
             for j in range(o.shape[0]):
                 o[j] = 0.0
             rew = 0.0
-        if c != 0:
-            rew -= cfg[3]
+        if c != T_NONE:
+            rew -= cfg[C_PENALTY]
         reward[r] = rew
         code[r] = c
 
@@ -220,12 +249,7 @@ class TrackingTask:
             )
         self.max_episode_steps = int(max_episode_steps)
         self.n = n
-        self._cfg = np.array([
-            self.reward_config.error_scale, self.reward_config.yaw_weight,
-            self.reward_config.effort_weight, self.reward_config.termination_penalty,
-            self.reward_config.max_tilt, self.scenario.max_error,
-            self.reward_config.fine_error_scale, self.reward_config.fine_weight,
-        ])
+        self._cfg = pack_config(self.reward_config, self.scenario.max_error)
         self._weight = float(self.loop.nominal[N_MASS] * self.loop.nominal[N_G])
         self.prev_action = np.zeros((n, 4))
         self.elapsed = np.zeros(n, dtype=np.int64)
