@@ -193,8 +193,11 @@ class PPOCompensator:
                 f"checkpoint {str(p)!r} takes {obs_dim} observation entries, which fits no "
                 f"observation mode ({OBSERVATION_MODES}) or disagrees with its manifest"
             )
+        from quad_env.task import DEFAULT_ACTION_SCALE
+
+        # A zip without a manifest was trained at the env's default scale (its one source).
         config = export_config(model, norm, observation=observation,
-                               action_scale=meta.get("action_scale"))
+                               action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE))
         return cls(policy_layers(model), config)
 
 
@@ -255,7 +258,7 @@ def export_config(model, norm, observation: str, action_scale) -> dict[str, Any]
         "format": WEIGHTS_FORMAT,
         "obs_dim": obs_dim,
         "observation": observation,
-        "action_scale": [float(v) for v in (action_scale or (5.0, 5.0, 5.0, 0.1))],
+        "action_scale": [float(v) for v in action_scale],
         "obs_mean": [float(v) for v in mean],
         "obs_var": [float(v) for v in var],
         "clip_obs": float(clip) if math.isfinite(clip) else 1e30,

@@ -287,9 +287,10 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
         and p.name != "manifest.json"
     }
     from quad_env.params import DEFAULT_PARAMS, describe
+    from quad_env.task import DEFAULT_ACTION_SCALE  # the training env's scale
 
     manifest = {
-        "config": {**cfg.to_dict(), "action_scale": _action_scale()},
+        "config": {**cfg.to_dict(), "action_scale": list(DEFAULT_ACTION_SCALE)},
         "nominal_params": describe(DEFAULT_PARAMS),
         "seed": cfg.seed,
         "versions": package_versions(),
@@ -305,12 +306,6 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
     if extra:
         manifest.update(extra)
     atomic_write_json(out / "manifest.json", manifest)
-
-
-def _action_scale() -> list[float]:
-    from quad_env.task import DEFAULT_ACTION_SCALE
-
-    return list(DEFAULT_ACTION_SCALE)
 
 
 def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:

@@ -109,8 +109,10 @@ def rollout(
 ) -> Rollout:
     """Run ``compensator`` on the episodes ``seeds`` of ``scenario``; returns a :class:`Rollout`.
 
-    The observation mode and action scale are the arguments, else the compensator's
-    ``observation`` and ``action_scale`` attributes, else the env defaults. ``progress`` is
+    The observation mode is the argument, else the compensator's ``observation``, else
+    ``full``. The action scale belongs to the env (default :data:`DEFAULT_ACTION_SCALE`) and
+    flows down: a compensator built for another scale is an error, not a silent rescale.
+    ``progress`` is
     called after every control step with the (fractional) number of episodes it completed.
     """
     scen = get_scenario(scenario)
@@ -121,7 +123,14 @@ def rollout(
     if observation is None:
         observation = getattr(compensator, "observation", "full")
     if action_scale is None:
-        action_scale = getattr(compensator, "action_scale", DEFAULT_ACTION_SCALE)
+        action_scale = DEFAULT_ACTION_SCALE
+    own = getattr(compensator, "action_scale", None)
+    if own is not None and not np.allclose(np.asarray(own, dtype=np.float64), action_scale):
+        raise ValueError(
+            f"compensator {getattr(compensator, 'name', type(compensator).__name__)!r} was built "
+            f"for action scale {np.asarray(own).tolist()}, the env uses {list(action_scale)}; "
+            "build it for the env's scale or pass action_scale to match"
+        )
     parts = []
     for start in range(0, seeds.size, batch_size):
         chunk = seeds[start:start + batch_size]

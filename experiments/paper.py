@@ -41,7 +41,8 @@ def run_paper(out: str | Path, fuzzy_gains: str = "retuned", seed: int = 0) -> l
     t0 = time.perf_counter()
     if fuzzy_gains == "paper":
         kwargs = {"rates": Rates(physics_dt=0.002, substeps=2)}
-        scale = (5.0, 5.0, 5.0, 1.0)
+        # The paper's ψ gain needs the full 1 N·m yaw range; forces keep the env's scale.
+        scale = (*DEFAULT_ACTION_SCALE[:3], 1.0)
         fuzzy = FuzzyCompensator(action_scale=scale, gains=PAPER_FUZZY_GAINS)
     else:
         kwargs = {}

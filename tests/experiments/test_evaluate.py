@@ -131,7 +131,8 @@ def test_no_seeds_is_an_error():
         rollout(ZeroCompensator(), TINY, [])
 
 
-def test_observation_mode_and_scale_come_from_the_compensator():
+def test_observation_comes_from_the_compensator_and_the_scale_from_the_env():
+    """The action scale flows one way, env → compensator: a mismatch is an error."""
     seen = []
 
     class Probe:
@@ -142,6 +143,11 @@ def test_observation_mode_and_scale_come_from_the_compensator():
             seen.append(obs.shape)
             return np.full((obs.shape[0], 4), 0.5, dtype=np.float32)
 
-    roll = rollout(Probe(), TINY, [0])
+    with pytest.raises(ValueError, match=r"built for action scale \[1.0, 1.0, 1.0, 0.05\]"):
+        rollout(Probe(), TINY, [0])
+    roll = rollout(Probe(), TINY, [0], action_scale=(1.0, 1.0, 1.0, 0.05))
     assert seen[0] == (1, 8)
     np.testing.assert_allclose(roll.compensation[0, 0], [0.5, 0.5, 0.5, 0.025])
+    Probe.action_scale = None  # a compensator without a scale of its own takes the env's
+    roll = rollout(Probe(), TINY, [0])
+    np.testing.assert_allclose(roll.compensation[0, 0], 0.5 * np.array(DEFAULT_ACTION_SCALE))

@@ -328,11 +328,11 @@ def test_paper_fuzzy_gains_at_250_hz_fly_only_with_the_full_yaw_range():
     run = _paper_fuzzy_run(rates)
     assert run.reasons == ["tilt"], run.reasons  # default ψ range 0.1 N·m: measured 0.31 s
     comp = FuzzyCompensator(action_scale=(5.0, 5.0, 5.0, 1.0), gains=PAPER_FUZZY_GAINS)
-    full = rollout(comp, "paper-nominal", [0], rates=rates)
+    full = rollout(comp, "paper-nominal", [0], rates=rates, action_scale=comp.action_scale)
     assert full.reasons == [""], f"{full.reasons} after {full.valid.sum() * full.dt:.2f} s"
     ibs = rollout(ZeroCompensator(), "paper-nominal", [0], rates=rates).metrics(2.0)
     fibs = full.metrics(2.0)
-    # Measured: FIBS x/y RMSE 0.27/0.45 m against IBS 0.02/0.02 m — the paper's gains hurt.
+    # Measured: FIBS x/y RMSE 0.32/0.15 m against IBS 0.02/0.02 m — the paper's gains hurt.
     assert fibs["rmse_x"][0] > 5 * ibs["rmse_x"][0]
     assert fibs["rmse_y"][0] > 5 * ibs["rmse_y"][0]
 
