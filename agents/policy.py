@@ -273,7 +273,7 @@ def save_weights(model, norm, path: str | Path, observation: str, action_scale,
     """Write ``path`` (.pt tensors) and its ``.json`` config atomically; returns both paths."""
     import torch
 
-    from quad_env.io import atomic_write_bytes, atomic_write_text
+    from agents.io import atomic_write_bytes, atomic_write_text
 
     p = Path(path).with_suffix(".pt")
     config = export_config(model, norm, observation, action_scale)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.io import (
+from agents.io import (
     atomic_path,
     atomic_write_json,
     atomic_write_text,
@@ -315,8 +315,8 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     and from the training streams (quad_env.seeds), so picking a checkpoint by ``eval.csv``
     selects on neither. ``score_3d``: mean failure-aware 3-D RMSE over all episodes.
     """
-    from experiments.evaluate import rollout
-    from experiments.metrics import PAPER_T_SKIP
+    from quad_env.metrics import PAPER_T_SKIP
+    from quad_env.rollout import rollout
 
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
@@ -326,8 +326,8 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     """Zero and fuzzy compensators on the same validation seeds (the learning curve's lines)."""
     from baselines import FuzzyCompensator, ZeroCompensator
-    from experiments.evaluate import rollout
-    from experiments.metrics import PAPER_T_SKIP
+    from quad_env.metrics import PAPER_T_SKIP
+    from quad_env.rollout import rollout
     from quad_env.task import DEFAULT_ACTION_SCALE
 
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from quad_env.io import atomic_write_json
+from agents.io import atomic_write_json
 from quad_env.seeds import TEST_SEED
 
 

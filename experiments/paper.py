@@ -14,12 +14,12 @@ from pathlib import Path
 
 from rich.table import Table
 
+from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from experiments import plots
-from experiments.evaluate import rollout
-from experiments.metrics import PAPER_T_SKIP as T_SKIP
 from experiments.report import make_console
-from quad_env.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
+from quad_env.metrics import PAPER_T_SKIP as T_SKIP
+from quad_env.rollout import rollout
 from quad_env.scenarios import PAPER_SCENARIOS
 from quad_env.simulator import Rates
 from quad_env.task import DEFAULT_ACTION_SCALE

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from quad_env.io import atomic_path  # noqa: E402
+from agents.io import atomic_path  # noqa: E402
 
 COLOURS = {"zero": "C0", "fuzzy": "C1", "ppo": "C2"}
 LABELS = {"zero": "IBS", "fuzzy": "FIBS (fuzzy)", "ppo": "IBS + PPO residual"}

@@ -2,7 +2,7 @@
 
 Scoring (docs/evaluation.md):
 
-* **Headline**: the failure-aware 3-D RMSE (:func:`experiments.metrics.failure_aware_rmse`)
+* **Headline**: the failure-aware 3-D RMSE (:func:`quad_env.metrics.failure_aware_rmse`)
   over *all* episodes, the same ones for every compensator; mean and IQM with 95 % bootstrap
   intervals (paired intervals for differences).
 * **Success** (the episode ran to its end): rate with a Wilson 95 % interval; paired
@@ -23,8 +23,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from experiments import stats
-from experiments.evaluate import Rollout
-from experiments.metrics import PAPER_T_SKIP
+from quad_env.metrics import PAPER_T_SKIP
+from quad_env.rollout import Rollout
 
 T_SKIP = PAPER_T_SKIP
 MIN_RELIABLE = 10

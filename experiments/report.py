@@ -9,8 +9,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from agents.io import git_commit, package_versions
 from experiments.records import MIN_RELIABLE, T_SKIP
-from quad_env.io import git_commit, package_versions
 from quad_env.scenarios import BEYOND_SCENARIOS
 
 DAGGER = "†"

@@ -16,9 +16,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
 from experiments.compensators import make_compensator, shipped_policy
-from experiments.evaluate import Rollout, rollout
-from experiments.metrics import METRIC_NAMES
 from experiments.records import (
     T_SKIP,
     common_completed,
@@ -35,7 +34,8 @@ from experiments.report import (
     rich_table,
     summary_rows,
 )
-from quad_env.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
+from quad_env.metrics import METRIC_NAMES
+from quad_env.rollout import Rollout, rollout
 from quad_env.scenarios import (
     BEYOND_SCENARIOS,
     EVAL_SCENARIOS,

@@ -11,7 +11,7 @@ import pytest
 from agents.policy import WEIGHTS_FORMAT, PPOCompensator
 from experiments import stats
 from experiments.compensators import make_compensator, shipped_policy
-from experiments.evaluate import rollout
+from quad_env.rollout import rollout
 from quad_env.seeds import TEST_SEED, VALIDATION_SEED
 
 if sys.version_info >= (3, 11):

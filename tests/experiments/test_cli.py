@@ -9,8 +9,8 @@ import pathlib
 import numpy as np
 import pytest
 
+from agents import io as qio
 from experiments.cli import EXIT_USAGE, main
-from quad_env import io as qio
 from quad_env.scenarios import PAPER_SCENARIOS
 
 SUBCOMMANDS = ("paper", "evaluate", "compare", "train", "bench")

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from baselines import ZeroCompensator
-from experiments.evaluate import rollout
 from quad_env import references
+from quad_env.rollout import rollout
 from quad_env.scenarios import BEYOND_SCENARIOS, EVAL_SCENARIOS, TRAIN_SCENARIO, get_scenario
 
 SEEDS = range(3_000_000, 3_000_064)  # apart from the test and validation streams

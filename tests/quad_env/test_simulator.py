@@ -14,7 +14,6 @@ from gymnasium.utils import seeding
 
 from baselines.fuzzy import PAPER_FUZZY_GAINS, FuzzyCompensator
 from baselines.zero import ZeroCompensator
-from experiments.evaluate import rollout
 from quad_env import dynamics, references
 from quad_env.ibs import PAPER_GAINS
 from quad_env.params import (
@@ -24,6 +23,7 @@ from quad_env.params import (
     PlantModel,
     pack_plant,
 )
+from quad_env.rollout import rollout
 from quad_env.scenarios import get_scenario
 from quad_env.simulator import (
     D_MASS_SCALE,

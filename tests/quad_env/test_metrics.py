@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments.metrics import METRIC_NAMES, METRIC_UNITS, episode_metrics, failure_aware_rmse
+from quad_env.metrics import METRIC_NAMES, METRIC_UNITS, episode_metrics, failure_aware_rmse
 
 DT = 0.5  # sample times t_k = 0.5, 1.0, 1.5, 2.0
 
@@ -225,8 +225,8 @@ def test_max_abs_error_xyz_leaves_out_psi():
 def test_reported_rmse_skips_exactly_the_paper_s_first_2_s():
     """Records and the CLI skip 2 s (the paper's §4.6), not 1 s: a 100 m error in the first
     2 s and a 1 m error after must give exactly 1 m."""
-    from experiments.evaluate import Rollout
     from experiments.records import summary_record
+    from quad_env.rollout import Rollout
 
     dt, steps = 0.02, 250  # 5 s
     t = (np.arange(steps) + 1) * dt

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium.utils import seeding
 
-from experiments.metrics import episode_metrics, failure_aware_rmse
 from quad_env.dynamics import X, Y, Z
+from quad_env.metrics import episode_metrics, failure_aware_rmse
 from quad_env.scenarios import Scenario, get_scenario
 from quad_env.seeds import check_evaluation_seeds
 from quad_env.task import (
@@ -84,7 +84,7 @@ class Rollout:
     def metrics(self, t_skip: float = 0.0) -> dict[str, np.ndarray]:
         """Per-episode metrics, the failure-aware ``score_3d`` and ``crashed`` (1.0: failed).
 
-        See :func:`experiments.metrics.episode_metrics` and :func:`failure_aware_rmse`.
+        See :func:`quad_env.metrics.episode_metrics` and :func:`failure_aware_rmse`.
         """
         m = episode_metrics(self.errors, self.dt, valid=self.valid,
                             compensation=self.compensation, saturation=self.saturation,

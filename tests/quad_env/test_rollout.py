@@ -8,8 +8,8 @@ import pytest
 
 import quad_env  # noqa: F401  (registers QuadFIBS-v0)
 from baselines import FuzzyCompensator, ZeroCompensator
-from experiments.evaluate import Rollout, rollout
 from quad_env import Scenario
+from quad_env.rollout import Rollout, rollout
 from quad_env.task import DEFAULT_ACTION_SCALE
 
 # Randomised start, wind and sensor noise: every seed is a different episode and the fuzzy
