@@ -1,4 +1,10 @@
-"""Argument parsing and entry functions of the ``quadfibs`` subcommands."""
+"""Argument parsing of the ``quadfibs`` subcommands.
+
+Each handler only turns arguments into the typed config of an in-process function
+(:func:`experiments.runner.evaluate`, ``compare``, ``learning_curve``,
+:func:`experiments.paper.run_paper`, :func:`experiments.bench.run_bench`), calls it and
+prints its result; tests and notebooks call those functions directly.
+"""
 
 from __future__ import annotations
 
@@ -78,9 +84,16 @@ def add_evaluate(sub) -> None:
 
 
 def cmd_evaluate(args) -> int:
-    from experiments.runner import evaluate_command
+    from experiments.report import make_console, print_evaluate
+    from experiments.runner import EvaluateConfig, evaluate
 
-    return evaluate_command(args)
+    console = make_console()
+    result = evaluate(EvaluateConfig(compensator=args.compensator, scenario=args.scenario,
+                                     episodes=args.episodes, seed=args.seed, out=args.out),
+                      console)
+    print_evaluate(result, console)
+    console.print(f"wrote {args.out / 'episodes.csv'} and {args.out / 'summary.json'}")
+    return 0
 
 
 def add_compare(sub) -> None:
@@ -102,8 +115,29 @@ def add_compare(sub) -> None:
 
 
 def cmd_compare(args) -> int:
-    from experiments.runner import compare_command
+    from experiments.report import make_console, print_compare, print_learning_curve
+    from experiments.runner import (
+        DEFAULT_SUITE,
+        CompareConfig,
+        LearningCurveConfig,
+        compare,
+        learning_curve,
+    )
 
-    if args.out is None:
-        args.out = Path("results/learning-curve" if args.checkpoints else "results/compare")
-    return compare_command(args)
+    console = make_console()
+    if args.checkpoints:
+        out = args.out or Path("results/learning-curve")
+        result = learning_curve(LearningCurveConfig(
+            runs=tuple(args.checkpoints), scenario=(args.scenarios or ["train"])[0],
+            episodes=args.episodes, seed=args.seed, out=out), console)
+        print_learning_curve(result, console)
+        console.print(f"wrote {out}/checkpoints.json and learning_curve.png")
+        return 0
+    out = args.out or Path("results/compare")
+    result = compare(CompareConfig(policy=args.policy,
+                                   scenarios=tuple(args.scenarios or DEFAULT_SUITE),
+                                   episodes=args.episodes, seed=args.seed, out=out,
+                                   robustness_map=not args.no_map), console)
+    print_compare(result, console)
+    console.print(f"wrote {out}/summary.json, paired.json, episodes.csv, report.md, figures/")
+    return 0

@@ -191,3 +191,32 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
         rel = Path(path).relative_to(out)
         lines += [f"![{rel.stem}]({rel.as_posix()})", "", f"*{caption}*", ""]
     return "\n".join(lines) + "\n"
+
+
+def print_evaluate(result, console: Console) -> None:
+    """Terminal summary of :func:`experiments.runner.evaluate`."""
+    console.print(rich_table(f"quadfibs evaluate ({result.elapsed:.1f} s)", SUMMARY_COLUMNS,
+                             summary_rows([result.record])))
+
+
+def print_compare(result, console: Console) -> None:
+    """Terminal summary of :func:`experiments.runner.compare`."""
+    console.print(rich_table(f"quadfibs compare ({result.elapsed:.0f} s)", SUMMARY_COLUMNS,
+                             summary_rows(result.records)))
+    console.print(rich_table("paired differences of the failure-aware score (negative = "
+                             "better)", PAIRED_COLUMNS, paired_rows(result.paired)))
+
+
+def print_learning_curve(result, console: Console) -> None:
+    """Terminal summary of :func:`experiments.runner.learning_curve`."""
+    scen = result.records[0]["scenario"] if result.records else ""
+    table = Table(title=f"checkpoints on {scen}")
+    for col in ("run", "steps", "score mean [m]", "success"):
+        table.add_column(col)
+    for r in result.records:
+        table.add_row(r["run"], f"{r['steps']:,}", f"{r['score_3d_mean']:.4f}",
+                      f"{100 * r['success_rate']:.1f} %")
+    console.print(table)
+    refs = result.references
+    console.print(f"zero: {refs['zero']['score_3d_mean']:.4f} m, fuzzy: "
+                  f"{refs['fuzzy']['score_3d_mean']:.4f} m")

@@ -9,30 +9,23 @@ import csv
 import io
 import time
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
 from experiments.compensators import make_compensator, shipped_policy
 from experiments.records import (
     T_SKIP,
-    common_completed,
     compare_records,
     paired_records,
     summary_record,
 )
 from experiments.report import (
-    PAIRED_COLUMNS,
-    SUMMARY_COLUMNS,
-    make_console,
-    paired_rows,
     report_markdown,
-    rich_table,
-    summary_rows,
 )
 from quad_env.metrics import METRIC_NAMES
 from quad_env.rollout import Rollout, rollout
@@ -44,20 +37,25 @@ from quad_env.scenarios import (
     Scenario,
     get_scenario,
 )
+from quad_env.seeds import TEST_SEED
 
 DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS, *BEYOND_SCENARIOS)
 """The compare suite: the paper's runs, the training distribution (held-out seeds), the
 evaluation families the policy never trained on, and the beyond-authority family (apart)."""
-__all__ = ["DEFAULT_SUITE", "compare_command", "evaluate_command", "make_console"]
+__all__ = ["DEFAULT_SUITE", "CompareConfig", "EvaluateConfig", "LearningCurveConfig", "compare",
+           "evaluate", "learning_curve"]
 
 
-def _progress(console: Console) -> Progress:
+def _progress(console: Console | None) -> Progress:
+    """A progress display on ``console``; none at all for ``console=None`` (library use)."""
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=False)
+                    TimeElapsedColumn(), console=console, transient=False,
+                    disable=console is None)
 
 
 def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[int],
-              console: Console, record: bool = False) -> dict[tuple[str, str], Rollout]:
+              console: Console | None, record: bool = False
+              ) -> dict[tuple[str, str], Rollout]:
     """Every compensator on every scenario with the same seeds; shows progress.
 
     A scenario without randomness is one episode whatever the seed: it runs once.
@@ -98,23 +96,46 @@ def _seeds(first: int, episodes: int) -> list[int]:
     return list(range(first, first + episodes))
 
 
-def evaluate_command(args) -> int:
-    check_output_dir(args.out)
-    console = make_console()
-    comp = make_compensator(args.compensator)
-    scen = get_scenario(args.scenario)
-    seeds = _seeds(args.seed, args.episodes)
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """``quadfibs evaluate``: one compensator on one scenario."""
+
+    compensator: str = "fuzzy"
+    """zero | fuzzy | fuzzy-paper | ppo | ppo:PATH."""
+    scenario: str = "paper-wind"
+    """Scenario name."""
+    episodes: int = 256
+    """Episodes (seeds ``seed`` … ``seed + episodes − 1``)."""
+    seed: int = TEST_SEED
+    """First episode seed (default: the test stream)."""
+    out: Path | None = Path("results/evaluate")
+    """Result folder (replaced whole); None writes nothing."""
+
+
+@dataclass
+class EvaluateResult:
+    record: dict
+    rollout: Rollout
+    elapsed: float
+    """Wall time [s]."""
+
+
+def evaluate(cfg: EvaluateConfig, console: Console | None = None) -> EvaluateResult:
+    """Run ``cfg`` and write ``episodes.csv`` and ``summary.json`` to ``cfg.out``."""
+    if cfg.out is not None:
+        check_output_dir(cfg.out)
+    comp = make_compensator(cfg.compensator)
+    scen = get_scenario(cfg.scenario)
     t0 = time.perf_counter()
-    roll = next(iter(run_suite({comp.name: comp}, [scen], seeds, console).values()))
+    roll = next(iter(run_suite({comp.name: comp}, [scen], _seeds(cfg.seed, cfg.episodes),
+                               console).values()))
     rec = summary_record(roll)
-    rec["compensator_spec"] = args.compensator
-    with atomic_dir(args.out) as tmp:
-        atomic_write_text(tmp / "episodes.csv", episodes_csv([roll]))
-        atomic_write_json(tmp / "summary.json", [rec])
-    console.print(rich_table(f"quadfibs evaluate ({time.perf_counter() - t0:.1f} s)",
-                             SUMMARY_COLUMNS, summary_rows([rec])))
-    console.print(f"wrote {args.out / 'episodes.csv'} and {args.out / 'summary.json'}")
-    return 0
+    rec["compensator_spec"] = cfg.compensator
+    if cfg.out is not None:
+        with atomic_dir(cfg.out) as tmp:
+            atomic_write_text(tmp / "episodes.csv", episodes_csv([roll]))
+            atomic_write_json(tmp / "summary.json", [rec])
+    return EvaluateResult(rec, roll, time.perf_counter() - t0)
 
 
 ROBUSTNESS_WINDS = np.array([0.0, 4.0, 8.0, 12.0])
@@ -135,24 +156,53 @@ def robustness_scenarios() -> list[Scenario]:
             for w in ROBUSTNESS_WINDS for m in ROBUSTNESS_MASSES]
 
 
-def compare_command(args) -> int:
+@dataclass(frozen=True)
+class CompareConfig:
+    """``quadfibs compare``: zero vs fuzzy vs a PPO policy on a scenario suite."""
+
+    policy: str | None = None
+    """PPO policy (weights-only .pt or SB3 zip); None: the shipped one."""
+    scenarios: tuple[str, ...] = DEFAULT_SUITE
+    """The suite."""
+    episodes: int = 256
+    """Episodes per randomised scenario (deterministic ones run once)."""
+    seed: int = TEST_SEED
+    """First episode seed."""
+    out: Path | None = Path("results/compare")
+    """Result folder (replaced whole); None writes nothing (and draws no figures)."""
+    robustness_map: bool = True
+    """Also run the wind × mass grid."""
+
+
+@dataclass
+class CompareResult:
+    records: list[dict]
+    paired: list[dict]
+    rollouts: dict[tuple[str, str], Rollout]
+    figures: list[tuple[Path, str]]
+    """(path, caption) of every figure written."""
+    elapsed: float
+
+
+def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult:
+    """Run ``cfg``; write the result set (report, JSON, CSV, figures) to ``cfg.out``."""
     from experiments import plots
 
-    check_output_dir(args.out)
-    console = make_console()
-    if args.checkpoints:
-        return checkpoint_command(args, console)
-    policy = args.policy or str(shipped_policy())
+    if cfg.out is not None:
+        check_output_dir(cfg.out)
+    policy = cfg.policy or str(shipped_policy())
     comps = {"zero": make_compensator("zero"), "fuzzy": make_compensator("fuzzy"),
              "ppo": make_compensator(f"ppo:{policy}")}
-    suite = [get_scenario(s) for s in (args.scenarios or DEFAULT_SUITE)]
-    seeds = _seeds(args.seed, args.episodes)
+    suite = [get_scenario(s) for s in cfg.scenarios]
+    seeds = _seeds(cfg.seed, cfg.episodes)
     t0 = time.perf_counter()
     rolls = run_suite(comps, suite, seeds, console, record=True)
     records = compare_records(rolls)
     paired = paired_records(rolls)
-    with atomic_dir(args.out) as tmp:
-        figures = []
+    figures: list[tuple[Path, str]] = []
+    if cfg.out is None:
+        return CompareResult(records, paired, rolls, figures, time.perf_counter() - t0)
+    with atomic_dir(cfg.out) as tmp:
         for scen in [s.name for s in suite if s.name in PAPER_SCENARIOS]:
             recorded = {c: rolls[(scen, c)] for c in comps}
             figures += [(f, f"{scen}: the paper's Fig. {f.stem[3:5]} with all three "
@@ -167,7 +217,7 @@ def compare_command(args) -> int:
                         "episodes each): the share of episodes that succeed with a 3-D RMSE "
                         "≤ τ, against τ, with pointwise 95 % Wilson bands. Higher is better; "
                         "the right end of a curve is the success rate."))
-        if not args.no_map:
+        if cfg.robustness_map:
             figures.append(_robustness_map(comps, seeds[:ROBUSTNESS_EPISODES], console, tmp))
         atomic_write_text(tmp / "episodes.csv", episodes_csv(rolls.values()))
         atomic_write_json(tmp / "summary.json", records)
@@ -175,16 +225,11 @@ def compare_command(args) -> int:
         elapsed = time.perf_counter() - t0
         atomic_write_text(tmp / "report.md", report_markdown(records, paired, figures, tmp,
                                                              policy, seeds, elapsed))
-    console.print(rich_table(f"quadfibs compare ({elapsed:.0f} s)", SUMMARY_COLUMNS,
-                             summary_rows(records)))
-    console.print(rich_table("paired differences of the failure-aware score (negative = "
-                             "better)", PAIRED_COLUMNS, paired_rows(paired)))
-    console.print(f"wrote {args.out}/summary.json, paired.json, episodes.csv, report.md, "
-                  "figures/")
-    return 0
+    figures = [(cfg.out / Path(f).relative_to(tmp), c) for f, c in figures]
+    return CompareResult(records, paired, rolls, figures, elapsed)
 
 
-def _robustness_map(comps: dict, seeds: Sequence[int], console: Console,
+def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,
                     out: Path) -> tuple[Path, str]:
     from experiments import plots
 
@@ -207,23 +252,50 @@ def _robustness_map(comps: dict, seeds: Sequence[int], console: Console,
                   "(the same for every compensator); the grid crosses the IBS's authority.")
 
 
-def checkpoint_command(args, console: Console) -> int:
-    """Evaluate every checkpoint of one or more runs; learning curve vs zero and fuzzy."""
+@dataclass(frozen=True)
+class LearningCurveConfig:
+    """``quadfibs compare --checkpoints``: every checkpoint of one or more training runs."""
+
+    runs: tuple[Path, ...]
+    """Training run folders."""
+    scenario: str = TRAIN_SCENARIO
+    """Scenario the checkpoints are scored on."""
+    episodes: int = 256
+    """Test episodes per checkpoint."""
+    seed: int = TEST_SEED
+    """First episode seed."""
+    out: Path | None = Path("results/learning-curve")
+    """Result folder (replaced whole); None writes nothing."""
+
+
+@dataclass
+class LearningCurveResult:
+    records: list[dict]
+    """Per run and checkpoint: ``run``, ``steps``, ``score_3d_mean``, ``success_rate``."""
+    references: dict[str, dict[str, float]]
+    """Zero and fuzzy on the same episodes: ``score_3d_mean``, ``success_rate``."""
+    figure: Path | None
+
+
+def learning_curve(cfg: LearningCurveConfig, console: Console | None = None
+                   ) -> LearningCurveResult:
+    """Score every checkpoint of ``cfg.runs`` beside zero and fuzzy; the learning curve."""
     from agents.policy import PPOCompensator
     from agents.train import list_checkpoints
     from experiments import plots
 
-    out = Path(args.out)
-    scen = get_scenario((args.scenarios or [TRAIN_SCENARIO])[0])
-    seeds = _seeds(args.seed, args.episodes)
+    if cfg.out is not None:
+        check_output_dir(cfg.out)
+    scen = get_scenario(cfg.scenario)
+    seeds = _seeds(cfg.seed, cfg.episodes)
     runs: dict[str, dict[int, tuple[float, float]]] = {}
-    for folder in args.checkpoints:
+    for folder in cfg.runs:
         ckpts = list_checkpoints(folder)
         if not ckpts:
             raise ValueError(f"no checkpoints ({{prefix}}_{{steps}}_steps.zip) in {str(folder)!r}")
+        curve = {}
         with _progress(console) as progress:
             task = progress.add_task(f"checkpoints of {folder}", total=len(ckpts))
-            curve = {}
             for steps, path in ckpts:
                 roll = rollout(PPOCompensator.load(path), scen, seeds, name="ppo")
                 curve[steps] = (roll.mean_score(T_SKIP), float(roll.completed.mean()))
@@ -232,32 +304,20 @@ def checkpoint_command(args, console: Console) -> int:
     refs = {}
     for c in ("zero", "fuzzy"):
         roll = rollout(make_compensator(c), scen, seeds, name=c)
-        refs[c] = (roll.mean_score(T_SKIP), float(roll.completed.mean()))
+        refs[c] = {"score_3d_mean": roll.mean_score(T_SKIP),
+                   "success_rate": float(roll.completed.mean())}
+    records = [{"run": k, "steps": int(s), "scenario": scen.name, "score_3d_mean": v[s][0],
+                "success_rate": v[s][1]} for k, v in runs.items() for s in sorted(v)]
+    if cfg.out is None:
+        return LearningCurveResult(records, refs, None)
     common = sorted(set.intersection(*(set(c) for c in runs.values())))
-    steps = np.array(common)
-    with atomic_dir(out) as tmp:
-        fig = plots.learning_curve(
+    with atomic_dir(cfg.out) as tmp:
+        plots.learning_curve(
             {k: np.array([v[s][0] for s in common]) for k, v in runs.items()},
             {k: np.array([v[s][1] for s in common]) for k, v in runs.items()},
-            steps, refs, tmp, episodes=len(seeds), scenario=scen.name)
-        records = [{"run": k, "steps": int(s), "scenario": scen.name,
-                    "score_3d_mean": v[s][0], "success_rate": v[s][1]}
-                   for k, v in runs.items() for s in sorted(v)]
+            np.array(common),
+            {c: (r["score_3d_mean"], r["success_rate"]) for c, r in refs.items()},
+            tmp, episodes=len(seeds), scenario=scen.name)
         atomic_write_json(tmp / "checkpoints.json", {
-            "scenario": scen.name, "seeds": seeds,
-            "references": {c: {"score_3d_mean": s, "success_rate": r}
-                           for c, (s, r) in refs.items()},
-            "records": records})
-    table = Table(title=f"checkpoints on {scen.name} ({len(seeds)} episodes)")
-    for col in ("run", "steps", "score mean [m]", "success"):
-        table.add_column(col)
-    for r in records:
-        table.add_row(r["run"], f"{r['steps']:,}", f"{r['score_3d_mean']:.4f}",
-                      f"{100 * r['success_rate']:.1f} %")
-    console.print(table)
-    console.print(f"zero: {refs['zero'][0]:.4f} m, fuzzy: {refs['fuzzy'][0]:.4f} m; wrote "
-                  f"{out / Path(fig).name}")
-    return 0
-
-
-__all__ += ["common_completed", "checkpoint_command"]
+            "scenario": scen.name, "seeds": seeds, "references": refs, "records": records})
+    return LearningCurveResult(records, refs, cfg.out / "learning_curve.png")

@@ -542,3 +542,28 @@ def test_every_result_file_is_strict_json(tiny_run, tmp_path, monkeypatch):
         _strict_json(path)
     # One episode: intervals are undefined, written as null (not NaN).
     assert _strict_json(out / "summary.json")[0]["score_3d_mean_ci95"] == [None, None]
+
+
+def test_commands_are_typed_functions_callable_in_process(tiny_run, tmp_path, monkeypatch):
+    """No argparse, no files: the functions behind evaluate, compare and the learning curve."""
+    from experiments.runner import (
+        CompareConfig,
+        EvaluateConfig,
+        LearningCurveConfig,
+        compare,
+        evaluate,
+        learning_curve,
+    )
+
+    monkeypatch.chdir(tmp_path)
+    ev = evaluate(EvaluateConfig(compensator="zero", scenario="hover", episodes=2, out=None))
+    assert ev.record["episodes"] == 2 and ev.rollout.seeds.tolist() == [1_000_000, 1_000_001]
+    cmp = compare(CompareConfig(policy=str(tiny_run / "policy.pt"), scenarios=("hover",),
+                                episodes=2, out=None, robustness_map=False))
+    assert {(r["scenario"], r["compensator"]) for r in cmp.records} == {
+        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "ppo")}
+    assert len(cmp.paired) == 3 and cmp.figures == []
+    lc = learning_curve(LearningCurveConfig(runs=(tiny_run,), scenario="hover", episodes=1,
+                                            out=None))
+    assert [r["steps"] for r in lc.records] == [512, 1024] and lc.figure is None
+    assert list(tmp_path.iterdir()) == []  # nothing written
