@@ -1,0 +1,162 @@
+"""The training config: every option a run depends on, its TOML form, and resuming it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quad_env.seeds import VALIDATION_SEED
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on; each field is a ``quadfibs train`` flag."""
+
+    scenario: str = "train"
+    """Training scenario (see quad_env.scenarios.SCENARIOS)."""
+    observation: str = "full"
+    """Observation mode: full (24 entries) or errors (the fuzzy compensator's 8)."""
+    total_timesteps: int = 3_000_000
+    """Environment steps to train for."""
+    n_envs: int = 32
+    """Parallel sub-envs in the native batched env."""
+    seed: int = 0
+    """Seed of PPO, torch and the sub-envs (sub-env i gets seed + i)."""
+    learning_rate: float = 3e-4
+    """Initial learning rate; decays linearly to 0 over total_timesteps."""
+    n_steps: int = 256
+    """Rollout length per sub-env per update."""
+    batch_size: int = 2048
+    """Minibatch size."""
+    n_epochs: int = 5
+    """Optimisation epochs per update."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE λ."""
+    clip_range: float = 0.2
+    """PPO clip range."""
+    ent_coef: float = 0.0
+    """Entropy bonus."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+    log_std_init: float = -2.0
+    """Initial log standard deviation of the action noise."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layers of the actor and of the critic."""
+    checkpoint_every: int = 250_000
+    """Steps between checkpoints (and evaluations)."""
+    eval_episodes: int = 16
+    """Held-out episodes per evaluation."""
+    eval_seed: int = VALIDATION_SEED
+    """First validation seed (training sub-envs draw from their own stream, quad_env.seeds)."""
+    torch_threads: int = 1
+    """torch intra-op threads (1 is fastest for small MLPs on small machines)."""
+    prefix: str = "rl_model"
+    """Checkpoint file prefix ({prefix}_{steps}_steps.zip, as SB3 names them)."""
+    progress: bool = True
+    """Show a progress bar."""
+    extra: dict = field(default_factory=dict, compare=False)
+    """Free-form notes stored in the manifest."""
+
+    def __post_init__(self) -> None:
+        positive = ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs",
+                    "checkpoint_every", "eval_episodes", "torch_threads")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"TrainConfig.{name} = {value!r} is invalid; valid: integer >= 1")
+        for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+                raise ValueError(f"TrainConfig.{name} = {value!r} is invalid; valid: finite > 0")
+        if self.gamma > 1 or self.gae_lambda > 1:
+            raise ValueError("TrainConfig.gamma and gae_lambda must be in (0, 1]")
+        if self.observation not in ("full", "errors"):
+            raise ValueError(
+                f"TrainConfig.observation = {self.observation!r}; valid: full, errors"
+            )
+        if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
+            raise ValueError(f"TrainConfig.net_arch = {self.net_arch!r}; valid: positive sizes")
+        rollout = self.n_steps * self.n_envs
+        if self.total_timesteps < rollout:
+            raise ValueError(
+                f"TrainConfig.total_timesteps = {self.total_timesteps:,} is below one rollout "
+                f"(n_steps × n_envs = {rollout:,}); valid: >= {rollout:,}"
+            )
+        from quad_env.scenarios import get_scenario
+
+        get_scenario(self.scenario)  # an unknown name lists the valid ones
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown training option(s) {unknown}; valid: {sorted(names)}")
+        d = dict(d)
+        if "net_arch" in d:
+            arch = d["net_arch"]
+            if not isinstance(arch, list | tuple) or not all(
+                    isinstance(h, int) and not isinstance(h, bool) for h in arch):
+                raise ValueError(
+                    f"TrainConfig.net_arch = {arch!r} is invalid; valid: a list of layer sizes, "
+                    "e.g. [64, 64]"
+                )
+            d["net_arch"] = tuple(arch)
+        return cls(**d)
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Training options from a TOML file (top level or a ``[train]`` table)."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    p = Path(path)
+    if not p.exists():
+        raise ValueError(f"config file {str(p)!r} not found")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config file {str(p)!r} is not valid TOML: {exc}") from exc
+    return data.get("train", data)
+
+
+RESUME_OVERRIDABLE = ("total_timesteps", "progress", "checkpoint_every", "eval_episodes",
+                      "torch_threads")
+"""Settings a resumed run may change; the others define the run and stay as saved."""
+
+
+def resumed_config(out: str | Path, overrides: dict[str, Any] | None = None
+                   ) -> tuple[TrainConfig, dict[str, Any]]:
+    """The saved config of the run in ``out`` with ``overrides`` applied, and what changed.
+
+    Raises:
+        ValueError: if the run has no manifest, or an override would change what the run is.
+    """
+    manifest = Path(out) / "manifest.json"
+    if not manifest.exists():
+        raise ValueError(f"cannot resume {str(out)!r}: no manifest.json (not a training run)")
+    saved = json.loads(manifest.read_text())["config"]
+    saved.pop("action_scale", None)
+    base = TrainConfig.from_dict(saved)
+    changed = {k: v for k, v in (overrides or {}).items()
+               if k in saved and getattr(base, k) != (tuple(v) if k == "net_arch" else v)}
+    fixed = sorted(k for k in changed if k not in RESUME_OVERRIDABLE)
+    if fixed:
+        raise ValueError(f"a resumed run keeps its own {fixed} (saved: "
+                         f"{ {k: saved[k] for k in fixed} }); valid overrides on --resume: "
+                         f"{', '.join(RESUME_OVERRIDABLE)}")
+    return dataclasses.replace(base, **changed), changed

@@ -1,0 +1,113 @@
+"""Validation during training: scores on validation seeds, ``eval.csv``, the selected policy.
+
+Validation seeds (``TrainConfig.eval_seed``…) are neither test seeds nor training streams
+(quad_env.seeds): choosing a checkpoint by them never selects on the test set.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from agents.checkpoints import list_checkpoints
+from agents.config import TrainConfig
+from agents.io import atomic_write_text
+
+
+def _compensator_from(model, norm, cfg: TrainConfig):
+    from agents.policy import PPOCompensator, export_config, policy_layers
+
+    config = export_config(model, norm, cfg.observation, norm.venv.action_scale.tolist())
+    return PPOCompensator(policy_layers(model), config)
+
+
+def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
+    """Deterministic policy on the validation seeds of the training scenario.
+
+    Validation seeds (``eval_seed``…) differ from the test seeds of ``quadfibs compare``
+    and from the training streams (quad_env.seeds), so picking a checkpoint by ``eval.csv``
+    selects on neither. ``score_3d``: mean failure-aware 3-D RMSE over all episodes.
+    """
+    from quad_env.metrics import PAPER_T_SKIP
+    from quad_env.rollout import rollout
+
+    seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
+    return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
+
+
+def reference_scores(cfg: TrainConfig) -> dict[str, float]:
+    """Zero and fuzzy compensators on the same validation seeds (the learning curve's lines)."""
+    from baselines import FuzzyCompensator, ZeroCompensator
+    from quad_env.metrics import PAPER_T_SKIP
+    from quad_env.rollout import rollout
+    from quad_env.task import DEFAULT_ACTION_SCALE
+
+    seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    out = {}
+    for name, comp in (("zero", ZeroCompensator()),
+                       ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE))):
+        roll = rollout(comp, cfg.scenario, seeds, observation=cfg.observation)
+        out[f"{name}_score_3d"] = roll.mean_score(PAPER_T_SKIP)
+        out[f"{name}_success_rate"] = float(roll.completed.mean())
+    return out
+
+
+def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
+    rows = []
+    if path.exists():
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    keys = ("zero_score_3d", "fuzzy_score_3d", "zero_success_rate", "fuzzy_success_rate")
+    rows.append({"steps": row["steps"], "score_3d": row["score_3d"],
+                 "success_rate": row["success_rate"],
+                 **{k: references.get(k, float("nan")) for k in keys}})
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, text.getvalue())
+
+
+SELECTED = "selected_policy.pt"
+"""The checkpoint chosen on validation seeds, exported weights-only (what gets shipped)."""
+
+
+def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
+    """The checkpoint with the lowest mean failure-aware score on the validation seeds.
+
+    Read from ``eval.csv`` (validation seeds only, never test seeds); ties go to the later
+    checkpoint. Returns its step count and its eval row.
+    """
+    with open(Path(out) / "eval.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{out}/eval.csv has no evaluation rows")
+    best = min(reversed(rows), key=lambda r: float(r["score_3d"]))
+    return int(best["steps"]), best
+
+
+def export_selected(out: str | Path, cfg: TrainConfig) -> Path:
+    """Export the validation-selected checkpoint as ``out/selected_policy.pt`` (+ .json)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.policy import save_weights, vecnormalize_path
+
+    out = Path(out)
+    steps, row = select_checkpoint(out)
+    zip_path = out / f"{cfg.prefix}_{steps}_steps.zip"
+    model = PPO.load(zip_path, device="cpu")
+    from agents.train import make_env  # the training env's layout, to load the statistics
+
+    norm = VecNormalize.load(str(vecnormalize_path(zip_path)), make_env(cfg).venv)
+    reason = (f"lowest mean failure-aware score on the {cfg.eval_episodes} validation episodes "
+              f"(seeds {cfg.eval_seed}…) of {cfg.scenario}: {float(row['score_3d']):.4f} m, "
+              f"success {float(row['success_rate']):.3f}")
+    path, _ = save_weights(model, norm, out / SELECTED, cfg.observation,
+                           norm.venv.action_scale.tolist(),
+                           extra={"steps": steps, "config": cfg.to_dict(), "selected_by": reason,
+                                  "trained_steps": int(list_checkpoints(out)[-1][0])})
+    norm.venv.close()
+    return path
