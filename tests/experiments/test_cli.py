@@ -567,3 +567,13 @@ def test_commands_are_typed_functions_callable_in_process(tiny_run, tmp_path, mo
                                             out=None))
     assert [r["steps"] for r in lc.records] == [512, 1024] and lc.figure is None
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_crazyflow_side_by_side_reports_a_missing_crazyflow_clearly():
+    import sys
+
+    from experiments import bench_crazyflow
+
+    assert bench_crazyflow.quadfibs_seconds(4, 2) > 0.0
+    with pytest.raises(RuntimeError, match="crazyflow run failed.*crazyflow"):
+        bench_crazyflow.crazyflow_seconds(sys.executable, 4, 1)  # this venv has no crazyflow
