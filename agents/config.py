@@ -46,6 +46,8 @@ class TrainConfig:
     """Entropy bonus."""
     max_grad_norm: float = 0.5
     """Gradient clipping norm."""
+    action_rate_weight: float = 0.0
+    """Reward penalty w_Δ on the squared action change per step (RewardConfig; 0: off)."""
     log_std_init: float = -2.0
     """Initial log standard deviation of the action noise."""
     net_arch: tuple[int, ...] = (64, 64)
@@ -72,6 +74,10 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"TrainConfig.{name} = {value!r} is invalid; valid: integer >= 1")
+        if not (isinstance(self.action_rate_weight, int | float)
+                and np.isfinite(self.action_rate_weight) and self.action_rate_weight >= 0):
+            raise ValueError(f"TrainConfig.action_rate_weight = {self.action_rate_weight!r} is "
+                             "invalid; valid: finite >= 0")
         for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):

@@ -44,8 +44,10 @@ def make_env(cfg: TrainConfig):
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.vec_env import QuadFIBSSB3VecEnv
+    from quad_env.task import RewardConfig
 
-    venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation)
+    venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation,
+                             reward=RewardConfig(action_rate_weight=cfg.action_rate_weight))
     return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
                         gamma=cfg.gamma)
 

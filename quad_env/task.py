@@ -67,6 +67,9 @@ class RewardConfig:
     """Weight w_ψ of |e_ψ| [1/rad]."""
     effort_weight: float = 0.01
     """Weight w_a of the squared action norm [-]."""
+    action_rate_weight: float = 0.0
+    """Weight w_Δ of the squared action change per control step ‖a_k − a_{k−1}‖² [-]
+    (0: off, the v0 reward; a penalty on chattering residuals)."""
     termination_penalty: float = 10.0
     """Subtracted on a crash, excessive tilt or tracking error [-]."""
     max_tilt: float = math.radians(80.0)
@@ -78,7 +81,8 @@ class RewardConfig:
                 raise ValueError(f"RewardConfig.{name} must be finite and > 0")
         if not 0.0 <= self.fine_weight <= 1.0:
             raise ValueError("RewardConfig.fine_weight must be in [0, 1]")
-        for name in ("yaw_weight", "effort_weight", "termination_penalty"):
+        for name in ("yaw_weight", "effort_weight", "termination_penalty",
+                     "action_rate_weight"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"RewardConfig.{name} must be finite and >= 0")
         if not 0 < self.max_tilt < math.pi:
@@ -87,8 +91,8 @@ class RewardConfig:
 
 # Packed reward/termination config read by the compiled observer (one slot each).
 C_ERROR_SCALE, C_YAW_WEIGHT, C_EFFORT_WEIGHT, C_PENALTY, C_MAX_TILT, C_MAX_ERROR = range(6)
-C_FINE_SCALE, C_FINE_WEIGHT = 6, 7
-CONFIG_SIZE = 8
+C_FINE_SCALE, C_FINE_WEIGHT, C_RATE_WEIGHT = 6, 7, 8
+CONFIG_SIZE = 9
 
 # Observation layout beyond the 8 tracking errors (names and units in OBS_NAMES, OBS_UNITS).
 O_PHI, O_THETA, O_DPHI, O_DTHETA, O_DPSI = range(8, 13)
@@ -111,12 +115,13 @@ def pack_config(reward: RewardConfig, max_error: float) -> np.ndarray:
     cfg[C_MAX_ERROR] = max_error
     cfg[C_FINE_SCALE] = reward.fine_error_scale
     cfg[C_FINE_WEIGHT] = reward.fine_weight
+    cfg[C_RATE_WEIGHT] = reward.action_rate_weight
     return cfg
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, obs, err, reward,
-             code):
+def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight, status, cfg,
+             obs, err, reward, code):
     ref_buf = np.empty((3, 4))
     for r in range(state.shape[0]):
         x = state[r]
@@ -148,13 +153,17 @@ def _observe(state, ref, step, dt, u_applied, prev_action, weight, status, cfg, 
                 o[O_PREV_ACTION + j] = prev_action[r, j]
         pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         a2 = 0.0
+        da2 = 0.0
         for j in range(4):
             a2 += prev_action[r, j] * prev_action[r, j]
+            da2 += action_change[r, j] * action_change[r, j]
         dist = math.sqrt(pos2)
         w_fine = cfg[C_FINE_WEIGHT]
         rew = ((1.0 - w_fine) * math.exp(-dist / cfg[C_ERROR_SCALE])
                + w_fine * math.exp(-dist / cfg[C_FINE_SCALE])
                - cfg[C_YAW_WEIGHT] * abs(e[3]) - cfg[C_EFFORT_WEIGHT] * a2)
+        if cfg[C_RATE_WEIGHT] != 0.0:
+            rew -= cfg[C_RATE_WEIGHT] * da2
         c = T_NONE
         if status[r] == STATUS_CRASHED:
             c = T_CRASH
@@ -252,6 +261,7 @@ class TrackingTask:
         self._cfg = pack_config(self.reward_config, self.scenario.max_error)
         self._weight = float(self.loop.nominal[N_MASS] * self.loop.nominal[N_G])
         self.prev_action = np.zeros((n, 4))
+        self.action_change = np.zeros((n, 4))
         self.elapsed = np.zeros(n, dtype=np.int64)
         self.obs = np.zeros((n, self.obs_dim), dtype=np.float64)
         self.error = np.zeros((n, 8))
@@ -273,6 +283,7 @@ class TrackingTask:
             )
         self.loop.reset(spec, rows)
         self.prev_action[rows] = 0.0
+        self.action_change[rows] = 0.0
         self.elapsed[rows] = 0
         self._evaluate()
         # A reset never terminates: limits are judged from the first step on.
@@ -307,6 +318,7 @@ class TrackingTask:
         """Advance every row by one control period under ``action (n, 4)`` in [-1, 1]."""
         a = self.check_action(action, single)
         self.loop.advance(a * self.action_scale)
+        self.action_change = a - self.prev_action
         self.prev_action = a
         self.elapsed += 1
         self._evaluate()
@@ -314,7 +326,8 @@ class TrackingTask:
     def _evaluate(self) -> None:
         loop = self.loop
         _observe(loop.state, loop.ref, loop.step_count, self.rates.physics_dt, loop.u_applied,
-                 self.prev_action, self._weight, loop.status, self._cfg, self.obs, self.error,
+                 self.prev_action, self.action_change, self._weight, loop.status, self._cfg,
+                 self.obs, self.error,
                  self.reward, self.code)
 
     @property

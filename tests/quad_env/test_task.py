@@ -356,3 +356,21 @@ def test_the_error_limit_is_strict_exactly_at_the_limit():
         task.loop.state[0, [X, Y, Z]] = ref[:3] + [dx, 4.0, 0.0]  # |e| = 5 m exactly, then more
         task._evaluate()
         assert task.code[0] == code
+
+
+def test_action_rate_penalty_charges_the_change_of_action():
+    scen = Scenario("rate", duration=1.0, trajectories=("hover",))
+    plain = TrackingTask(1, scen)
+    rated = TrackingTask(1, scen, reward=RewardConfig(action_rate_weight=0.5))
+    for task in (plain, rated):
+        task.reset_rows(np.arange(1), [task.sample(np.random.default_rng(0))])
+    actions = [np.array([[0.2, -0.1, 0.0, 0.3]]), np.array([[-0.4, 0.1, 0.2, 0.3]])]
+    previous = np.zeros((1, 4))
+    for a in actions:
+        plain.step(a)
+        rated.step(a)
+        expected = plain.reward[0] - 0.5 * float(((a - previous) ** 2).sum())
+        assert rated.reward[0] == pytest.approx(expected, abs=1e-12)
+        previous = a
+    with pytest.raises(ValueError, match="action_rate_weight"):
+        RewardConfig(action_rate_weight=-1.0)
