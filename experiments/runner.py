@@ -210,8 +210,9 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
                         for f in plots.paper_figures(recorded, tmp / "figures" / scen, scen)]
         figures.append((plots.bar_chart(records, tmp / "figures"),
                         "Mean failure-aware 3-D RMSE over all episodes [m] with 95 % bootstrap "
-                        "intervals, per scenario and compensator; hatched bars rest on fewer "
-                        "than 10 episodes (the deterministic paper runs: one each)."))
+                        f"intervals, per scenario and compensator ({len(seeds)} episodes per "
+                        "randomised scenario); hatched bars rest on fewer than 10 episodes "
+                        "(the deterministic paper runs: one each)."))
         figures.append((plots.performance_profiles(rolls, tmp / "figures"),
                         f"Performance profiles of the randomised scenarios ({len(seeds)} "
                         "episodes each): the share of episodes that succeed with a 3-D RMSE "

@@ -56,7 +56,8 @@ class QuadFIBSEnv(gym.Env):
     ## Rewards
     r = ½ exp(−‖e_xyz‖ / 3 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking
     terms give 1 for perfect tracking, keep a slope out to the 10–15 m divergence limit and reward
-    centimetre precision; a termination subtracts 10 (see ``RewardConfig``).
+    centimetre precision; a termination subtracts 10 (see ``RewardConfig``; its optional
+    ``action_rate_weight`` also charges ‖a_k − a_{k−1}‖², off by default).
 
     ## Starting State
     Randomised scenarios start on the reference: its position and velocity at t = 0, the

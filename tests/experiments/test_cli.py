@@ -577,3 +577,23 @@ def test_crazyflow_side_by_side_reports_a_missing_crazyflow_clearly():
     assert bench_crazyflow.quadfibs_seconds(4, 2) > 0.0
     with pytest.raises(RuntimeError, match="crazyflow run failed.*crazyflow"):
         bench_crazyflow.crazyflow_seconds(sys.executable, 4, 1)  # this venv has no crazyflow
+
+
+@pytest.mark.parametrize("command", ["evaluate", "compare", "paper", "train"])
+def test_an_unwritable_output_place_fails_at_the_start(tmp_path, capsys, monkeypatch, command):
+    """As root every folder is writable, so the permission answer is simulated."""
+    import os
+
+    from agents import io as agents_io
+
+    real = os.access
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    monkeypatch.setattr(agents_io.os, "access", lambda p, mode: False if str(p) == str(locked)
+                        else real(p, mode))
+    extra = {"evaluate": ["--scenario", "hover", "--episodes", "1"],
+             "compare": ["--scenarios", "hover", "--episodes", "1", "--no-map"],
+             "paper": [], "train": ["--scenario", "hover"]}[command]
+    assert main([command, *extra, "--out", str(locked / "out")]) == EXIT_USAGE
+    _one_line_error(capsys, command, "cannot write in")
+    assert list(locked.iterdir()) == []
