@@ -61,6 +61,7 @@ from quad_env.params import (
     P_THRUST_SCALE,
     P_TORQUE_SCALE,
     PLANT_SIZE,
+    PlantModel,
 )
 
 STATE_SIZE = 20
@@ -86,6 +87,9 @@ DESCENT_CLAMP = 0.5
 """Axial descent speed is clamped at this fraction of the hover induced velocity (vortex ring)."""
 GROUND_FADE = 1.0 / 64.0
 """(R/4z)² at z = 2R: subtracted so the ground effect vanishes exactly above two radii."""
+
+DESIGN_MODEL = float(PlantModel.DESIGN)
+"""The packed plant's model code for the design model (compiled in as a constant)."""
 
 _jit = nb.njit(cache=True, error_model="numpy")
 
@@ -189,7 +193,7 @@ def derivative_row(
     dx[8] = x[9]
     dx[10] = x[11]
 
-    if p[P_MODEL] == 0.0:
+    if p[P_MODEL] == DESIGN_MODEL:
         # Design model, eq. (7) with the corrected b's (erratum 2).
         b = p[P_B] * p[P_THRUST_SCALE]
         d = p[P_D] * p[P_TORQUE_SCALE]
@@ -512,6 +516,6 @@ def hover_state(n: int, params_vector: np.ndarray, z: float = 0.0) -> np.ndarray
     x = np.zeros((n, STATE_SIZE))
     x[:, Z] = z
     x[:, OMEGA] = omega_h
-    if p[P_MODEL] != 0.0:
+    if p[P_MODEL] != DESIGN_MODEL:
         x[:, INFLOW] = static_inflow(np.full(4, omega_h), p, z)
     return x

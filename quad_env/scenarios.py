@@ -51,6 +51,7 @@ from quad_env.params import (
     P_TAU1,
     P_THRUST_SCALE,
     P_TORQUE_SCALE,
+    PlantModel,
     QuadParams,
     pack_plant,
 )
@@ -332,7 +333,7 @@ def _start_state(ref: np.ndarray, offset: np.ndarray, p: np.ndarray,
     for i in range(n):
         x[i, PHI], x[i, THETA] = force_attitude(force[i, 0], force[i, 1], force[i, 2], x[i, PSI])
         x[i, OMEGA] = math.sqrt(np.linalg.norm(force[i]) / (4.0 * p[P_B]))
-        if p[P_MODEL] != 0:
+        if p[P_MODEL] != PlantModel.DESIGN:
             x[i, INFLOW] = static_inflow(x[i, OMEGA], p, x[i, Z])
     return x
 
