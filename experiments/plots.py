@@ -199,3 +199,21 @@ def learning_curve(scores: Mapping[str, np.ndarray], success: Mapping[str, np.nd
         a.grid(alpha=0.3)
     ax.legend(fontsize=7)
     return save(fig, out / name)
+
+
+def sweep_curves(curves: Mapping[str, Sequence[Mapping[int, float]]], out: Path) -> Path:
+    """Validation score against steps per variant: median over seeds, min–max band."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    for k, (variant, runs) in enumerate(curves.items()):
+        steps = sorted(set.intersection(*(set(r) for r in runs)))
+        values = np.array([[r[s] for s in steps] for r in runs])
+        colour = f"C{2 + k}"
+        ax.plot(steps, np.median(values, axis=0), color=colour, marker="o", ms=3,
+                label=f"PPO {variant} (median of {len(runs)} seeds)")
+        ax.fill_between(steps, values.min(axis=0), values.max(axis=0), color=colour, alpha=0.2)
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("validation failure-aware\n3-D RMSE, mean [m]")
+    ax.set_title("learning curves across seeds (band: min–max)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return save(fig, out / "learning_curves.png")

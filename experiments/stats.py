@@ -416,3 +416,42 @@ def performance_profile(scores: Any, success: Any, taus: Any) -> np.ndarray:
         raise ValueError(f"success must match scores, got {ok.shape} and {s.shape}")
     t = np.asarray(taus, dtype=np.float64)
     return ((s[None, :] <= t[:, None]) & ok[None, :]).mean(axis=1)
+
+
+def run_level_iqm(scores: Any, n_boot: int = 2000, confidence: float = 0.95,
+                  seed: int | np.random.Generator = 0) -> dict[str, Any]:
+    """IQM over training runs of each run's mean episode score, with a two-level bootstrap.
+
+    ``scores`` is ``(runs, episodes)``: one row per training run (the unit of replication),
+    the same episodes in every row. The point estimate is the IQM over runs of the row means
+    (rliable's aggregate, with runs as the samples). The interval resamples runs with
+    replacement and, inside each drawn run, its episodes with replacement — the stratified
+    bootstrap over runs and episodes — so it carries both the seed-to-seed and the
+    episode-to-episode variation. With one run it reduces to the episode bootstrap of the mean.
+
+    Returns:
+        ``{"estimate", "ci95": (low, high), "run_means": [...], "runs", "episodes"}``.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.shape[0] < 1 or s.shape[1] < 1:
+        raise ValueError(f"scores must be shaped (runs, episodes) with both >= 1, got {s.shape}")
+    if not np.isfinite(s).all():
+        raise ValueError("scores contain NaN or inf")
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    runs, episodes = s.shape
+    means = s.mean(axis=1)
+    estimate = float(iqm(means))
+    if runs * episodes < 2:
+        return {"estimate": estimate, "ci95": (float("nan"), float("nan")),
+                "run_means": means.tolist(), "runs": runs, "episodes": episodes}
+    rng = np.random.default_rng(seed)
+    values = np.empty(n_boot)
+    chunk = max(1, _CHUNK_ELEMENTS // (runs * episodes))
+    for start in range(0, n_boot, chunk):
+        rows = min(chunk, n_boot - start)
+        r = rng.integers(0, runs, size=(rows, runs))
+        e = rng.integers(0, episodes, size=(rows, runs, episodes))
+        boot_means = s[r[..., None], e].mean(axis=-1)
+        values[start:start + rows] = iqm(boot_means, axis=-1)
+    return {"estimate": estimate, "ci95": _percentile_interval(values, confidence),
+            "run_means": means.tolist(), "runs": runs, "episodes": episodes}

@@ -1,0 +1,311 @@
+"""``quadfibs sweep``: training runs of seeds × variants, one Ray task each.
+
+Each trial is an ordinary training run folder (``OUT/VARIANT/seed-S``: checkpoints, manifest,
+``eval.csv``, ``selected_policy.pt``), made by :func:`agents.train.train` inside a Ray worker
+with torch and numba on one thread. Re-running a sweep skips finished trials and resumes
+interrupted ones from their last checkpoint; a failing trial is reported and does not stop the
+others. ``ray.init()`` starts a local cluster by default; ``address`` joins an existing one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.checkpoints import list_checkpoints
+from agents.config import TrainConfig
+from agents.io import atomic_write_json, atomic_write_text
+from agents.validation import SELECTED
+from experiments import stats
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "full": {"observation": "full"},
+    "errors": {"observation": "errors"},
+}
+"""Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs)."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    variant: str
+    seed: int
+    config: TrainConfig
+    folder: Path
+
+    @property
+    def name(self) -> str:
+        return f"{self.variant}/seed-{self.seed}"
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """A sweep: the base training config, the seeds and the variants."""
+
+    base: TrainConfig = field(default_factory=TrainConfig)
+    """Training config every trial starts from."""
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    """Training seeds (the unit of replication)."""
+    variants: tuple[str, ...] = ("full", "errors")
+    """Names from :data:`VARIANTS`."""
+    out: Path = Path("runs/sweep")
+    """Sweep folder: one run folder per trial below it, and ``sweep.json``."""
+    address: str | None = None
+    """Ray cluster to join; None starts a local one."""
+    workers: int | None = None
+    """Trials at once on a local cluster (default: the machine's cores)."""
+
+    def __post_init__(self) -> None:
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if unknown or not self.variants:
+            raise ValueError(f"unknown sweep variant(s) {unknown}; valid: {', '.join(VARIANTS)}")
+        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
+            raise ValueError(f"sweep seeds {self.seeds!r} are invalid; valid: distinct >= 0")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers = {self.workers!r} is invalid; valid: >= 1")
+
+    def trials(self) -> list[Trial]:
+        out = []
+        for variant in self.variants:
+            for seed in self.seeds:
+                cfg = dataclasses.replace(self.base, seed=seed, torch_threads=1, progress=False,
+                                          **VARIANTS[variant])
+                out.append(Trial(variant, seed, cfg, Path(self.out) / variant / f"seed-{seed}"))
+        return out
+
+
+def status(trial: Trial) -> str:
+    """``done`` (its budget trained and a selected policy exported), ``partial`` or ``new``."""
+    ckpts = list_checkpoints(trial.folder) if trial.folder.is_dir() else []
+    if not ckpts:
+        return "new"
+    if ckpts[-1][0] >= trial.config.total_timesteps and (trial.folder / SELECTED).exists():
+        return "done"
+    return "partial"
+
+
+def _run_trial(trial: Trial) -> dict[str, Any]:
+    """One trial in a worker: train (or resume) and report; never raises."""
+    import os
+
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    from agents.train import train
+
+    t0 = time.perf_counter()
+    try:
+        resume = status(trial) == "partial"
+        train(trial.config, trial.folder, resume=resume)
+        return {"trial": trial.name, "status": "done", "resumed": resume,
+                "seconds": time.perf_counter() - t0}
+    except Exception as exc:  # one failing trial must not stop the others
+        return {"trial": trial.name, "status": "failed", "seconds": time.perf_counter() - t0,
+                "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=5)}
+
+
+def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
+    """Run every unfinished trial of ``cfg`` on Ray; returns one result per trial."""
+    import ray
+
+    from experiments.runner import _progress
+
+    trials = cfg.trials()
+    results: dict[str, dict[str, Any]] = {}
+    todo = []
+    for t in trials:
+        if status(t) == "done":
+            results[t.name] = {"trial": t.name, "status": "skipped (finished)", "seconds": 0.0}
+        else:
+            todo.append(t)
+    Path(cfg.out).mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    if todo:
+        started = not ray.is_initialized()
+        if started:
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if cfg.address:
+                kwargs["address"] = cfg.address
+            else:
+                kwargs["num_cpus"] = cfg.workers or os_cpus()
+            ray.init(runtime_env={"env_vars": {"NUMBA_NUM_THREADS": "1",
+                                               "OMP_NUM_THREADS": "1"}}, **kwargs)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_run_trial)
+        pending = {remote.remote(t): t for t in todo}
+        try:
+            with _progress(console) as progress:
+                bar = progress.add_task(f"sweep: {len(todo)} trial(s) to run", total=len(todo))
+                while pending:
+                    ready, _ = ray.wait(list(pending), num_returns=1)
+                    for ref in ready:
+                        pending.pop(ref)
+                        res = ray.get(ref)
+                        results[res["trial"]] = res
+                        progress.advance(bar)
+                        if console is not None:
+                            console.print(f"{res['trial']}: {res['status']} "
+                                          f"({res['seconds'] / 60:.1f} min)"
+                                          + (f" — {res['error']}" if "error" in res else ""))
+        finally:
+            if started:
+                ray.shutdown()
+    ordered = [results[t.name] for t in trials]
+    atomic_write_json(Path(cfg.out) / "sweep.json", {
+        "base": cfg.base.to_dict(), "seeds": list(cfg.seeds), "variants": list(cfg.variants),
+        "variant_overrides": {v: VARIANTS[v] for v in cfg.variants},
+        "wall_seconds": time.perf_counter() - t0,
+        "trials": [{**r, "folder": str(t.folder)} for r, t in zip(ordered, trials, strict=True)],
+    })
+    return ordered
+
+
+def os_cpus() -> int:
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+
+@dataclass(frozen=True)
+class AggregateConfig:
+    """Scores of a finished sweep: every trial's selected policy on the test episodes."""
+
+    sweep: Path = Path("runs/sweep")
+    """Sweep folder (with ``sweep.json``)."""
+    scenarios: tuple[str, ...] = ("train", "eval-storm", "eval-heavy", "eval-mismatch")
+    """Randomised scenarios to score on."""
+    episodes: int = 256
+    """Test episodes per scenario, the same for every run and for zero and fuzzy."""
+    seed: int = 1_000_000
+    """First test seed."""
+
+
+def _diff_iqm(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -> dict:
+    """IQM-over-runs of variant A minus variant B (different runs, the same episodes).
+
+    Runs are resampled within each variant, episodes jointly (they are the same episodes).
+    """
+    rng = np.random.default_rng(seed)
+    est = float(stats.iqm(a.mean(axis=1)) - stats.iqm(b.mean(axis=1)))
+    values = np.empty(n_boot)
+    episodes = a.shape[1]
+    for k in range(n_boot):
+        e = rng.integers(0, episodes, size=episodes)
+        ra = rng.integers(0, a.shape[0], size=a.shape[0])
+        rb = rng.integers(0, b.shape[0], size=b.shape[0])
+        values[k] = stats.iqm(a[ra][:, e].mean(axis=1)) - stats.iqm(b[rb][:, e].mean(axis=1))
+    lo, hi = np.quantile(values, [0.025, 0.975])
+    return {"estimate": est, "ci95": [float(lo), float(hi)]}
+
+
+def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
+    """Score every finished trial; write ``aggregate.json``, ``sweep.md`` and a figure."""
+    from agents.policy import PPOCompensator
+    from experiments.compensators import make_compensator
+    from experiments.records import T_SKIP
+    from quad_env.rollout import rollout
+
+    folder = Path(cfg.sweep)
+    manifest_path = folder / "sweep.json"
+    if not manifest_path.exists():
+        raise ValueError(f"{str(folder)!r} has no sweep.json: run `quadfibs sweep` first")
+    manifest = json.loads(manifest_path.read_text())
+    trials = [t for t in manifest["trials"] if t["status"] in ("done", "skipped (finished)")]
+    if not trials:
+        raise ValueError(f"no finished trial in {str(folder)!r}")
+    seeds = list(range(cfg.seed, cfg.seed + cfg.episodes))
+    records = []
+    for scen in cfg.scenarios:
+        refs = {c: rollout(make_compensator(c), scen, seeds, name=c) for c in ("zero", "fuzzy")}
+        ref_scores = {c: r.score(T_SKIP) for c, r in refs.items()}
+        by_variant: dict[str, list] = {}
+        for t in trials:
+            variant, run_seed = t["trial"].split("/")
+            roll = rollout(PPOCompensator.load(Path(t["folder"]) / SELECTED), scen, seeds,
+                           name="ppo")
+            by_variant.setdefault(variant, []).append((run_seed, roll))
+            if console is not None:
+                console.print(f"scored {t['trial']} on {scen}")
+        scores = {}
+        for variant, runs in by_variant.items():
+            s = np.stack([r.score(T_SKIP) for _, r in runs])
+            scores[variant] = s
+            zero_ok = refs["zero"].completed
+            rec = {"scenario": scen, "variant": variant, "runs": [n for n, _ in runs],
+                   "episodes": cfg.episodes,
+                   "score_3d_iqm_over_runs": stats.run_level_iqm(s),
+                   "vs_fuzzy": stats.run_level_iqm(s - ref_scores["fuzzy"][None]),
+                   "vs_zero": stats.run_level_iqm(s - ref_scores["zero"][None]),
+                   "success_rate_per_run": [float(r.completed.mean()) for _, r in runs],
+                   "mcnemar_p_vs_zero_per_run": [
+                       stats.mcnemar_exact(r.completed, zero_ok)["p_value"] for _, r in runs],
+                   "zero_score_3d_mean": float(ref_scores["zero"].mean()),
+                   "fuzzy_score_3d_mean": float(ref_scores["fuzzy"].mean()),
+                   "zero_success_rate": float(zero_ok.mean()),
+                   "fuzzy_success_rate": float(refs["fuzzy"].completed.mean())}
+            records.append(rec)
+        if {"full", "errors"} <= set(scores):
+            records.append({"scenario": scen, "variant": "full − errors",
+                            "difference": _diff_iqm(scores["full"], scores["errors"])})
+    result = {"sweep": str(folder), "scenarios": list(cfg.scenarios), "test_seeds": seeds,
+              "records": records}
+    atomic_write_json(folder / "aggregate.json", result)
+    atomic_write_text(folder / "sweep.md", sweep_markdown(result))
+    _learning_curves(trials, folder / "figures")
+    return result
+
+
+def _fmt(res: dict) -> str:
+    lo, hi = res["ci95"]
+    ci = "" if lo is None or not np.isfinite(lo) else f" [{lo:+.3f}, {hi:+.3f}]"
+    return f"{res['estimate']:+.3f}{ci}"
+
+
+def sweep_markdown(result: dict) -> str:
+    """The report section: per variant and scenario, over runs; the per-seed table."""
+    lines = ["## Training runs (sweep)", "",
+             "IQM over training runs of each run's mean failure-aware score [m], with a "
+             "bootstrap over runs and episodes (95 %); differences are paired on the same "
+             f"{len(result['test_seeds'])} test episodes.", "",
+             "| scenario | variant | runs | score IQM | PPO − fuzzy | PPO − zero | success per run "
+             "| min McNemar p vs zero |", "|---|---|---|---|---|---|---|---|"]
+    per_seed = ["", "| scenario | variant | seed | mean score [m] | success |",
+                "|---|---|---|---|---|"]
+    for r in result["records"]:
+        if "difference" in r:
+            lines.append(f"| {r['scenario']} | {r['variant']} | – | {_fmt(r['difference'])} "
+                         "| – | – | – | – |")
+            continue
+        s = r["score_3d_iqm_over_runs"]
+        lines.append(f"| {r['scenario']} | {r['variant']} | {len(r['runs'])} | "
+                     f"{s['estimate']:.3f} [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}] | "
+                     f"{_fmt(r['vs_fuzzy'])} | {_fmt(r['vs_zero'])} | "
+                     + ", ".join(f"{v:.3f}" for v in r["success_rate_per_run"])
+                     + f" | {min(r['mcnemar_p_vs_zero_per_run']):.2g} |")
+        for name, mean, ok in zip(r["runs"], s["run_means"], r["success_rate_per_run"],
+                                  strict=True):
+            per_seed.append(f"| {r['scenario']} | {r['variant']} | {name} | {mean:.4f} | "
+                            f"{ok:.3f} |")
+    return "\n".join(lines + per_seed) + "\n"
+
+
+def _learning_curves(trials: list[dict], out: Path) -> Path:
+    """Validation score against steps: median across seeds per variant, min–max band."""
+    import csv
+
+    from experiments import plots
+
+    curves: dict[str, list[dict[int, float]]] = {}
+    for t in trials:
+        path = Path(t["folder"]) / "eval.csv"
+        if not path.exists():
+            continue
+        with open(path, newline="") as f:
+            rows = {int(r["steps"]): float(r["score_3d"]) for r in csv.DictReader(f)}
+        curves.setdefault(t["trial"].split("/")[0], []).append(rows)
+    return plots.sweep_curves(curves, out)

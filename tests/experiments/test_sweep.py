@@ -1,0 +1,120 @@
+"""``quadfibs sweep`` on a local Ray cluster with tiny budgets: trials are run folders,
+finished ones are skipped, a failing one is reported and the others still finish."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from experiments.cli import EXIT_USAGE, main
+
+TOML = ('[train]\nscenario = "hover"\ntotal_timesteps = 256\nn_envs = 2\nn_steps = 64\n'
+        'batch_size = 64\nn_epochs = 1\neval_episodes = 1\ncheckpoint_every = 128\n'
+        'net_arch = [8]\n')
+
+
+def test_sweep_runs_skips_and_survives_a_failing_trial(tmp_path, capsys):
+    from agents.train import list_checkpoints
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML)
+    out = tmp_path / "sweep"
+    # Trial errors/seed-1 cannot be written (its folder is a file): it fails, the rest run.
+    (out / "errors").mkdir(parents=True)
+    (out / "errors" / "seed-1").write_text("in the way")
+    args = ["sweep", "--config", str(config), "--seeds", "0", "1", "--out", str(out),
+            "--workers", "2", "--no-aggregate"]
+    assert main(args) == 1
+    report = json.loads((out / "sweep.json").read_text())
+    status = {t["trial"]: t["status"] for t in report["trials"]}
+    assert status == {"full/seed-0": "done", "full/seed-1": "done", "errors/seed-0": "done",
+                      "errors/seed-1": "failed"}
+    failed = next(t for t in report["trials"] if t["status"] == "failed")
+    assert "is a file" in failed["error"]
+    for name in ("full/seed-0", "full/seed-1", "errors/seed-0"):
+        run = out / name
+        assert [s for s, _ in list_checkpoints(run)] == [128, 256]
+        assert (run / "selected_policy.pt").exists() and (run / "manifest.json").exists()
+    manifest = json.loads((out / "errors/seed-0/manifest.json").read_text())
+    assert manifest["config"]["observation"] == "errors" and manifest["config"]["seed"] == 0
+    assert manifest["config"]["torch_threads"] == 1
+    # Re-run with the obstacle gone: finished trials are skipped, the failed one runs.
+    (out / "errors" / "seed-1").unlink()
+    before = (out / "full/seed-0/rl_model_256_steps.zip").stat().st_mtime_ns
+    assert main(args) == 0
+    report = json.loads((out / "sweep.json").read_text())
+    status = {t["trial"]: t["status"] for t in report["trials"]}
+    assert status["full/seed-0"] == "skipped (finished)" and status["errors/seed-1"] == "done"
+    assert (out / "full/seed-0/rl_model_256_steps.zip").stat().st_mtime_ns == before
+    assert "4 trials: 4 finished, 0 failed" in capsys.readouterr().out
+
+
+def test_sweep_bad_arguments_exit_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["sweep", "--variants", "pixels", "--out", str(tmp_path)])
+    assert info.value.code == EXIT_USAGE
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML)
+    assert main(["sweep", "--config", str(config), "--seeds", "1", "1",
+                 "--out", str(tmp_path / "s")]) == EXIT_USAGE
+    assert "distinct" in capsys.readouterr().err
+
+
+def test_sweep_resumes_an_interrupted_trial(tmp_path, monkeypatch):
+    from stable_baselines3 import PPO
+
+    from agents.train import TrainConfig, list_checkpoints, load_toml, train
+    from experiments.sweep import SweepConfig, status, sweep
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML)
+    cfg = SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0,),
+                      variants=("full",), out=tmp_path / "sweep", workers=1)
+    trial = cfg.trials()[0]
+    real = PPO.train
+
+    def interrupted(self):
+        real(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(PPO, "train", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(trial.config, trial.folder)
+    monkeypatch.setattr(PPO, "train", real)
+    assert status(trial) == "partial"
+    first = (trial.folder / "rl_model_128_steps.zip").stat().st_mtime_ns
+    [result] = sweep(cfg)
+    assert result["status"] == "done" and result["resumed"] is True
+    assert [s for s, _ in list_checkpoints(trial.folder)] == [128, 256]
+    assert (trial.folder / "rl_model_128_steps.zip").stat().st_mtime_ns == first
+    assert status(trial) == "done"
+
+
+def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
+    from experiments import stats
+    from experiments.sweep import AggregateConfig, aggregate
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML)
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--config", str(config), "--seeds", "0", "1", "--out", str(out),
+                 "--workers", "2", "--no-aggregate"]) == 0
+    result = aggregate(AggregateConfig(sweep=out, scenarios=("hover",), episodes=3))
+    recs = {r["variant"]: r for r in result["records"]}
+    assert set(recs) == {"full", "errors", "full − errors"}
+    full = recs["full"]
+    assert full["runs"] == ["seed-0", "seed-1"] and full["episodes"] == 3
+    means = full["score_3d_iqm_over_runs"]["run_means"]
+    assert full["score_3d_iqm_over_runs"]["estimate"] == pytest.approx(stats.iqm(means))
+    assert len(full["mcnemar_p_vs_zero_per_run"]) == 2
+    on_disk = json.loads((out / "aggregate.json").read_text())
+    assert on_disk["records"][0]["scenario"] == "hover"
+    section = (out / "sweep.md").read_text()
+    assert "## Training runs (sweep)" in section and "| hover | full | 2 |" in section
+    assert (out / "figures" / "learning_curves.png").stat().st_size > 1000
+    cmp = tmp_path / "cmp"
+    assert main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
+                 "--policy", str(out / "full/seed-0/selected_policy.pt"), "--sweep", str(out),
+                 "--out", str(cmp)]) == 0
+    assert "## Training runs (sweep)" in (cmp / "report.md").read_text()
