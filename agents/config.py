@@ -27,7 +27,7 @@ class TrainConfig:
     n_envs: int = 32
     """Parallel sub-envs in the native batched env."""
     seed: int = 0
-    """Seed of PPO, torch and the sub-envs (sub-env i gets seed + i)."""
+    """Seed of PPO and torch; the sub-envs draw from the training stream (quad_env.seeds)."""
     learning_rate: float = 3e-4
     """Initial learning rate; decays linearly to 0 over total_timesteps."""
     n_steps: int = 256
@@ -96,6 +96,15 @@ class TrainConfig:
                 f"TrainConfig.total_timesteps = {self.total_timesteps:,} is below one rollout "
                 f"(n_steps × n_envs = {rollout:,}); valid: >= {rollout:,}"
             )
+        from quad_env.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE
+
+        if (self.eval_seed < TEST_SEED + STREAM_SIZE and self.eval_seed + self.eval_episodes
+                > TEST_SEED) or not 0 <= self.eval_seed < TRAIN_SEED_BASE:
+            raise ValueError(
+                f"TrainConfig.eval_seed = {self.eval_seed} would validate on test or training "
+                f"episodes; valid: outside [{TEST_SEED}, {TEST_SEED + STREAM_SIZE}) and below "
+                "2**40 (default: the validation stream)"
+            )
         from quad_env.scenarios import get_scenario
 
         get_scenario(self.scenario)  # an unknown name lists the valid ones
@@ -140,9 +149,9 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     return data.get("train", data)
 
 
-RESUME_OVERRIDABLE = ("total_timesteps", "progress", "checkpoint_every", "eval_episodes",
-                      "torch_threads")
-"""Settings a resumed run may change; the others define the run and stay as saved."""
+RESUME_OVERRIDABLE = ("total_timesteps", "progress", "checkpoint_every", "torch_threads")
+"""Settings a resumed run may change; the others define the run and stay as saved (the
+validation set, ``eval_seed`` and ``eval_episodes``, too: its rows must stay comparable)."""
 
 
 def resumed_config(out: str | Path, overrides: dict[str, Any] | None = None
@@ -158,11 +167,20 @@ def resumed_config(out: str | Path, overrides: dict[str, Any] | None = None
     saved = json.loads(manifest.read_text())["config"]
     saved.pop("action_scale", None)
     base = TrainConfig.from_dict(saved)
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(overrides or {}) - names)
+    if unknown:
+        raise ValueError(f"unknown training option(s) {unknown}; valid: {sorted(names)}")
     changed = {k: v for k, v in (overrides or {}).items()
-               if k in saved and getattr(base, k) != (tuple(v) if k == "net_arch" else v)}
+               if getattr(base, k) != (tuple(v) if k == "net_arch" else v)}
+    eval_csv = Path(out) / "eval.csv"
+    if eval_csv.exists() and "score_3d" not in eval_csv.read_text().split("\n", 1)[0]:
+        raise ValueError(f"cannot resume {str(out)!r}: its eval.csv predates the failure-aware "
+                         "score (made by an older quadfibs); start a new run")
     fixed = sorted(k for k in changed if k not in RESUME_OVERRIDABLE)
     if fixed:
         raise ValueError(f"a resumed run keeps its own {fixed} (saved: "
-                         f"{ {k: saved[k] for k in fixed} }); valid overrides on --resume: "
+                         f"{ {k: getattr(base, k) for k in fixed} }); valid overrides on "
+                         "--resume: "
                          f"{', '.join(RESUME_OVERRIDABLE)}")
     return dataclasses.replace(base, **changed), changed

@@ -55,6 +55,12 @@ def check_output_dir(path: str | Path) -> Path:
         ValueError: naming what is wrong with ``path``.
     """
     target = Path(path)
+    if target.is_symlink():
+        raise ValueError(f"--out {str(target)!r} is a symbolic link; give the folder itself")
+    here = Path.cwd().resolve()
+    if target.resolve() == here or target.resolve() in here.parents:
+        raise ValueError(f"--out {str(target)!r} is the working folder or one above it; valid: "
+                         "a folder of its own for the result set")
     if target.exists() and not target.is_dir():
         raise ValueError(f"--out {str(target)!r} is a file; valid: a folder (new, empty or a "
                          "previous result set)")
@@ -88,10 +94,20 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)
         old = None
-        if target.exists():
-            old = target.parent / f".{target.name}.{os.getpid()}.old"
-            os.replace(target, old)
-        os.replace(tmp, target)
+        try:
+            # Checked again: the folder may have changed while the run worked.
+            check_output_dir(target)
+            if target.exists():
+                old = target.parent / f".{target.name}.{os.getpid()}.old"
+                os.replace(target, old)
+            os.replace(tmp, target)
+        except (OSError, ValueError) as exc:
+            kept = target.parent / f"{target.name}.new-{os.getpid()}"
+            os.replace(tmp, kept)
+            if old is not None and not target.exists():
+                os.replace(old, target)
+            raise ValueError(f"could not put the result set in place at {str(target)!r} "
+                             f"({exc}); it is kept at {str(kept)!r}") from None
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
     finally:

@@ -140,6 +140,10 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
               + (f"; overridden: {changed}" if changed else ""), file=sys.stderr)
     elif overrides:
         cfg = dataclasses.replace(cfg, **overrides)
+    if not resume and checkpoints:
+        raise ValueError(f"--out {str(out)!r} already holds a training run "
+                         f"({checkpoints[-1][0]:,} steps); continue it with --resume or "
+                         "choose a new folder")
     rollout = cfg.n_steps * cfg.n_envs
     if cfg.total_timesteps % rollout:
         print(f"PPO trains in whole rollouts of {rollout:,} steps: {cfg.total_timesteps:,} "

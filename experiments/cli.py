@@ -1,4 +1,4 @@
-"""The ``quadfibs`` command: ``paper | evaluate | compare | train | bench``.
+"""The ``quadfibs`` command: ``paper | evaluate | compare | train | bench | sweep``.
 
 Each subcommand is a function callable in-process via :func:`main` (tests drive it that way).
 Bad arguments print one clear line to stderr and exit with status 2.
@@ -93,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_compare(sub)
     _add_train(sub)
     commands.add_bench(sub)
+    commands.add_sweep(sub)
     return parser
 
 
@@ -106,8 +107,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"quadfibs {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"quadfibs {args.command}: interrupted (no result set written; a previous one "
-              "is unchanged)", file=sys.stderr)
+        what = ("the last checkpoint is kept; continue with --resume" if args.command == "train"
+                else "finished trials are kept; run it again to continue"
+                if args.command == "sweep"
+                else "no result set written; a previous one is unchanged")
+        print(f"quadfibs {args.command}: interrupted ({what})", file=sys.stderr)
         return 130
 
 

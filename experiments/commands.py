@@ -111,6 +111,8 @@ def add_compare(sub) -> None:
                    help="output directory (default results/compare, with --checkpoints "
                         "results/learning-curve)")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
+    p.add_argument("--sweep", type=Path, default=None,
+                   help="a scored sweep folder: its runs-level section joins report.md")
     p.set_defaults(func=cmd_compare)
 
 
@@ -137,7 +139,57 @@ def cmd_compare(args) -> int:
     result = compare(CompareConfig(policy=args.policy,
                                    scenarios=tuple(args.scenarios or DEFAULT_SUITE),
                                    episodes=args.episodes, seed=args.seed, out=out,
-                                   robustness_map=not args.no_map), console)
+                                   robustness_map=not args.no_map, sweep=args.sweep), console)
     print_compare(result, console)
     console.print(f"wrote {out}/summary.json, paired.json, episodes.csv, report.md, figures/")
     return 0
+
+
+def add_sweep(sub) -> None:
+    from experiments.sweep import VARIANTS
+
+    p = sub.add_parser("sweep", help="train seeds × variants on Ray (skips finished, resumes "
+                       "interrupted trials)")
+    p.add_argument("--config", type=Path, default=Path("experiments/configs/ppo_shipped.toml"),
+                   help="base training config (TOML); each trial overrides seed and variant")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4],
+                   help="training seeds")
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
+                   help="full: the 24-entry observation; errors: the fuzzy's 8 inputs")
+    p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="sweep folder")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address to join (default: start a local one)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="trials at once on a local cluster (default: the cores)")
+    p.add_argument("--episodes", type=_positive_int, default=256,
+                   help="test episodes per scenario when scoring the finished trials")
+    p.add_argument("--scenarios", nargs="+", default=None,
+                   help="scenarios the trials are scored on (default: train and eval-*)")
+    p.add_argument("--aggregate-only", action="store_true",
+                   help="score the finished trials of --out; train nothing")
+    p.add_argument("--no-aggregate", action="store_true", help="train only")
+    p.set_defaults(func=cmd_sweep)
+
+
+def cmd_sweep(args) -> int:
+    from agents.train import TrainConfig, load_toml
+    from experiments.report import make_console
+    from experiments.sweep import AggregateConfig, SweepConfig, aggregate, sweep
+
+    console = make_console()
+    cfg = SweepConfig(base=TrainConfig.from_dict(load_toml(args.config)), seeds=tuple(args.seeds),
+                      variants=tuple(args.variants), out=args.out, address=args.address,
+                      workers=args.workers)
+    failed = []
+    if not args.aggregate_only:
+        results = sweep(cfg, console)
+        failed = [r for r in results if r["status"] == "failed"]
+        console.print(f"{len(results)} trials: {len(results) - len(failed)} finished, "
+                      f"{len(failed)} failed; wrote {args.out / 'sweep.json'}")
+    if not args.no_aggregate:
+        agg = AggregateConfig(sweep=args.out, episodes=args.episodes,
+                              **({"scenarios": tuple(args.scenarios)} if args.scenarios else {}))
+        aggregate(agg, console)
+        console.print((args.out / "sweep.md").read_text())
+        console.print(f"wrote {args.out}/aggregate.json, sweep.md, figures/learning_curves.png")
+    return 1 if failed else 0

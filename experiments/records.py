@@ -65,6 +65,7 @@ def summary_record(roll: Rollout, common: np.ndarray | None = None, n_boot: int 
                  "successes": successes, "success_rate": successes / n,
                  "success_ci95": list(stats.wilson_interval(successes, n)),
                  "failures": _count(roll.reasons), "error_limit_m": roll.error_limit,
+                 "deterministic": roll.deterministic,
                  "unreliable": n < MIN_RELIABLE}
     rec.update(_summary(m["score_3d"], "score_3d", n_boot, seed))
     rec["episodes_common"] = int(common.sum())

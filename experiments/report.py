@@ -112,11 +112,12 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     for scen in dict.fromkeys(r["scenario"] for r in records):
         recs = {r["compensator"]: r for r in records if r["scenario"] == scen}
         pairs = {(p["compensator"], p["against"]): p for p in paired if p["scenario"] == scen}
-        n = next(iter(recs.values()))["episodes"]
+        first = next(iter(recs.values()))
+        n = first["episodes"]
         best = min(recs.values(), key=lambda r: r["score_3d_mean"])
         succ = ", ".join(f"{NAMES.get(c, c)} {_pct(r['success_rate'])}" for c, r in recs.items())
         text = f"**{scen}** ({n} episode{'s' if n > 1 else ''}"
-        text += ", deterministic)" if n == 1 else ")"
+        text += ", deterministic)" if first.get("deterministic") else ")"
         if scen in BEYOND_SCENARIOS:
             lines.append(f"- {text}, beyond the IBS's authority by construction: success "
                          f"{succ}. Reported apart; no compensator is expected to hold it.")

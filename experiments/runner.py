@@ -172,6 +172,8 @@ class CompareConfig:
     """Result folder (replaced whole); None writes nothing (and draws no figures)."""
     robustness_map: bool = True
     """Also run the wind × mass grid."""
+    sweep: Path | None = None
+    """A scored sweep folder (``quadfibs sweep``): its ``sweep.md`` joins the report."""
 
 
 @dataclass
@@ -224,8 +226,14 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         atomic_write_json(tmp / "summary.json", records)
         atomic_write_json(tmp / "paired.json", paired)
         elapsed = time.perf_counter() - t0
-        atomic_write_text(tmp / "report.md", report_markdown(records, paired, figures, tmp,
-                                                             policy, seeds, elapsed))
+        report = report_markdown(records, paired, figures, tmp, policy, seeds, elapsed)
+        if cfg.sweep is not None:
+            section = Path(cfg.sweep) / "sweep.md"
+            if not section.exists():
+                raise ValueError(f"{str(section)!r} not found: score the sweep first "
+                                 "(quadfibs sweep --aggregate-only --out DIR)")
+            report += "\n" + section.read_text()
+        atomic_write_text(tmp / "report.md", report)
     figures = [(cfg.out / Path(f).relative_to(tmp), c) for f, c in figures]
     return CompareResult(records, paired, rolls, figures, elapsed)
 

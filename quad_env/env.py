@@ -70,7 +70,7 @@ class QuadFIBSEnv(gym.Env):
     Terminated on a crash (floor hit faster than 3 m/s), a non-finite state, tilt beyond 80°,
     or position error beyond the scenario's ``max_error`` (at least the largest reference step
     plus 5 m: 15 m in ``train`` and the paper runs, whose 10 m altitude step is itself an
-    error; 10 m in the held-out families);
+    error; 10 m in ``eval-storm`` and ``beyond-authority``; 5 m, the default, elsewhere);
     ``info["termination_reason"]`` says which. Truncated after ``max_episode_steps`` control
     steps (default: scenario duration / control period, e.g. 1500 steps = 30 s for ``train``,
     2500 = 50 s for the paper scenarios). ``gym.make(..., max_episode_steps=N)`` adds

@@ -24,8 +24,6 @@ from quad_env.task import (
     TrackingTask,
 )
 
-FAILURE_REASONS = ("crash", "nonfinite", "tilt", "tracking_error")
-
 
 @dataclass
 class Rollout:
@@ -53,6 +51,8 @@ class Rollout:
     error_limit: float
     position: np.ndarray | None = None
     reference: np.ndarray | None = None
+    deterministic: bool = False
+    """The scenario holds no randomness (every seed is the same episode)."""
 
     @property
     def time(self) -> np.ndarray:
@@ -144,6 +144,7 @@ def rollout(
         seeds=seeds,
         dt=parts[0]["dt"],
         error_limit=scen.max_error,
+        deterministic=scen.deterministic,
         **cat,
     )
 

@@ -80,4 +80,5 @@ def test_shipped_policy_wins_most_train_episodes_but_fails_some_that_fuzzy_compl
     poi = stats.paired_probability_of_improvement(ppo, fuzzy, n_boot=2000)
     assert poi["ci95"][0] > 0.8, poi
     assert fuzzy_ok.all()
-    assert ppo_ok.mean() >= 0.9
+    # The README's claim, both halves: a few failures (not many) where fuzzy has none.
+    assert 0.9 <= ppo_ok.mean() < 1.0

@@ -287,10 +287,33 @@ def test_budget_below_one_rollout_is_an_error():
         TrainConfig(**{**TINY_TRAIN, "total_timesteps": 1})
 
 
-def test_unknown_scenario_fails_before_anything_is_written(tmp_path):
+def test_unknown_scenario_fails_when_the_config_is_built():
+    """Before any folder exists (the CLI test checks that none is left behind)."""
     with pytest.raises(ValueError, match="unknown scenario 'nosuch'"):
         TrainConfig(**{**TINY_TRAIN, "scenario": "nosuch"})
-    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_fresh_run_into_a_run_folder_is_refused(tiny_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    before = sorted(p.name for p in run.iterdir())
+    with pytest.raises(ValueError, match="already holds a training run.*--resume"):
+        train(TrainConfig(**TINY_TRAIN), run)
+    assert sorted(p.name for p in run.iterdir()) == before
+
+
+def test_resume_rejects_unknown_options_and_the_validation_set(tiny_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    with pytest.raises(ValueError, match="unknown training option"):
+        train(TrainConfig(), run, resume=True, overrides={"total_timestep": 9})
+    with pytest.raises(ValueError, match="keeps its own \\['eval_episodes'\\]"):
+        train(TrainConfig(), run, resume=True, overrides={"eval_episodes": 5})
+
+
+def test_validation_seeds_may_not_be_test_seeds():
+    with pytest.raises(ValueError, match="eval_seed"):
+        TrainConfig(**{**TINY_TRAIN, "eval_seed": 1_000_000})
 
 
 def test_ctrl_c_writes_a_checkpoint_that_resumes(tmp_path, monkeypatch, capsys):

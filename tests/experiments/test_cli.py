@@ -597,3 +597,28 @@ def test_an_unwritable_output_place_fails_at_the_start(tmp_path, capsys, monkeyp
     assert main([command, *extra, "--out", str(locked / "out")]) == EXIT_USAGE
     _one_line_error(capsys, command, "cannot write in")
     assert list(locked.iterdir()) == []
+
+
+def test_result_sets_never_replace_what_appeared_meanwhile_or_the_working_folder(tmp_path,
+                                                                                 monkeypatch):
+    from agents.io import atomic_dir
+
+    out = tmp_path / "set"
+    with pytest.raises(ValueError, match="kept at"):
+        with atomic_dir(out) as tmp:
+            (tmp / "summary.json").write_text("{}")
+            out.mkdir()
+            (out / "thesis.tex").write_text("mine")  # written while the run worked
+    assert (out / "thesis.tex").read_text() == "mine"
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("set.new-")]
+    assert len(kept) == 1 and (kept[0] / "summary.json").exists()
+    monkeypatch.chdir(tmp_path)
+    for bad, fragment in ((".", "working folder"), ("..", "working folder")):
+        with pytest.raises(ValueError, match=fragment):
+            with atomic_dir(bad):
+                pass
+    link = tmp_path / "link"
+    link.symlink_to(out)
+    with pytest.raises(ValueError, match="symbolic link"):
+        with atomic_dir(link):
+            pass

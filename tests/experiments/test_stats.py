@@ -268,3 +268,22 @@ def test_performance_profile_counts_only_successes():
     success = np.array([True, True, False, True])
     prof = stats.performance_profile(scores, success, [0.0, 0.15, 0.3, 10.0])
     np.testing.assert_allclose(prof, [0.0, 0.25, 0.5, 0.75])
+
+
+def test_run_level_iqm_point_estimate_and_reductions():
+    rng = np.random.default_rng(0)
+    runs = np.array([0.1, 0.5, 0.2, 0.9, 0.4])[:, None] + rng.normal(0, 0.05, (5, 40))
+    res = stats.run_level_iqm(runs, n_boot=500)
+    means = runs.mean(axis=1)
+    assert res["estimate"] == pytest.approx(sps.trim_mean(means, 0.25))
+    lo, hi = res["ci95"]
+    assert lo <= res["estimate"] <= hi and res["runs"] == 5 and res["episodes"] == 40
+    # One run: the episode bootstrap of its mean.
+    one = stats.run_level_iqm(runs[:1], n_boot=2000, seed=3)
+    ref = bootstrap_ci(runs[0], "mean", n_boot=2000, seed=3)
+    assert one["estimate"] == pytest.approx(runs[0].mean())
+    assert one["ci95"] == pytest.approx(ref, abs=0.01)
+    # Seed-to-seed spread widens the interval beyond the episode noise of any one run.
+    assert hi - lo > 2 * (one["ci95"][1] - one["ci95"][0])
+    with pytest.raises(ValueError, match="runs, episodes"):
+        stats.run_level_iqm(np.zeros(3))

@@ -326,3 +326,11 @@ def test_pinned_draws_of_every_named_scenario(name):
     got = _fingerprint(name)
     assert got[0] == PINNED[name][0] and got[1:] == pytest.approx(PINNED[name][1:], rel=1e-9), (
         f"{name}'s draws changed: if on purpose, bump Scenario.version and re-pin {got}")
+
+
+def test_termination_limits_are_the_documented_ones():
+    """README, docs/evaluation.md: the limit L the failure-aware score holds failures at."""
+    assert {n: s.max_error for n, s in SCENARIOS.items()} == {
+        "paper-nominal": 15.0, "paper-wind": 15.0, "paper-mass": 15.0, "train": 15.0,
+        "hover": 5.0, "eval-storm": 10.0, "eval-heavy": 5.0, "eval-mismatch": 5.0,
+        "beyond-authority": 10.0}
