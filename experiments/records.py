@@ -69,6 +69,7 @@ def summary_record(roll: Rollout, common: np.ndarray | None = None, n_boot: int 
                  "unreliable": n < MIN_RELIABLE}
     rec.update(_summary(m["score_3d"], "score_3d", n_boot, seed))
     rec["episodes_common"] = int(common.sum())
+    rec["common_unreliable"] = rec["episodes_common"] < MIN_RELIABLE
     for key in COMMON_METRICS:
         values = m[key][common & np.isfinite(m[key])]
         s = _summary(values, f"{key}_common", n_boot, seed)

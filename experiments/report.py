@@ -57,7 +57,8 @@ def summary_rows(records: Sequence[dict]) -> list[list[str]]:
                                                           unreliable=u),
                      num(r["score_3d_iqm"], 4), interval(r["score_3d_iqm_ci95"], 4,
                                                          unreliable=u),
-                     f"{num(r['rmse_3d_common_mean'], 4)} ({r['episodes_common']})",
+                     f"{num(r['rmse_3d_common_mean'], 4)} ({r['episodes_common']}"
+                     f"{DAGGER if r['common_unreliable'] else ''})",
                      num(r["rmse_x_common_mean"], 4), num(r["rmse_y_common_mean"], 4),
                      num(r["rmse_z_common_mean"], 4)])
     return rows

@@ -200,7 +200,7 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
             assert key in r
         lo, hi = r["score_3d_mean_ci95"]
         assert lo <= r["score_3d_mean"] <= hi
-        assert r["unreliable"] is True  # 2 < 10 episodes
+        assert r["unreliable"] is True and r["common_unreliable"] is True  # 2 < 10 episodes
     paired = _strict_json(out / "paired.json")
     assert {(p["compensator"], p["against"]) for p in paired} == {
         ("fuzzy", "zero"), ("ppo", "zero"), ("ppo", "fuzzy")}  # each pair once
