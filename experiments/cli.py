@@ -94,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     commands.add_bench(sub)
     commands.add_sweep(sub)
+    commands.add_tune_fuzzy(sub)
     return parser
 
 

@@ -74,7 +74,8 @@ def cmd_paper(args) -> int:
 
 def add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate one compensator on one scenario")
-    p.add_argument("--compensator", default="fuzzy", help="zero | fuzzy | fuzzy-paper | ppo:PATH")
+    p.add_argument("--compensator", default="fuzzy",
+                   help="zero | fuzzy | fuzzy-paper | fuzzy-tuned | ppo | ppo:PATH")
     p.add_argument("--scenario", default="paper-wind", help="scenario name")
     p.add_argument("--episodes", type=_positive_int, default=256, help="episodes (seeds)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
@@ -142,6 +143,33 @@ def cmd_compare(args) -> int:
                                    robustness_map=not args.no_map, sweep=args.sweep), console)
     print_compare(result, console)
     console.print(f"wrote {out}/summary.json, paired.json, episodes.csv, report.md, figures/")
+    return 0
+
+
+def add_tune_fuzzy(sub) -> None:
+    p = sub.add_parser("tune-fuzzy", help="tune the fuzzy compensator's 12 gains (Optuna CMA-ES) "
+                       "on validation seeds")
+    p.add_argument("--budget-s", type=float, default=600.0, help="wall-time budget [s]")
+    p.add_argument("--max-trials", type=_positive_int, default=None, help="trial limit")
+    p.add_argument("--episodes", type=_positive_int, default=64,
+                   help="validation episodes per trial")
+    p.add_argument("--out", type=Path, default=Path("results/fuzzy-tuned/fuzzy_tuned.json"),
+                   help="result file (copy it to baselines/tuned/ to ship it)")
+    p.set_defaults(func=cmd_tune_fuzzy)
+
+
+def cmd_tune_fuzzy(args) -> int:
+    from experiments.report import make_console
+    from experiments.tune_fuzzy import TuneConfig, tune
+
+    if not (args.budget_s > 0):
+        raise ValueError(f"--budget-s {args.budget_s} is invalid; valid: > 0 s")
+    console = make_console()
+    result = tune(TuneConfig(budget_s=args.budget_s, max_trials=args.max_trials,
+                             episodes=args.episodes, out=args.out), console)
+    console.print(f"{result['study']['trials']} trials in {result['study']['wall_s']:.0f} s: "
+                  f"{result['default_score_3d_mean']:.4f} m (default gains) → "
+                  f"{result['best_score_3d_mean']:.4f} m; wrote {args.out}")
     return 0
 
 

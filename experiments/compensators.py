@@ -6,7 +6,7 @@ from pathlib import Path
 
 from quad_env.task import DEFAULT_ACTION_SCALE
 
-CHOICES = ("zero", "fuzzy", "fuzzy-paper", "ppo", "ppo:PATH")
+CHOICES = ("zero", "fuzzy", "fuzzy-paper", "fuzzy-tuned", "ppo", "ppo:PATH")
 
 
 def shipped_policy() -> Path:
@@ -31,6 +31,12 @@ def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
     if spec == "fuzzy-paper":
         comp = FuzzyCompensator(action_scale=action_scale, gains=PAPER_FUZZY_GAINS)
         comp.name = "fuzzy-paper"
+        return comp
+    if spec == "fuzzy-tuned":
+        from experiments.tune_fuzzy import load_tuned
+
+        comp = FuzzyCompensator(action_scale=action_scale, gains=load_tuned())
+        comp.name = "fuzzy-tuned"
         return comp
     if spec == "ppo" or spec.startswith("ppo:"):
         from agents.policy import PPOCompensator
