@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import re
 import time
 from pathlib import Path
 
 from agents.config import TrainConfig
-from agents.io import atomic_path, atomic_write_json, git_commit, package_versions, sha256
+from agents.io import (
+    atomic_path,
+    atomic_write_json,
+    check_writable_place,
+    git_commit,
+    package_versions,
+    sha256,
+)
 
 _CKPT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
 
@@ -82,10 +88,5 @@ def check_run_dir(out: str | Path) -> Path:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {str(out)!r} is a file; valid: a folder for the run")
-    parent = out
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {str(out)!r}: cannot write in {str(parent)!r}")
+    check_writable_place(out, out)  # the run folder itself, or where it will be made
     return out

@@ -45,6 +45,18 @@ RESULT_MARKER = ".quadfibs-results"
 """File inside every result set: a folder without it is never replaced."""
 
 
+def check_writable_place(target: Path, start: Path) -> None:
+    """Raise ``ValueError`` unless the nearest existing folder at or above ``start`` is writable.
+
+    ``target`` is the ``--out`` the message names; ``start`` where writing begins.
+    """
+    parent = start
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {str(target)!r}: cannot write in {str(parent)!r}")
+
+
 def check_output_dir(path: str | Path) -> Path:
     """Fail early, before any work, unless ``path`` can receive a result set.
 
@@ -67,11 +79,7 @@ def check_output_dir(path: str | Path) -> Path:
     if target.is_dir() and any(target.iterdir()) and not (target / RESULT_MARKER).exists():
         raise ValueError(f"--out {str(target)!r} is a non-empty folder that is not a quadfibs "
                          "result set; valid: a new or empty folder, or a previous result set")
-    parent = target.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {str(target)!r}: cannot write in {str(parent)!r}")
+    check_writable_place(target, target.parent)
     return target
 
 

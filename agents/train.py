@@ -183,7 +183,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
                         progress_bar=cfg.progress, tb_log_name="PPO")
         except KeyboardInterrupt:
             norm = model.get_vec_normalize_env()
-            if not list_checkpoints(out) or list_checkpoints(out)[-1][0] != model.num_timesteps:
+            saved = list_checkpoints(out)
+            if not saved or saved[-1][0] != model.num_timesteps:
                 save_checkpoint(model, norm, out, cfg, model.num_timesteps)
             print(f"interrupted: checkpoint at {model.num_timesteps:,} steps in {out}; "
                   "continue with --resume", file=sys.stderr)

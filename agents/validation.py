@@ -54,11 +54,17 @@ def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     return out
 
 
+def read_eval_rows(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a run's ``eval.csv`` (none if it does not exist yet)."""
+    p = Path(path)
+    if not p.exists():
+        return []
+    with open(p, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
-    rows = []
-    if path.exists():
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
+    rows = read_eval_rows(path)
     keys = ("zero_score_3d", "fuzzy_score_3d", "zero_success_rate", "fuzzy_success_rate")
     rows.append({"steps": row["steps"], "score_3d": row["score_3d"],
                  "success_rate": row["success_rate"],
@@ -80,8 +86,7 @@ def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
     Read from ``eval.csv`` (validation seeds only, never test seeds); ties go to the later
     checkpoint. Returns its step count and its eval row.
     """
-    with open(Path(out) / "eval.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = read_eval_rows(Path(out) / "eval.csv")
     if not rows:
         raise ValueError(f"{out}/eval.csv has no evaluation rows")
     best = min(reversed(rows), key=lambda r: float(r["score_3d"]))

@@ -261,9 +261,10 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
 
 
 def _fmt(res: dict) -> str:
-    lo, hi = res["ci95"]
-    ci = "" if lo is None or not np.isfinite(lo) else f" [{lo:+.3f}, {hi:+.3f}]"
-    return f"{res['estimate']:+.3f}{ci}"
+    from experiments.report import interval, num
+
+    ci = interval(res["ci95"], 3, sign=True)
+    return num(res["estimate"], 3, sign=True) + ("" if ci == "–" else f" {ci}")
 
 
 def sweep_markdown(result: dict) -> str:
@@ -296,16 +297,13 @@ def sweep_markdown(result: dict) -> str:
 
 def _learning_curves(trials: list[dict], out: Path) -> Path:
     """Validation score against steps: median across seeds per variant, min–max band."""
-    import csv
-
+    from agents.validation import read_eval_rows
     from experiments import plots
 
     curves: dict[str, list[dict[int, float]]] = {}
     for t in trials:
-        path = Path(t["folder"]) / "eval.csv"
-        if not path.exists():
-            continue
-        with open(path, newline="") as f:
-            rows = {int(r["steps"]): float(r["score_3d"]) for r in csv.DictReader(f)}
-        curves.setdefault(t["trial"].split("/")[0], []).append(rows)
+        rows = read_eval_rows(Path(t["folder"]) / "eval.csv")
+        if rows:
+            curves.setdefault(t["trial"].split("/")[0], []).append(
+                {int(r["steps"]): float(r["score_3d"]) for r in rows})
     return plots.sweep_curves(curves, out)
