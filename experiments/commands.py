@@ -112,6 +112,9 @@ def add_compare(sub) -> None:
                    help="output directory (default results/compare, with --checkpoints "
                         "results/learning-curve)")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
+    p.add_argument("--compensators", nargs="+", default=["zero", "fuzzy", "ppo"],
+                   help="contenders in order, each paired against those before it "
+                        "(zero | fuzzy | fuzzy-paper | fuzzy-tuned | ppo; ppo is --policy)")
     p.add_argument("--sweep", type=Path, default=None,
                    help="a scored sweep folder: its runs-level section joins report.md")
     p.set_defaults(func=cmd_compare)
@@ -137,7 +140,7 @@ def cmd_compare(args) -> int:
         console.print(f"wrote {out}/checkpoints.json and learning_curve.png")
         return 0
     out = args.out or Path("results/compare")
-    result = compare(CompareConfig(policy=args.policy,
+    result = compare(CompareConfig(policy=args.policy, compensators=tuple(args.compensators),
                                    scenarios=tuple(args.scenarios or DEFAULT_SUITE),
                                    episodes=args.episodes, seed=args.seed, out=out,
                                    robustness_map=not args.no_map, sweep=args.sweep), console)

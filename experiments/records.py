@@ -124,14 +124,15 @@ def paired_record(a: Rollout, b: Rollout, n_boot: int = 2000) -> dict:
 
 
 def paired_records(rolls: Mapping[tuple[str, str], Rollout], n_boot: int = 2000) -> list[dict]:
-    """Each pair once per scenario: every compensator against ``zero`` and ``fuzzy``."""
+    """Each pair once per scenario: every compensator against each one listed before it.
+
+    For zero, fuzzy, ppo: fuzzy − zero, ppo − zero, ppo − fuzzy.
+    """
     out = []
     names = list(dict.fromkeys(c for _, c in rolls))
     for scen in dict.fromkeys(s for s, _ in rolls):
-        for a in names:
-            for b in ("zero", "fuzzy"):
-                if a == b or a == "zero" or b not in names or (a, b) == ("fuzzy", "fuzzy"):
-                    continue
+        for i, a in enumerate(names):
+            for b in names[:i]:
                 out.append(paired_record(rolls[(scen, a)], rolls[(scen, b)], n_boot))
     return out
 

@@ -177,7 +177,7 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
              "## Per compensator", "",
              *markdown_table(SUMMARY_COLUMNS, summary_rows(main)), "",
              "The RMSE columns are over the episodes every compensator completed on that "
-             "scenario (n in brackets): the same episodes for all three.", ""]
+             "scenario (n in brackets): the same episodes for every compensator.", ""]
     if beyond:
         lines += ["## Beyond the IBS's authority (reported apart)", "",
                   "Episodes drawn so that the steady wind needs more tilt or thrust than the "

@@ -162,6 +162,8 @@ class CompareConfig:
 
     policy: str | None = None
     """PPO policy (weights-only .pt or SB3 zip); None: the shipped one."""
+    compensators: tuple[str, ...] = ("zero", "fuzzy", "ppo")
+    """Contenders, in order (each is paired against those before it); ``ppo`` is ``policy``."""
     scenarios: tuple[str, ...] = DEFAULT_SUITE
     """The suite."""
     episodes: int = 256
@@ -193,8 +195,8 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
     if cfg.out is not None:
         check_output_dir(cfg.out)
     policy = cfg.policy or str(shipped_policy())
-    comps = {"zero": make_compensator("zero"), "fuzzy": make_compensator("fuzzy"),
-             "ppo": make_compensator(f"ppo:{policy}")}
+    comps = {c: make_compensator(f"ppo:{policy}" if c == "ppo" else c)
+             for c in cfg.compensators}
     suite = [get_scenario(s) for s in cfg.scenarios]
     seeds = _seeds(cfg.seed, cfg.episodes)
     t0 = time.perf_counter()
@@ -207,8 +209,8 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
     with atomic_dir(cfg.out) as tmp:
         for scen in [s.name for s in suite if s.name in PAPER_SCENARIOS]:
             recorded = {c: rolls[(scen, c)] for c in comps}
-            figures += [(f, f"{scen}: the paper's Fig. {f.stem[3:5]} with all three "
-                         "compensators (one deterministic episode).")
+            figures += [(f, f"{scen}: the paper's Fig. {f.stem[3:5]} with every "
+                         "compensator (one deterministic episode).")
                         for f in plots.paper_figures(recorded, tmp / "figures" / scen, scen)]
         figures.append((plots.bar_chart(records, tmp / "figures"),
                         "Mean failure-aware 3-D RMSE over all episodes [m] with 95 % bootstrap "

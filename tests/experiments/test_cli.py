@@ -622,3 +622,16 @@ def test_result_sets_never_replace_what_appeared_meanwhile_or_the_working_folder
     with pytest.raises(ValueError, match="symbolic link"):
         with atomic_dir(link):
             pass
+
+
+def test_compare_takes_a_list_of_contenders_each_paired_with_those_before(tiny_run, tmp_path):
+    out = tmp_path / "cmp4"
+    assert main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
+                 "--compensators", "zero", "fuzzy", "fuzzy-paper", "ppo",
+                 "--policy", str(tiny_run / "policy.pt"), "--out", str(out)]) == 0
+    paired = _strict_json(out / "paired.json")
+    assert [(p["compensator"], p["against"]) for p in paired] == [
+        ("fuzzy", "zero"), ("fuzzy-paper", "zero"), ("fuzzy-paper", "fuzzy"), ("ppo", "zero"),
+        ("ppo", "fuzzy"), ("ppo", "fuzzy-paper")]
+    assert {r["compensator"] for r in _strict_json(out / "summary.json")} == {
+        "zero", "fuzzy", "fuzzy-paper", "ppo"}
