@@ -48,6 +48,9 @@ class TrainConfig:
     """Gradient clipping norm."""
     action_rate_weight: float = 0.0
     """Reward penalty w_Δ on the squared action change per step (RewardConfig; 0: off)."""
+    action_filter_tau: float = 0.0
+    """Time constant [s] of the low-pass filter between the policy and the env
+    (agents.action_filter; 0: none). Part of the learned compensator: evaluation applies it."""
     log_std_init: float = -2.0
     """Initial log standard deviation of the action noise."""
     net_arch: tuple[int, ...] = (64, 64)
@@ -78,6 +81,9 @@ class TrainConfig:
                 and np.isfinite(self.action_rate_weight) and self.action_rate_weight >= 0):
             raise ValueError(f"TrainConfig.action_rate_weight = {self.action_rate_weight!r} is "
                              "invalid; valid: finite >= 0")
+        from agents.action_filter import filter_alpha
+
+        filter_alpha(self.action_filter_tau, 1.0)  # a bad time constant names itself
         for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.action_filter import filter_alpha, filter_step
 from baselines.compensator import check_obs
 
 WEIGHTS_FORMAT = "quadfibs-ppo-weights/1"
@@ -54,7 +55,10 @@ class PPOCompensator:
     """Deterministic PPO policy as a :class:`~baselines.compensator.Compensator`.
 
     Build it with :meth:`load`. Attributes: ``observation`` (mode the policy was trained
-    with), ``action_scale`` ``(4,)``, ``obs_dim``, ``config`` (the JSON config).
+    with), ``action_scale`` ``(4,)``, ``obs_dim``, ``config`` (the JSON config),
+    ``action_filter_tau`` [s] (0: none). A policy trained behind an action filter
+    (:mod:`agents.action_filter`) keeps its filter state between calls: call :meth:`reset` at
+    the start of every batch of episodes.
     """
 
     name = "ppo"
@@ -76,6 +80,14 @@ class PPOCompensator:
         self._std = np.sqrt(np.asarray(config["obs_var"], dtype=np.float64) + config["epsilon"])
         self._clip = float(config["clip_obs"])
         self._act = _activation(config.get("activation", "tanh"))
+        filt = config.get("action_filter", {"tau": 0.0, "alpha": 1.0})
+        alpha = filt.get("alpha") if isinstance(filt, dict) else None
+        if not (isinstance(alpha, int | float) and 0 < alpha <= 1):
+            raise CheckpointError(f"policy config: action_filter {filt!r} is invalid; valid: "
+                                  '{"tau": s >= 0, "alpha": (0, 1]}')
+        self.action_filter_tau = float(filt.get("tau", 0.0))
+        self._alpha = float(alpha)
+        self._filtered: np.ndarray | None = None
         if self._mean.shape != (self.obs_dim,) or self._std.shape != (self.obs_dim,):
             raise CheckpointError("observation statistics do not match obs_dim in the config")
         if layers[0][0].shape[1] != self.obs_dim or layers[-1][0].shape[0] != 4:
@@ -85,7 +97,8 @@ class PPOCompensator:
             )
 
     def reset(self) -> None:
-        """The policy is memoryless."""
+        """Start new episodes: the action filter (if any) back at rest."""
+        self._filtered = None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         arr, single = check_obs(obs, min_dim=1)
@@ -98,7 +111,17 @@ class PPOCompensator:
         for w, b in self.layers[:-1]:
             h = self._act(h @ w.T + b)
         w, b = self.layers[-1]
-        action = np.clip(h @ w.T + b, -1.0, 1.0).astype(np.float32)
+        action = np.clip(h @ w.T + b, -1.0, 1.0)
+        if self._alpha < 1.0:
+            if self._filtered is None:
+                self._filtered = np.zeros_like(action)
+            elif self._filtered.shape != action.shape:
+                raise ValueError(
+                    f"policy with an action filter got {action.shape[0]} observation row(s) "
+                    f"after {self._filtered.shape[0]}; call reset() before a new batch"
+                )
+            action = filter_step(self._filtered, action, self._alpha).copy()
+        action = action.astype(np.float32)
         return action[0] if single else action
 
     @classmethod
@@ -197,7 +220,8 @@ class PPOCompensator:
 
         # A zip without a manifest was trained at the env's default scale (its one source).
         config = export_config(model, norm, observation=observation,
-                               action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE))
+                               action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE),
+                               action_filter_tau=meta.get("action_filter_tau", 0.0))
         return cls(policy_layers(model), config)
 
 
@@ -244,9 +268,18 @@ def _torch_layers(model):
     return [(m.weight, m.bias) for m in layers]
 
 
-def export_config(model, norm, observation: str, action_scale) -> dict[str, Any]:
-    """JSON-able config of ``model`` (+ VecNormalize ``norm``) for the weights-only form."""
+def export_config(model, norm, observation: str, action_scale, action_filter_tau: float = 0.0,
+                  control_dt: float | None = None) -> dict[str, Any]:
+    """JSON-able config of ``model`` (+ VecNormalize ``norm``) for the weights-only form.
+
+    ``action_filter_tau`` [s]: the filter the policy was trained behind, at control period
+    ``control_dt`` [s] (default: the env's).
+    """
     obs_dim = int(model.observation_space.shape[0])
+    if control_dt is None:
+        from quad_env.simulator import Rates
+
+        control_dt = Rates().control_dt
     if norm is not None and norm.norm_obs:
         mean, var = norm.obs_rms.mean, norm.obs_rms.var
         clip, eps = norm.clip_obs, norm.epsilon
@@ -259,6 +292,8 @@ def export_config(model, norm, observation: str, action_scale) -> dict[str, Any]
         "obs_dim": obs_dim,
         "observation": observation,
         "action_scale": [float(v) for v in action_scale],
+        "action_filter": {"tau": float(action_filter_tau),
+                          "alpha": filter_alpha(action_filter_tau, control_dt)},
         "obs_mean": [float(v) for v in mean],
         "obs_var": [float(v) for v in var],
         "clip_obs": float(clip) if math.isfinite(clip) else 1e30,
@@ -269,14 +304,15 @@ def export_config(model, norm, observation: str, action_scale) -> dict[str, Any]
 
 
 def save_weights(model, norm, path: str | Path, observation: str, action_scale,
-                 extra: dict | None = None) -> tuple[Path, Path]:
+                 extra: dict | None = None, action_filter_tau: float = 0.0
+                 ) -> tuple[Path, Path]:
     """Write ``path`` (.pt tensors) and its ``.json`` config atomically; returns both paths."""
     import torch
 
     from agents.io import atomic_write_bytes, atomic_write_text
 
     p = Path(path).with_suffix(".pt")
-    config = export_config(model, norm, observation, action_scale)
+    config = export_config(model, norm, observation, action_scale, action_filter_tau)
     if extra:
         config["meta"] = extra
     state = {}

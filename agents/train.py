@@ -47,7 +47,8 @@ def make_env(cfg: TrainConfig):
     from quad_env.task import RewardConfig
 
     venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation,
-                             reward=RewardConfig(action_rate_weight=cfg.action_rate_weight))
+                             reward=RewardConfig(action_rate_weight=cfg.action_rate_weight),
+                             action_filter_tau=cfg.action_filter_tau)
     return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
                         gamma=cfg.gamma)
 
@@ -198,7 +199,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
         append_eval_row(out / "eval.csv", row, references)
     policy, _ = save_weights(model, norm, out / "policy.pt", cfg.observation,
                              norm.venv.action_scale.tolist(),
-                             extra={"steps": int(model.num_timesteps), "config": cfg.to_dict()})
+                             extra={"steps": int(model.num_timesteps), "config": cfg.to_dict()},
+                             action_filter_tau=cfg.action_filter_tau)
     export_selected(out, cfg)
     write_manifest(out, cfg)
     env.close()

@@ -18,7 +18,8 @@ from agents.io import atomic_write_text
 def _compensator_from(model, norm, cfg: TrainConfig):
     from agents.policy import PPOCompensator, export_config, policy_layers
 
-    config = export_config(model, norm, cfg.observation, norm.venv.action_scale.tolist())
+    config = export_config(model, norm, cfg.observation, norm.venv.action_scale.tolist(),
+                           cfg.action_filter_tau, norm.venv.dt)
     return PPOCompensator(policy_layers(model), config)
 
 
@@ -113,6 +114,7 @@ def export_selected(out: str | Path, cfg: TrainConfig) -> Path:
     path, _ = save_weights(model, norm, out / SELECTED, cfg.observation,
                            norm.venv.action_scale.tolist(),
                            extra={"steps": steps, "config": cfg.to_dict(), "selected_by": reason,
-                                  "trained_steps": int(list_checkpoints(out)[-1][0])})
+                                  "trained_steps": int(list_checkpoints(out)[-1][0])},
+                           action_filter_tau=cfg.action_filter_tau)
     norm.venv.close()
     return path

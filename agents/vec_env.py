@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from agents.action_filter import filter_alpha, filter_step
 from quad_env.seeds import training_seeds
 from quad_env.vector_env import QuadFIBSVectorEnv
 
@@ -24,6 +25,8 @@ class QuadFIBSSB3VecEnv(VecEnv):
 
     Args:
         num_envs: number of sub-envs.
+        action_filter_tau: time constant [s] of the low-pass filter between the policy and the
+            env (:mod:`agents.action_filter`; 0: none, the actions pass unchanged).
         **env_kwargs: forwarded to :class:`~quad_env.vector_env.QuadFIBSVectorEnv`
             (scenario, observation, action_scale, max_episode_steps, …).
 
@@ -31,9 +34,12 @@ class QuadFIBSSB3VecEnv(VecEnv):
     so rollout statistics are logged without a wrapper per sub-env.
     """
 
-    def __init__(self, num_envs: int, **env_kwargs: Any) -> None:
+    def __init__(self, num_envs: int, action_filter_tau: float = 0.0, **env_kwargs: Any) -> None:
         env_kwargs = {k: v for k, v in env_kwargs.items() if k != "autoreset_mode"}
         self.venv = QuadFIBSVectorEnv(num_envs, autoreset_mode="same_step", **env_kwargs)
+        self.action_filter_tau = float(action_filter_tau)
+        self._alpha = filter_alpha(action_filter_tau, self.venv.dt)
+        self._filtered = np.zeros((num_envs, 4))
         super().__init__(num_envs, self.venv.single_observation_space,
                          self.venv.single_action_space)
         self._actions: np.ndarray | None = None
@@ -66,6 +72,7 @@ class QuadFIBSSB3VecEnv(VecEnv):
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._returns[:] = 0.0
         self._lengths[:] = 0
+        self._filtered[:] = 0.0
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -74,8 +81,12 @@ class QuadFIBSSB3VecEnv(VecEnv):
         self._actions = np.asarray(actions)
 
     def step_wait(self):
-        obs, reward, terminated, truncated, info = self.venv.step(self._actions)
+        actions = self._actions
+        if self._alpha < 1.0:
+            actions = filter_step(self._filtered, actions, self._alpha).copy()
+        obs, reward, terminated, truncated, info = self.venv.step(actions)
         done = terminated | truncated
+        self._filtered[done] = 0.0  # the next episode starts from rest, as the env's does
         self._returns += reward
         self._lengths += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
