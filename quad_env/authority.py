@@ -11,6 +11,13 @@ atan2(‖F_h‖, F_z) stays within the IBS tilt limit (the limit acts on the com
 whose direction is the true one: a thrust-coefficient error scales its size only) and its norm
 within the rotors' maximum thrust k_T·4bΩ_max² (k_T the true thrust scale).
 
+An airspeed wind (mean air velocity and Dryden turbulence, quad_env.turbulence) acts through
+the aerodynamics, not as a given force: its share of F_w is :func:`air_force`, the plant's own
+equivalent force along the wind that needs the tilt the vehicle was *measured* to trim at in
+steady air at the mean speed plus a 3σ gust (:func:`trim_table`: the full plant's hub forces,
+rolling moments, translational lift and drag together, which no simple force formula matches
+above ≈ 10 m/s), held over the wind window.
+
 Left out, and covered by the margins of :data:`TILT_MARGIN` and :data:`THRUST_MARGIN`: body
 drag and rotor hub forces at the reference speeds (≤ 2 m/s), attitude-loop transients. A
 reference step has no acceleration (the reference is a true step): steps are handled by the
@@ -19,13 +26,24 @@ termination rule instead (``Scenario.max_error``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env import references
+from quad_env import dynamics, references
 from quad_env.params import P_B, P_G, P_MASS, P_OMEGA_MAX, P_THRUST_SCALE
-from quad_env.simulator import D_MASS_SCALE, D_MASS_TIME, EpisodeSpec, external_force
+from quad_env.simulator import (
+    D_AIR,
+    D_MASS_SCALE,
+    D_MASS_TIME,
+    D_TURB_SIGMA,
+    D_WIND_OFF,
+    D_WIND_ON,
+    EpisodeSpec,
+    external_force,
+)
+from quad_env.turbulence import K_DIR, discretise
 
 TILT_MARGIN = 0.8
 """Inside authority: required tilt ≤ 0.8 × the IBS tilt limit."""
@@ -70,6 +88,78 @@ class Requirement:
                 & (self.min_altitude >= min_altitude))
 
 
+GUST_SIGMAS = 3.0
+"""Turbulence taken into the balance at this many standard deviations."""
+HOVER_HEIGHT = 10.0
+"""Height of the trim hover (out of ground effect) [m]."""
+TRIM_SPEEDS = np.arange(0.0, 21.0, 1.0)
+"""Horizontal air speeds of the measured trim table [m/s]."""
+TRIM_TIME = 20.0
+"""Simulated time per trim measurement; the tilt is averaged over its last 5 s [s]."""
+
+
+@functools.cache
+def trim_table() -> tuple[np.ndarray, np.ndarray]:
+    """Measured trim of the nominal vehicle in steady horizontal air: speeds and tilts [rad].
+
+    Bare IBS holding a hover at 10 m in air moving at each of :data:`TRIM_SPEEDS` (the full
+    plant: hub forces, rolling moments, translational lift, body drag); the tilt it settles at,
+    or inf where it cannot hold the hover. Measured once per process (≈ 0.3 s).
+    """
+    from quad_env.params import DEFAULT_PARAMS, pack_plant
+    from quad_env.simulator import ClosedLoop, no_disturbance
+
+    n = TRIM_SPEEDS.size
+    loop = ClosedLoop(n, DEFAULT_PARAMS)
+    dist = no_disturbance(n)
+    dist[:, D_AIR] = TRIM_SPEEDS
+    plant = np.tile(pack_plant(DEFAULT_PARAMS), (n, 1))
+    state0 = dynamics.hover_state(n, plant[0], HOVER_HEIGHT)
+    loop.reset(EpisodeSpec(ref=references.hover(n, position=(0.0, 0.0, HOVER_HEIGHT)),
+                           plant=plant, dist=dist, state0=state0))
+    steps = int(round(TRIM_TIME / loop.rates.control_dt))
+    tail = steps - int(round(5.0 / loop.rates.control_dt))
+    tilt = np.zeros(n)
+    worst = np.zeros(n)
+    for k in range(steps):
+        loop.advance(np.zeros((n, 4)))
+        c = np.cos(loop.state[:, dynamics.PHI]) * np.cos(loop.state[:, dynamics.THETA])
+        if k >= tail:
+            tilt += np.arccos(np.clip(c, -1.0, 1.0)) / (steps - tail)
+            err = np.linalg.norm(loop.tracking_error()[:, :3], axis=1)
+            worst = np.maximum(worst, err)
+    held = (loop.status == 0) & (worst < 0.5)  # settled within 0.5 m over the last 5 s
+    return TRIM_SPEEDS.copy(), np.where(held, tilt, np.inf)
+
+
+def air_force(spec: EpisodeSpec, gust_sigmas: float = GUST_SIGMAS) -> np.ndarray:
+    """Equivalent force of each episode's airspeed wind ``(n, 3)`` [N, world frame].
+
+    The force m g tan(tilt) along the wind that needs the tilt the vehicle was measured to trim
+    at (:func:`trim_table`) in air at the mean horizontal speed plus ``gust_sigmas`` σ_u;
+    infinite beyond the table's held speeds. Zero for episodes without airspeed wind. Vertical
+    air is left to the margins.
+    """
+    dist = spec.dist
+    mean = dist[:, D_AIR:D_AIR + 3]
+    sigma = dist[:, D_TURB_SIGMA:D_TURB_SIGMA + 3]
+    out = np.zeros((spec.n, 3))
+    rows = np.flatnonzero(np.any(mean != 0, axis=1) | np.any(sigma > 0, axis=1))
+    if rows.size == 0:
+        return out
+    speeds, tilts = trim_table()
+    held = np.isfinite(tilts)
+    top = speeds[held].max()
+    coef = discretise(sigma[rows], np.ones((rows.size, 3)), np.ones(rows.size), mean[rows], 1.0)
+    speed = np.hypot(mean[rows, 0], mean[rows, 1]) + gust_sigmas * sigma[rows, 0]
+    tilt = np.interp(speed, speeds[held], tilts[held])
+    weight = spec.plant[rows, P_MASS] * spec.plant[rows, P_G]
+    size = np.where(speed <= top, weight * np.tan(tilt), np.inf)
+    out[rows, 0] = size * coef[:, K_DIR]
+    out[rows, 1] = size * coef[:, K_DIR + 1]
+    return out
+
+
 def requirement(spec: EpisodeSpec, duration: float, grid_dt: float = GRID_DT) -> Requirement:
     """The force balance of every episode in ``spec`` over ``[0, duration]`` s."""
     if not (np.isfinite(duration) and duration > 0):
@@ -84,6 +174,9 @@ def requirement(spec: EpisodeSpec, duration: float, grid_dt: float = GRID_DT) ->
     force = mass[..., None] * ref[:, :, 2, :3]
     force[..., 2] += mass * plant[:, P_G, None]
     force -= external_force(spec.dist, t)
+    blowing = (t[None, :] >= spec.dist[:, D_WIND_ON, None]) & (t[None, :]
+                                                                 < spec.dist[:, D_WIND_OFF, None])
+    force -= blowing[..., None] * air_force(spec)[:, None, :]
     horizontal = np.hypot(force[..., 0], force[..., 1])
     return Requirement(
         tilt=np.arctan2(horizontal, force[..., 2]).max(axis=1),

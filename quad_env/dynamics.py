@@ -11,7 +11,9 @@ Two models share this file (docs/model.md):
 * the **full plant**: per-rotor blade-element thrust, hub force, drag torque and rolling
   moment (eqs. 2–5) with momentum-theory inflow per rotor, the corrected ground effect
   (eq. 6), body and propeller gyroscopic terms, hub-force moments Σ rᵢ × Fᵢ, body drag and the
-  inertial counter-torque −J_TP Ω̇_r.
+  inertial counter-torque −J_TP Ω̇_r. Every aerodynamic term (rotor hub velocities, hence
+  inflow, T, H, Q, Rm, and the body drag) sees the velocity relative to the air, v − w for a
+  world-frame air velocity w; the rigid-body kinematics keep the ground-relative velocity.
 
 Both integrate first-order motor lag toward the commanded speed clipped to [Ω_min, Ω_max].
 The induced velocity of each rotor is a state: it relaxes to the momentum-theory value through
@@ -152,6 +154,7 @@ def derivative_row(
     omega_cmd: np.ndarray,
     p: np.ndarray,
     force_ext: np.ndarray,
+    air: np.ndarray,
     mass_scale: float,
     inertia_scale: float,
     dx: np.ndarray,
@@ -162,7 +165,9 @@ def derivative_row(
         x: state ``(20,)``.
         omega_cmd: commanded rotor speeds ``(4,)`` [rad/s] (clipped to the limits here).
         p: packed plant vector ``(PLANT_SIZE,)`` (see :func:`quad_env.params.pack_plant`).
-        force_ext: external world-frame force ``(3,)`` [N] (wind).
+        force_ext: external world-frame force ``(3,)`` [N] (the paper's force wind).
+        air: world-frame air velocity ``(3,)`` [m/s] (airspeed wind; the design model, which
+            has no aerodynamics, ignores it).
         mass_scale: multiplier on the mass (payload change) [-].
         inertia_scale: multiplier on Ixx, Iyy, Izz [-].
         dx: output ``(20,)``.
@@ -208,14 +213,14 @@ def derivative_row(
             dx[16 + i] = 0.0
         return
 
-    # Full plant. Body-frame velocity v_b = Rᵀ v_w.
+    # Full plant. Air-relative velocity in the body frame v_b = Rᵀ (v − w).
     r00 = ct * cp
     r01 = sf * st * cp - cf * sp
     r10 = ct * sp
     r11 = cf * cp + sf * st * sp
     r20 = -st
     r21 = sf * ct
-    vwx, vwy, vwz = x[9], x[11], x[7]
+    vwx, vwy, vwz = x[9] - air[0], x[11] - air[1], x[7] - air[2]
     vbx = r00 * vwx + r10 * vwy + r20 * vwz
     vby = r01 * vwx + r11 * vwy + r21 * vwz
     vbz = r02 * vwx + r12 * vwy + r22 * vwz
@@ -310,6 +315,7 @@ def rk4_row(
     omega_cmd: np.ndarray,
     p: np.ndarray,
     force_ext: np.ndarray,
+    air: np.ndarray,
     mass_scale: float,
     inertia_scale: float,
     dt: float,
@@ -330,16 +336,16 @@ def rk4_row(
         if p[P_TAU1 + i] <= 0.0:
             # No motor lag on this rotor: its speed follows the command at once.
             x[12 + i] = min(max(omega_cmd[i], p[P_OMEGA_MIN]), p[P_OMEGA_MAX])
-    derivative_row(x, omega_cmd, p, force_ext, mass_scale, inertia_scale, k1)
+    derivative_row(x, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k1)
     for j in range(STATE_SIZE):
         xs[j] = x[j] + 0.5 * dt * k1[j]
-    derivative_row(xs, omega_cmd, p, force_ext, mass_scale, inertia_scale, k2)
+    derivative_row(xs, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k2)
     for j in range(STATE_SIZE):
         xs[j] = x[j] + 0.5 * dt * k2[j]
-    derivative_row(xs, omega_cmd, p, force_ext, mass_scale, inertia_scale, k3)
+    derivative_row(xs, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k3)
     for j in range(STATE_SIZE):
         xs[j] = x[j] + dt * k3[j]
-    derivative_row(xs, omega_cmd, p, force_ext, mass_scale, inertia_scale, k4)
+    derivative_row(xs, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k4)
     for j in range(STATE_SIZE):
         x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     crashed = False
@@ -359,11 +365,12 @@ def rk4_row(
     return crashed
 
 
-def _rk4_batch(state, omega_cmd, plant, force_ext, dt, n_steps, crashed):
+def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
     for r in nb.prange(state.shape[0]):
         work = np.empty((5, STATE_SIZE))
         for _ in range(n_steps):
-            if rk4_row(state[r], omega_cmd[r], plant[r], force_ext[r], 1.0, 1.0, dt, work):
+            if rk4_row(state[r], omega_cmd[r], plant[r], force_ext[r], air[r], 1.0, 1.0, dt,
+                       work):
                 crashed[r] = True
 
 
@@ -384,9 +391,9 @@ _rk4_batch_serial, _rk4_batch_parallel = serial_and_parallel(_rk4_batch)
 
 
 @_jit
-def _derivative_batch(state, omega_cmd, plant, force_ext, out):
+def _derivative_batch(state, omega_cmd, plant, force_ext, air, out):
     for r in range(state.shape[0]):
-        derivative_row(state[r], omega_cmd[r], plant[r], force_ext[r], 1.0, 1.0, out[r])
+        derivative_row(state[r], omega_cmd[r], plant[r], force_ext[r], air[r], 1.0, 1.0, out[r])
 
 
 @_jit
@@ -432,19 +439,22 @@ def derivative(
     omega_cmd: np.ndarray,
     plant: np.ndarray,
     force_ext: np.ndarray | None = None,
+    air: np.ndarray | None = None,
 ) -> np.ndarray:
     """Batched state derivative ``(n, 20)``.
 
     ``plant`` is a packed vector ``(PLANT_SIZE,)`` or one per row ``(n, PLANT_SIZE)``;
-    ``omega_cmd`` rotor commands [rad/s]; ``force_ext`` a world-frame force [N].
+    ``omega_cmd`` rotor commands [rad/s]; ``force_ext`` a world-frame force [N]; ``air`` the
+    world-frame air velocity [m/s] (default still air).
     """
     x = _state_batch(state)
     n = x.shape[0]
     cmd = as_batch("omega_cmd", omega_cmd, n, 4)
     p = as_batch("plant", plant, n, PLANT_SIZE)
     f = as_batch("force_ext", force_ext, n, 3)
+    w = as_batch("air", air, n, 3)
     out = np.empty_like(x)
-    _derivative_batch(x, cmd, p, f, out)
+    _derivative_batch(x, cmd, p, f, w, out)
     return out
 
 
@@ -455,8 +465,11 @@ def rk4(
     dt: float,
     n_steps: int = 1,
     force_ext: np.ndarray | None = None,
+    air: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate ``n_steps`` RK4 steps of ``dt`` [s] with the rotor command held constant.
+
+    ``force_ext`` [N] and ``air`` (world-frame air velocity [m/s]) are held over the steps.
 
     Returns the new state ``(n, 20)`` and a crash flag ``(n,)``.
     """
@@ -474,9 +487,10 @@ def rk4(
     cmd = as_batch("omega_cmd", omega_cmd, n, 4)
     p = as_batch("plant", plant, n, PLANT_SIZE)
     f = as_batch("force_ext", force_ext, n, 3)
+    w = as_batch("air", air, n, 3)
     crashed = np.zeros(n, dtype=np.bool_)
     kernel = _rk4_batch_parallel if n >= PARALLEL_MIN_BATCH else _rk4_batch_serial
-    kernel(x, cmd, p, f, float(dt), int(n_steps), crashed)
+    kernel(x, cmd, p, f, w, float(dt), int(n_steps), crashed)
     return x, crashed
 
 

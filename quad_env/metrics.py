@@ -251,3 +251,59 @@ def failure_aware_rmse(
     norm = np.sqrt((np.where(mask[..., None], err[..., :3], 0.0) ** 2).sum(axis=-1))
     held = np.where(mask, np.minimum(norm, limit), limit)
     return np.sqrt((held[:, horizon] ** 2).mean(axis=1))
+
+
+SMOOTHNESS_CUTOFF_HZ = 2.0
+"""Frequency above which a compensator's action power counts as chattering [Hz]."""
+
+
+def action_smoothness(
+    compensation: np.ndarray,
+    action_scale: np.ndarray,
+    dt: float,
+    valid: np.ndarray | None = None,
+    cutoff_hz: float = SMOOTHNESS_CUTOFF_HZ,
+) -> dict[str, np.ndarray]:
+    """How smooth each episode's compensation is, over the samples before it ended.
+
+    Args:
+        compensation: physical compensation ``(n, T, 4)`` [N, N, N, N·m].
+        action_scale: compensation at action ±1 ``(4,)``; actions are ``compensation / scale``.
+        dt: control period [s].
+        valid: samples taken before the episode ended ``(n, T)``.
+        cutoff_hz: the chattering band starts here [Hz].
+
+    Returns:
+        ``mean_abs_action_change`` ``(n,)``: mean over steps and the 4 channels of
+        |a_k − a_{k−1}| [action units per control step]; ``high_frequency_share`` ``(n,)``:
+        the share of the actions' power (each channel's mean removed, periodogram summed over
+        channels) above ``cutoff_hz`` [-], 0 for an action that never changes.
+    """
+    dt = _check_dt(dt)
+    comp = np.asarray(compensation, dtype=np.float64)
+    if comp.ndim != 3 or comp.shape[-1] != 4:
+        raise ValueError(f"compensation must be shaped (n, T, 4), got {comp.shape}")
+    n, steps, _ = comp.shape
+    scale = np.asarray(action_scale, dtype=np.float64)
+    if scale.shape != (4,) or np.any(~np.isfinite(scale) | (scale <= 0)):
+        raise ValueError(f"action_scale must be four positive numbers, got {action_scale!r}")
+    if not (np.isfinite(cutoff_hz) and 0 < cutoff_hz < 0.5 / dt):
+        raise ValueError(f"cutoff_hz = {cutoff_hz!r} is invalid; valid: (0, {0.5 / dt:g}) Hz")
+    mask = np.ones((n, steps), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    if mask.shape != (n, steps):
+        raise ValueError(f"valid must be shaped (n, T) = {(n, steps)}, got {mask.shape}")
+    _check_finite_where_valid(comp, mask, "compensation")
+    a = comp / scale
+    change = np.full(n, np.nan)
+    share = np.full(n, np.nan)
+    for i in range(n):
+        k = int(np.flatnonzero(mask[i])[-1]) + 1 if mask[i].any() else 0
+        if k < 2:
+            continue
+        x = a[i, :k]
+        change[i] = np.abs(np.diff(x, axis=0)).mean()
+        power = np.abs(np.fft.rfft(x - x.mean(axis=0), axis=0)) ** 2
+        freq = np.fft.rfftfreq(k, dt)
+        total = power.sum()
+        share[i] = power[freq > cutoff_hz].sum() / total if total > 0 else 0.0
+    return {"mean_abs_action_change": change, "high_frequency_share": share}

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env import references
+from quad_env import references, turbulence
 from quad_env.authority import requirement
 from quad_env.dynamics import (
     DPSI,
@@ -102,6 +102,15 @@ class Scenario:
     """Standard deviation of the gust force per axis [N] (sum of random sinusoids)."""
     gust_frequency: Range = (0.2, 3.0)
     """Gust sinusoid frequencies, drawn log-uniformly [rad/s]."""
+    air_speed: Range = (0.0, 0.0)
+    """Mean horizontal air velocity (airspeed wind, through the aerodynamics) [m/s], in a
+    uniformly random heading; it blows in the wind window (``wind_on``, ``wind_duration``)."""
+    air_vertical: Range = (0.0, 0.0)
+    """Mean vertical air velocity [m/s] (positive: updraft)."""
+    turbulence_wind6: Range = (0.0, 0.0)
+    """Wind speed at 6 m, W20 [m/s], setting the MIL-F-8785C low-altitude Dryden intensities
+    and scale lengths (quad_env.turbulence) at the reference's starting altitude; 0: none.
+    Light ≈ 7.7, moderate ≈ 15, severe ≈ 23 m/s."""
     mass_scale: Range = (1.0, 1.0)
     """Mass multiplier after the payload change [-]."""
     inertia_scale: Range = (1.0, 1.0)
@@ -262,14 +271,37 @@ class Scenario:
         amp = gust * math.sqrt(2.0 / N_GUST_SINES) * np.ones(k)
         freq = np.exp(rng.uniform(*np.log(self.gust_frequency), size=k))
         phase = rng.uniform(0.0, 2 * math.pi, size=k)
+        mass_time = _uniform(rng, self.mass_time, n)
+        mass_scale = rng.uniform(*self.mass_scale, size=n)
+        inertia_scale = rng.uniform(*self.inertia_scale, size=n)
+        offset = rng.uniform(-self.start_offset, self.start_offset, size=(n, 3))
+        # Airspeed wind draws last, and only in families that have it: the others draw exactly
+        # what they drew before it existed.
+        air = self._draw_air(rng, n, ref) if self.airspeed else {}
         dist = pack_disturbance(
             wind=wind, wind_on=on, wind_off=off, gust_amplitude=amp, gust_frequency=freq,
-            gust_phase=phase, mass_time=_uniform(rng, self.mass_time, n),
-            mass_scale=rng.uniform(*self.mass_scale, size=n),
-            inertia_scale=rng.uniform(*self.inertia_scale, size=n))
-        offset = rng.uniform(-self.start_offset, self.start_offset, size=(n, 3))
+            gust_phase=phase, mass_time=mass_time, mass_scale=mass_scale,
+            inertia_scale=inertia_scale, **air)
         state0 = _start_state(ref, offset, pack_plant(params), self.start == "reference")
         return EpisodeSpec(ref=ref, plant=plant, dist=dist, state0=state0)
+
+    @property
+    def airspeed(self) -> bool:
+        """True if the family has airspeed wind (mean air velocity or turbulence)."""
+        return any(r != (0.0, 0.0)
+                   for r in (self.air_speed, self.air_vertical, self.turbulence_wind6))
+
+    def _draw_air(self, rng: np.random.Generator, n: int, ref: np.ndarray) -> dict:
+        heading = rng.uniform(0.0, 2 * math.pi, size=n)
+        speed = rng.uniform(*self.air_speed, size=n)
+        air = np.stack([speed * np.cos(heading), speed * np.sin(heading),
+                        rng.uniform(*self.air_vertical, size=n)], axis=-1)
+        wind6 = rng.uniform(*self.turbulence_wind6, size=n)
+        altitude = references.evaluate(ref, 0.0)[:, 0, 2]
+        sigma, length = turbulence.low_altitude(altitude, wind6)
+        key = rng.integers(0, turbulence.KEY_LIMIT, size=n).astype(np.float64)
+        return dict(air=air, turbulence_sigma=sigma, turbulence_length=length,
+                    turbulence_key=key)
 
     @property
     def deterministic(self) -> bool:
@@ -282,6 +314,8 @@ class Scenario:
         fixed = all(lo == hi for lo, hi in ranges)
         return (set(self.trajectories) == {"paper"} and fixed and self.wind_box is None
                 and self.start_offset == 0.0 and self.sensor_noise == 0.0
+                # a random heading, and turbulence noise, differ with every seed
+                and self.air_speed == (0.0, 0.0) and self.turbulence_wind6 == (0.0, 0.0)
                 and (self.wind is not None or self.wind_magnitude == (0.0, 0.0)))
 
     @property
@@ -300,6 +334,9 @@ _DOMAINS = (
     ("wind_magnitude", 0.0, False, False),
     ("gust_std", 0.0, False, False),
     ("gust_frequency", 0.0, True, False),
+    ("air_speed", 0.0, False, False),
+    ("air_vertical", -math.inf, False, False),
+    ("turbulence_wind6", 0.0, False, False),
     ("sensor_noise", 0.0, False, False),
     ("start_offset", 0.0, False, False),
     ("motor_time_constant", 0.0, False, False),
@@ -428,6 +465,14 @@ SCENARIOS: dict[str, Scenario] = {
                  wind_magnitude=(2.0, 6.0), gust_std=(0.5, 1.5), thrust_scale=(0.85, 0.9),
                  torque_scale=(1.18, 1.25), motor_time_constant=(0.0075, 0.009),
                  held_out="thrust_scale, torque_scale, motor_time_constant", version=1),
+        # Airspeed wind (through the rotors and body drag) with Dryden turbulence: `train` has
+        # none, so both are held out; `air-turbulent` also on the turbulence's intensity.
+        Scenario("air-breeze", duration=20.0, trajectories=("circle", "figure8"),
+                 air_speed=(2.0, 8.0), turbulence_wind6=(4.0, 10.0),
+                 held_out="air_speed", version=0),
+        Scenario("air-turbulent", duration=20.0, trajectories=("circle", "figure8"),
+                 air_speed=(1.0, 4.0), turbulence_wind6=(12.0, 16.0),
+                 held_out="turbulence_wind6", version=0),
         # Deliberately infeasible: steady wind the IBS cannot lean into. Reported apart.
         Scenario("beyond-authority", duration=20.0, trajectories=("circle", "figure8"),
                  wind_magnitude=(8.0, 16.0), max_error=10.0, authority="beyond",
@@ -439,6 +484,8 @@ SCENARIOS: dict[str, Scenario] = {
 
 PAPER_SCENARIOS = ("paper-nominal", "paper-wind", "paper-mass")
 EVAL_SCENARIOS = ("eval-storm", "eval-heavy", "eval-mismatch")
+AIR_SCENARIOS = ("air-breeze", "air-turbulent")
+"""Families with airspeed wind (quad_env.turbulence), held out from ``train``."""
 BEYOND_SCENARIOS = ("beyond-authority",)
 """Families drawn outside the IBS's authority: every compensator is expected to fail them."""
 TRAIN_SCENARIO = "train"

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env import references
+from quad_env import references, turbulence
 from quad_env.dynamics import (
     DPSI,
     DX,
@@ -50,7 +50,15 @@ D_MASS_TIME, D_MASS_SCALE, D_INERTIA_SCALE = 5, 6, 7
 D_GUST = 8
 """Gust coefficients: per axis, N_GUST_SINES (amplitude [N], frequency [rad/s], phase)."""
 N_GUST_SINES = 4
-DIST_SIZE = D_GUST + 3 * 3 * N_GUST_SINES
+D_AIR = D_GUST + 3 * 3 * N_GUST_SINES
+"""Mean world-frame air velocity (3,) [m/s] (airspeed wind, through the aerodynamics)."""
+D_TURB_SIGMA = D_AIR + 3
+"""Dryden intensities σ_u, σ_v, σ_w (3,) [m/s] (quad_env.turbulence; 0: none)."""
+D_TURB_LENGTH = D_TURB_SIGMA + 3
+"""Dryden scale lengths L_u, L_v, L_w (3,) [m]."""
+D_TURB_KEY = D_TURB_LENGTH + 3
+"""Key of the episode's turbulence noise (an integer below 2**52, stored exactly)."""
+DIST_SIZE = D_TURB_KEY + 1
 
 STATUS_OK, STATUS_CRASHED, STATUS_NONFINITE = 0, 1, 2
 
@@ -76,6 +84,10 @@ def pack_disturbance(
     mass_time: np.ndarray,
     mass_scale: np.ndarray,
     inertia_scale: np.ndarray,
+    air: np.ndarray | None = None,
+    turbulence_sigma: np.ndarray | None = None,
+    turbulence_length: np.ndarray | None = None,
+    turbulence_key: np.ndarray | None = None,
 ) -> np.ndarray:
     """Disturbance rows ``(n, DIST_SIZE)`` — the one place the layout is filled.
 
@@ -89,13 +101,37 @@ def pack_disturbance(
         mass_time: time of the payload change ``(n,)`` [s] (inf: never).
         mass_scale: mass multiplier from then on ``(n,)`` [-].
         inertia_scale: inertia multiplier from then on ``(n,)`` [-].
+        air: mean world-frame air velocity ``(n, 3)`` [m/s] (default still air); acts, like
+            the turbulence, in the wind's window.
+        turbulence_sigma: Dryden intensities (u, v, w) ``(n, 3)`` [m/s] (default none).
+        turbulence_length: Dryden scale lengths ``(n, 3)`` [m].
+        turbulence_key: noise keys ``(n,)``, integers in [0, 2**52).
+
+    Raises:
+        ValueError: for a non-finite air velocity or bad Dryden parameters.
     """
     n = np.asarray(wind).shape[0]
     d = no_disturbance(n)
+    if air is not None:
+        a = np.asarray(air, dtype=np.float64)
+        if a.shape != (n, 3) or not np.all(np.isfinite(a)):
+            raise ValueError(f"air velocity must be finite and shaped ({n}, 3) [m/s]; got "
+                             f"{a.tolist() if a.size <= 6 else a.shape}")
+        d[:, D_AIR:D_AIR + 3] = a
+    if turbulence_sigma is not None:
+        sigma = np.asarray(turbulence_sigma, dtype=np.float64).reshape(n, 3)
+        length = np.asarray(turbulence_length, dtype=np.float64).reshape(n, 3)
+        turbulence.check(sigma, np.where(sigma > 0, length, 1.0), np.ones(n))
+        key = np.asarray(turbulence_key, dtype=np.float64).reshape(n)
+        if np.any((key < 0) | (key >= turbulence.KEY_LIMIT) | (key != np.floor(key))):
+            raise ValueError(f"turbulence keys must be integers in [0, 2**52); got {key[:3]}")
+        d[:, D_TURB_SIGMA:D_TURB_SIGMA + 3] = sigma
+        d[:, D_TURB_LENGTH:D_TURB_LENGTH + 3] = np.where(sigma > 0, length, 1.0)
+        d[:, D_TURB_KEY] = key
     d[:, D_WIND:D_WIND + 3] = wind
     d[:, D_WIND_ON] = wind_on
     d[:, D_WIND_OFF] = wind_off
-    d[:, D_GUST:] = np.stack([gust_amplitude, gust_frequency, gust_phase],
+    d[:, D_GUST:D_AIR] = np.stack([gust_amplitude, gust_frequency, gust_phase],
                              axis=-1).reshape(n, -1)
     d[:, D_MASS_TIME] = mass_time
     d[:, D_MASS_SCALE] = mass_scale
@@ -138,8 +174,27 @@ def external_force(dist: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
+@nb.njit(cache=True, error_model="numpy")
+def _air_velocity(dist, coef, turb, t, out):
+    """Air velocity over the control period starting at ``t`` [s]: mean + turbulence."""
+    if dist[D_WIND_ON] <= t < dist[D_WIND_OFF]:
+        for a in range(3):
+            out[a] = dist[D_AIR + a]
+        turbulence.velocity_row(coef, turb, out)
+    else:
+        out[0] = 0.0
+        out[1] = 0.0
+        out[2] = 0.0
+
+
+@nb.njit(cache=True)
+def _init_turbulence(coef, dist, rows, turb):
+    for r in rows:
+        turbulence.init_row(coef[r], np.int64(dist[r, D_TURB_KEY]), turb[r])
+
+
 def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
-             n_sub, n_rk4, u_out, sat_out):
+             n_sub, n_rk4, u_out, sat_out, turb_coef, turb):
     for r in nb.prange(state.shape[0]):
         if status[r] != STATUS_OK:
             continue
@@ -149,10 +204,13 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         omega_cmd = np.empty(4)
         u_app = np.empty(4)
         force = np.empty(3)
+        air = np.empty(3)
         x = state[r]
         d = dist[r]
-        # Gusts and wind are held over the control period.
+        # Wind (force and air) and gusts are held over the control period.
         _external_force(d, step[r] * dt, force)
+        _air_velocity(d, turb_coef[r], turb[r], step[r] * dt, air)
+        period = step[r] // n_sub
         n_sat = 0
         for _ in range(n_sub):
             t = step[r] * dt
@@ -166,7 +224,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
                 js = d[D_INERTIA_SCALE]
             crashed = False
             for _ in range(n_rk4):
-                if rk4_row(x, omega_cmd, plant[r], force, ms, js, dt / n_rk4, work):
+                if rk4_row(x, omega_cmd, plant[r], force, air, ms, js, dt / n_rk4, work):
                     crashed = True
             step[r] += 1
             finite = True
@@ -182,6 +240,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         for i in range(4):
             u_out[r, i] = u_app[i]
         sat_out[r] = n_sat / n_sub
+        turbulence.step_row(turb_coef[r], np.int64(d[D_TURB_KEY]), period, turb[r])
 
 
 _advance_serial, _advance_parallel = serial_and_parallel(_advance)
@@ -280,6 +339,10 @@ class ClosedLoop:
         self.dist = no_disturbance(n)
         self.u_applied = np.zeros((n, 4))
         self.saturation = np.zeros(n)
+        self.turb_coef = np.zeros((n, turbulence.COEF_SIZE))
+        """Exactly sampled Dryden filters per row (quad_env.turbulence), set at reset."""
+        self.turb = np.zeros((n, turbulence.STATE_SIZE))
+        """Dryden filter states per row."""
         self._kernel = _advance_parallel if n >= PARALLEL_MIN_BATCH else _advance_serial
 
     @property
@@ -311,6 +374,12 @@ class ClosedLoop:
         self.status[idx] = STATUS_OK
         self.u_applied[idx] = 0.0
         self.saturation[idx] = 0.0
+        dist = self.dist[idx]
+        mean_air = dist[:, D_AIR:D_AIR + 3]
+        self.turb_coef[idx] = turbulence.discretise(
+            dist[:, D_TURB_SIGMA:D_TURB_SIGMA + 3], dist[:, D_TURB_LENGTH:D_TURB_LENGTH + 3],
+            turbulence.advection_speed(mean_air), mean_air, self.rates.control_dt)
+        _init_turbulence(self.turb_coef, self.dist, idx.astype(np.int64), self.turb)
 
     def advance(self, compensation: np.ndarray) -> None:
         """Advance every running vehicle by one control period under ``compensation (n, 4)``.
@@ -323,7 +392,7 @@ class ClosedLoop:
         self._kernel(self.state, self.integ, self.step_count, self.status, comp,
                      self.plant, self.dist, self.ref, self.nominal, self._gains,
                      self.rates.physics_dt, self.rates.substeps, self.rates.rk4_substeps,
-                     self.u_applied, self.saturation)
+                     self.u_applied, self.saturation, self.turb_coef, self.turb)
 
     def reference(self) -> np.ndarray:
         """Reference at the current time ``(n, 3, 4)``: position, velocity, acceleration."""

@@ -267,7 +267,7 @@ def test_lyapunov_function_does_not_increase_along_roll_step():
         clipped = ibs_row(x, k * dt, ref, ibs.nominal, ibs.gains, integ, np.zeros(4), dt, buf,
                           u, om, ua)
         assert not clipped, f"rotor clipped at step {k}"
-        dynamics.rk4_row(x, om, PLANT, no_force, 1.0, 1.0, dt, work)
+        dynamics.rk4_row(x, om, PLANT, no_force, no_force, 1.0, 1.0, dt, work)
     v = np.array(values)
     rises = np.diff(v)
     assert rises.max() <= 1e-12 * v[0], f"V rose by {rises.max():.3e} (V0 = {v[0]:.3f})"

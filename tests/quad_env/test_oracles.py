@@ -76,7 +76,7 @@ def single_rotor(i, **values):
 def deriv(x, plant=FULL, mass_scale=1.0):
     """derivative_row with every rotor commanded its current speed (no motor lag, Ω̇ = 0)."""
     dx = np.full(20, np.nan)
-    derivative_row(x, x[OMEGA].copy(), plant, np.zeros(3), mass_scale, 1.0, dx)
+    derivative_row(x, x[OMEGA].copy(), plant, np.zeros(3), np.zeros(3), mass_scale, 1.0, dx)
     return dx
 
 

@@ -26,6 +26,7 @@ from quad_env.scenarios import (
     get_scenario,
 )
 from quad_env.simulator import (
+    D_AIR,
     D_GUST,
     D_INERTIA_SCALE,
     D_MASS_SCALE,
@@ -149,7 +150,7 @@ def test_train_draws_stay_in_their_ranges(train_draws):
         assert np.all((v >= lo) & (v <= hi)) and np.ptp(v) > 0.6 * (hi - lo)
     tau = spec.plant[:, P_TAU1:P_TAU1 + 4]
     assert np.all((tau >= 0.003) & (tau <= 0.007)) and np.unique(tau).size == tau.size
-    gust = spec.dist[:, D_GUST:].reshape(N_DRAWS, 3, N_GUST_SINES, 3)
+    gust = spec.dist[:, D_GUST:D_AIR].reshape(N_DRAWS, 3, N_GUST_SINES, 3)
     std = gust[:, 0, 0, 0] * math.sqrt(N_GUST_SINES / 2.0)  # std of Σ A sin(ωt + φ)
     assert np.all((std >= 0.0) & (std <= 1.5 + 1e-12))
     freq = gust[..., 1]
@@ -173,7 +174,7 @@ def test_train_draws_all_trajectory_families(train_draws):
 
 
 def _gust_std(spec) -> np.ndarray:
-    gust = spec.dist[:, D_GUST:].reshape(spec.n, 3, N_GUST_SINES, 3)
+    gust = spec.dist[:, D_GUST:D_AIR].reshape(spec.n, 3, N_GUST_SINES, 3)
     return gust[:, 0, 0, 0] * math.sqrt(N_GUST_SINES / 2.0)
 
 
