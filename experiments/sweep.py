@@ -28,8 +28,11 @@ from experiments import stats
 VARIANTS: dict[str, dict[str, Any]] = {
     "full": {"observation": "full"},
     "errors": {"observation": "errors"},
+    "full-smooth": {"observation": "full", "action_rate_weight": 10.0},
 }
-"""Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs)."""
+"""Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs;
+``full-smooth``: the full observation with an action-rate penalty w_Δ = 10, the do-no-harm
+variant)."""
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ class SweepConfig:
     """Training config every trial starts from."""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     """Training seeds (the unit of replication)."""
-    variants: tuple[str, ...] = ("full", "errors")
+    variants: tuple[str, ...] = tuple(VARIANTS)
     """Names from :data:`VARIANTS`."""
     out: Path = Path("runs/sweep")
     """Sweep folder: one run folder per trial below it, and ``sweep.json``."""

@@ -305,5 +305,6 @@ def action_smoothness(
         power = np.abs(np.fft.rfft(x - x.mean(axis=0), axis=0)) ** 2
         freq = np.fft.rfftfreq(k, dt)
         total = power.sum()
-        share[i] = power[freq > cutoff_hz].sum() / total if total > 0 else 0.0
+        # An action that never changes has only round-off power: its share is 0.
+        share[i] = power[freq > cutoff_hz].sum() / total if total > 1e-20 * k else 0.0
     return {"mean_abs_action_change": change, "high_frequency_share": share}

@@ -71,8 +71,8 @@ def low_altitude(altitude: np.ndarray, wind6: np.ndarray) -> tuple[np.ndarray, n
 
     Returns:
         σ ``(n, 3)`` [m/s] and L ``(n, 3)`` [m] for (u, v, w): σ_w = 0.1 W20,
-        σ_u = σ_v = σ_w / (0.177 + 0.000823 h)^0.4, L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2
-        with h in feet.
+        σ_u = σ_v = σ_w / (0.177 + 0.000823 h)^0.4, L_w = h and
+        L_u = L_v = h / (0.177 + 0.000823 h)^1.2, with h in feet.
 
     Raises:
         ValueError: for a negative or non-finite altitude or wind.

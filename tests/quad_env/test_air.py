@@ -175,7 +175,7 @@ def test_steady_wind_tilts_the_hover_into_the_wind_by_the_hub_forces(speed):
     tilt = math.acos(math.cos(x[PHI]) * math.cos(x[THETA]))
     assert tilt == pytest.approx(expected, rel=0.02)
     # Into the wind: the thrust's horizontal part points against the air's velocity.
-    cf, sf, ct, st = math.cos(x[PHI]), math.sin(x[PHI]), math.cos(x[THETA]), math.sin(x[THETA])
+    cf, sf, st = math.cos(x[PHI]), math.sin(x[PHI]), math.sin(x[THETA])
     cp, sp = math.cos(x[PSI]), math.sin(x[PSI])
     thrust_h = np.array([cf * st * cp + sf * sp, cf * st * sp - sf * cp])
     air = spec.dist[0, D_AIR:D_AIR + 2]

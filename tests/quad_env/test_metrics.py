@@ -239,3 +239,44 @@ def test_reported_rmse_skips_exactly_the_paper_s_first_2_s():
     rec = summary_record(roll)
     assert rec["rmse_3d_common_mean"] == pytest.approx(1.0, rel=1e-12)
     assert rec["score_3d_mean"] == pytest.approx(1.0, rel=1e-12)
+
+
+def _tone(freq_hz: float, steps: int = 1000, dt: float = 0.02, amp: float = 2.0) -> np.ndarray:
+    t = np.arange(steps) * dt
+    comp = np.zeros((1, steps, 4))
+    comp[0, :, 0] = amp * np.sin(2 * np.pi * freq_hz * t)
+    return comp
+
+
+def test_action_smoothness_by_hand():
+    from quad_env.metrics import action_smoothness
+
+    scale = np.array([2.0, 5.0, 5.0, 0.1])
+    # A 0.5 Hz tone (a whole number of periods) has no power above 2 Hz; a 5 Hz tone all of it.
+    slow = action_smoothness(_tone(0.5), scale, 0.02)
+    fast = action_smoothness(_tone(5.0), scale, 0.02)
+    assert slow["high_frequency_share"][0] == pytest.approx(0.0, abs=1e-12)
+    assert fast["high_frequency_share"][0] == pytest.approx(1.0, abs=1e-12)
+    # Mean |Δa| of a unit-amplitude action (2 N at scale 2 N) over 4 channels, 3 of them still.
+    t = np.arange(1000) * 0.02
+    by_hand = np.abs(np.diff(np.sin(2 * np.pi * 5.0 * t))).mean() / 4
+    assert fast["mean_abs_action_change"][0] == pytest.approx(by_hand, rel=1e-12)
+    still = action_smoothness(np.ones((1, 50, 4)), scale, 0.02)
+    assert still["high_frequency_share"][0] == 0.0
+    assert still["mean_abs_action_change"][0] == 0.0
+
+
+def test_action_smoothness_uses_only_samples_before_the_end():
+    from quad_env.metrics import action_smoothness
+
+    comp = _tone(0.5)
+    comp[0, 500:] = 1e3 * np.random.default_rng(0).normal(size=(500, 4))  # after the end
+    valid = np.zeros((1, 1000), dtype=bool)
+    valid[0, :500] = True
+    got = action_smoothness(comp, np.ones(4), 0.02, valid)
+    ref = action_smoothness(comp[:, :500], np.ones(4), 0.02)
+    assert got["mean_abs_action_change"][0] == ref["mean_abs_action_change"][0]
+    with pytest.raises(ValueError, match="cutoff_hz"):
+        action_smoothness(comp, np.ones(4), 0.02, cutoff_hz=30.0)
+    with pytest.raises(ValueError, match="action_scale"):
+        action_smoothness(comp, np.zeros(4), 0.02)

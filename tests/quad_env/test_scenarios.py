@@ -31,6 +31,7 @@ from quad_env.simulator import (
     D_INERTIA_SCALE,
     D_MASS_SCALE,
     D_MASS_TIME,
+    D_TURB_KEY,
     D_WIND,
     D_WIND_OFF,
     D_WIND_ON,
@@ -301,6 +302,8 @@ def test_out_of_domain_fields_raise_naming_the_field(kwargs, field):
 # it: then bump the scenario's version and re-pin, on purpose.
 PINNED = {
     # name: (version, Σ ref, Σ plant, Σ dist, Σ state0), finite entries
+    "air-breeze": (0, 77.957466, 1694.786665, 557.439112, 3485.106086),
+    "air-turbulent": (0, 77.957466, 1694.786665, 562.933865, 3485.106086),
     "beyond-authority": (0, 76.842252, 1694.786665, 212.517065, 3484.119866),
     "eval-heavy": (1, 77.957466, 1694.786665, 210.8771, 3485.106086),
     "eval-mismatch": (1, 76.438973, 1695.21619, 239.059342, 3485.171618),
@@ -319,7 +322,10 @@ def _fingerprint(name: str) -> tuple:
     def total(a):
         return round(float(a[np.isfinite(a)].sum()), 6)
 
-    return (s.version, total(spec.ref), total(spec.plant), total(spec.dist), total(spec.state0))
+    # Turbulence keys (integers up to 2**52) would drown the other slots: count them scaled.
+    dist = spec.dist.copy()
+    dist[:, D_TURB_KEY] /= 2.0**52
+    return (s.version, total(spec.ref), total(spec.plant), total(dist), total(spec.state0))
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
@@ -334,4 +340,4 @@ def test_termination_limits_are_the_documented_ones():
     assert {n: s.max_error for n, s in SCENARIOS.items()} == {
         "paper-nominal": 15.0, "paper-wind": 15.0, "paper-mass": 15.0, "train": 15.0,
         "hover": 5.0, "eval-storm": 10.0, "eval-heavy": 5.0, "eval-mismatch": 5.0,
-        "beyond-authority": 10.0}
+        "beyond-authority": 10.0, "air-breeze": 5.0, "air-turbulent": 5.0}
