@@ -7,66 +7,68 @@ bare IBS tracks x and y well; a residual should not spoil that. Per compensator:
 * ``step_excursion_xy`` [m]: the largest horizontal error ‖(e_x, e_y)‖ in the 5 s after the
   altitude step (cross-axis coupling);
 * action smoothness (:func:`quad_env.metrics.action_smoothness`) on ``paper-nominal`` and over
-  a set of ``train`` episodes: mean |Δa| per control step and the share of power above 2 Hz.
+  the ``train`` episodes: mean |Δa| per control step and the share of power above 2 Hz.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from quad_env.metrics import PAPER_T_SKIP, action_smoothness
-from quad_env.rollout import Rollout, rollout
+from quad_env.metrics import PAPER_T_SKIP
+from quad_env.rollout import Rollout
 
 STEP_WINDOW = (25.0, 30.0)
 """Window after paper-nominal's 10 m altitude step in which cross-axis excursion is taken [s]."""
+NOMINAL, TRAIN = "paper-nominal", "train"
+SMOOTHNESS = ("mean_abs_action_change", "high_frequency_share")
 
 
-def _smoothness(roll: Rollout, action_scale) -> dict[str, float]:
-    s = action_smoothness(roll.compensation, action_scale, roll.dt, roll.valid)
-    return {k: float(np.nanmean(v)) for k, v in s.items()}
+def smoothness_figures(roll: Rollout, prefix: str) -> dict[str, float]:
+    """Mean smoothness over ``roll``'s episodes, keys prefixed (``train_…``, ``nominal_…``)."""
+    out = {f"{prefix}_{k}": float(np.nanmean(v)) for k, v in roll.smoothness().items()}
+    out[f"{prefix}_episodes"] = int(roll.seeds.size)
+    return out
 
 
-def harm_record(compensator, name: str, train_seeds: Sequence[int], action_scale,
-                train_scenario: str = "train") -> dict[str, Any]:
-    """The do-no-harm figures of one compensator (see the module docstring)."""
-    nominal = rollout(compensator, "paper-nominal", [0], name=name)
+def harm_record(nominal: Rollout, train: Rollout | None = None) -> dict[str, Any]:
+    """The do-no-harm figures of one compensator from its rollouts (module docstring)."""
     m = nominal.metrics(PAPER_T_SKIP)
-    t = nominal.time
-    window = (t > STEP_WINDOW[0]) & (t <= STEP_WINDOW[1]) & nominal.valid[0]
-    excursion = float(np.hypot(nominal.errors[0, window, 0], nominal.errors[0, window, 1]).max())
-    smooth_nominal = _smoothness(nominal, action_scale)
-    train = rollout(compensator, train_scenario, train_seeds, name=name)
-    smooth_train = _smoothness(train, action_scale)
-    return {
-        "compensator": name,
+    window = (nominal.time > STEP_WINDOW[0]) & (nominal.time <= STEP_WINDOW[1]) & nominal.valid[0]
+    rec: dict[str, Any] = {
+        "compensator": nominal.compensator,
         "paper_nominal_completed": bool(nominal.completed[0]),
         "rmse_x": float(m["rmse_x"][0]),
         "rmse_y": float(m["rmse_y"][0]),
-        "step_excursion_xy": excursion,
-        "nominal_mean_abs_action_change": smooth_nominal["mean_abs_action_change"],
-        "nominal_high_frequency_share": smooth_nominal["high_frequency_share"],
-        f"{train_scenario}_mean_abs_action_change": smooth_train["mean_abs_action_change"],
-        f"{train_scenario}_high_frequency_share": smooth_train["high_frequency_share"],
-        f"{train_scenario}_episodes": len(train_seeds),
+        "step_excursion_xy": float(np.hypot(nominal.errors[0, window, 0],
+                                            nominal.errors[0, window, 1]).max(initial=0.0)),
+        **smoothness_figures(nominal, "nominal"),
     }
+    if train is not None:
+        rec.update(smoothness_figures(train, "train"))
+    return rec
 
 
-def harm_verdict(records: list[dict[str, Any]], candidate: str, base: str = "zero",
-                 smooth_reference: str = "fuzzy") -> dict[str, bool]:
-    """The issue's do-no-harm checks of ``candidate`` against bare IBS and the fuzzy's smoothness.
+def harm_records(rolls: Mapping[tuple[str, str], Rollout]) -> list[dict[str, Any]]:
+    """One :func:`harm_record` per compensator with a ``paper-nominal`` rollout in ``rolls``."""
+    return [harm_record(r, rolls.get((TRAIN, comp)))
+            for (scen, comp), r in rolls.items() if scen == NOMINAL]
 
-    x and y RMSE and the step excursion no larger than ``base``'s; mean |Δa| and the high-
-    frequency share no larger than ``smooth_reference``'s (on paper-nominal and train).
+
+def harm_verdict(candidate: dict[str, Any], base: dict[str, Any],
+                 smooth_reference: dict[str, Any]) -> dict[str, bool]:
+    """The do-no-harm checks of ``candidate`` (True: passed).
+
+    x, y RMSE and the step excursion no larger than ``base``'s (bare IBS); every smoothness
+    figure no larger than ``smooth_reference``'s (the fuzzy compensator).
     """
-    by = {r["compensator"]: r for r in records}
-    c, b, s = by[candidate], by[base], by[smooth_reference]
-    smooth_keys = [k for k in c if k.endswith(("mean_abs_action_change", "high_frequency_share"))]
+    keys = [k for k in candidate if k.endswith(SMOOTHNESS) and k in smooth_reference]
     return {
-        "rmse_x_not_above_bare_ibs": c["rmse_x"] <= b["rmse_x"],
-        "rmse_y_not_above_bare_ibs": c["rmse_y"] <= b["rmse_y"],
-        "step_excursion_not_above_bare_ibs": c["step_excursion_xy"] <= b["step_excursion_xy"],
-        "smoothness_not_above_fuzzy": all(c[k] <= s[k] for k in smooth_keys),
+        "rmse_x_not_above_bare_ibs": candidate["rmse_x"] <= base["rmse_x"],
+        "rmse_y_not_above_bare_ibs": candidate["rmse_y"] <= base["rmse_y"],
+        "step_excursion_not_above_bare_ibs":
+            candidate["step_excursion_xy"] <= base["step_excursion_xy"],
+        "smoothness_not_above_fuzzy": all(candidate[k] <= smooth_reference[k] for k in keys),
     }

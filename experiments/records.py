@@ -68,6 +68,9 @@ def summary_record(roll: Rollout, common: np.ndarray | None = None, n_boot: int 
                  "deterministic": roll.deterministic,
                  "unreliable": n < MIN_RELIABLE}
     rec.update(_summary(m["score_3d"], "score_3d", n_boot, seed))
+    if roll.action_scale is not None:
+        for key, values in roll.smoothness().items():
+            rec[key] = float(np.nanmean(values)) if np.isfinite(values).any() else math.nan
     rec["episodes_common"] = int(common.sum())
     rec["common_unreliable"] = rec["episodes_common"] < MIN_RELIABLE
     for key in COMMON_METRICS:

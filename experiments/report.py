@@ -38,7 +38,9 @@ def interval(ci: Sequence[float | None], digits: int = 3, sign: bool = False,
     return f"[{num(lo, digits, sign)}, {num(hi, digits, sign)}]" + (DAGGER if unreliable else "")
 
 
-def _pct(x: float) -> str:
+def _pct(x: float | None) -> str:
+    if x is None or not math.isfinite(x):
+        return "–"
     return f"{100 * x:.1f} %"
 
 
@@ -153,8 +155,39 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     return lines
 
 
+SMOOTH_COLUMNS = ("scenario", "compensator", "mean |Δa| per step", "power above 2 Hz")
+HARM_COLUMNS = ("compensator", "x RMSE [m]", "y RMSE [m]", "step excursion xy [m]",
+                "mean |Δa| nominal", "> 2 Hz nominal", "mean |Δa| train", "> 2 Hz train",
+                "no harm (x, y, step, smooth)")
+
+
+def smoothness_rows(records: Sequence[dict]) -> list[list[str]]:
+    return [[r["scenario"], r["compensator"], num(r.get("mean_abs_action_change"), 4),
+             _pct(r.get("high_frequency_share"))]
+            for r in records if "mean_abs_action_change" in r]
+
+
+def harm_rows(harm: Sequence[dict]) -> list[list[str]]:
+    """Do-no-harm table rows; the verdict is against zero (bare IBS) and fuzzy's smoothness."""
+    from experiments.harm import harm_verdict
+
+    by = {h["compensator"]: h for h in harm}
+    rows = []
+    for h in harm:
+        verdict = "–"
+        if h["compensator"] not in ("zero", "fuzzy") and {"zero", "fuzzy"} <= set(by):
+            v = harm_verdict(h, by["zero"], by["fuzzy"])
+            verdict = ", ".join("yes" if ok else "no" for ok in v.values())
+        rows.append([h["compensator"], num(h["rmse_x"], 4), num(h["rmse_y"], 4),
+                     num(h["step_excursion_xy"], 3), num(h["nominal_mean_abs_action_change"], 4),
+                     _pct(h["nominal_high_frequency_share"]),
+                     num(h.get("train_mean_abs_action_change"), 4),
+                     _pct(h.get("train_high_frequency_share")), verdict])
+    return rows
+
+
 def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
-                    elapsed: float) -> str:
+                    elapsed: float, harm: Sequence[dict] = ()) -> str:
     """The ``report.md`` of ``quadfibs compare``: conclusion, tables, captioned figures."""
     main = [r for r in records if r["scenario"] not in BEYOND_SCENARIOS]
     beyond = [r for r in records if r["scenario"] in BEYOND_SCENARIOS]
@@ -183,6 +216,19 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
                   "Episodes drawn so that the steady wind needs more tilt or thrust than the "
                   "IBS can command: a test of graceful failure, not of tracking.", "",
                   *markdown_table(SUMMARY_COLUMNS, summary_rows(beyond)), ""]
+    if harm:
+        lines += ["## Do no harm", "",
+                  "On paper-nominal (calm air) the bare IBS already tracks x and y: a "
+                  "compensator should not make that worse, nor couple the 10 m altitude step "
+                  "into x and y (largest ‖(e_x, e_y)‖ in the 5 s after it), nor chatter. "
+                  "Smoothness: mean |Δa| per control step (actions in [-1, 1]) and the share "
+                  "of action power above 2 Hz (means over episodes). Verdict: x, y RMSE and "
+                  "step excursion ≤ bare IBS's; every smoothness figure ≤ fuzzy's.", "",
+                  *markdown_table(HARM_COLUMNS, harm_rows(harm)), ""]
+    smooth = smoothness_rows(main)
+    if smooth:
+        lines += ["### Action smoothness per scenario", "",
+                  *markdown_table(SMOOTH_COLUMNS, smooth), ""]
     lines += ["## Paired differences (compensator − reference, same episodes)", "",
               *markdown_table(PAIRED_COLUMNS, paired_rows(paired)), "",
               "Δ < 0: the compensator scores better. P(better), paired: the share of the same "
@@ -207,6 +253,9 @@ def print_compare(result, console: Console) -> None:
                              summary_rows(result.records)))
     console.print(rich_table("paired differences of the failure-aware score (negative = "
                              "better)", PAIRED_COLUMNS, paired_rows(result.paired)))
+    if result.harm:
+        console.print(rich_table("do no harm (paper-nominal; smoothness also on train)",
+                                 HARM_COLUMNS, harm_rows(result.harm)))
 
 
 def print_learning_curve(result, console: Console) -> None:

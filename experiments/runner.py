@@ -9,7 +9,7 @@ import csv
 import io
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +18,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
 from experiments.compensators import make_compensator, shipped_policy
+from experiments.harm import harm_records
 from experiments.records import (
     T_SKIP,
     compare_records,
@@ -30,6 +31,7 @@ from experiments.report import (
 from quad_env.metrics import METRIC_NAMES
 from quad_env.rollout import Rollout, rollout
 from quad_env.scenarios import (
+    AIR_SCENARIOS,
     BEYOND_SCENARIOS,
     EVAL_SCENARIOS,
     PAPER_SCENARIOS,
@@ -39,7 +41,8 @@ from quad_env.scenarios import (
 )
 from quad_env.seeds import TEST_SEED
 
-DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS, *BEYOND_SCENARIOS)
+DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS, *AIR_SCENARIOS,
+                 *BEYOND_SCENARIOS)
 """The compare suite: the paper's runs, the training distribution (held-out seeds), the
 evaluation families the policy never trained on, and the beyond-authority family (apart)."""
 __all__ = ["DEFAULT_SUITE", "CompareConfig", "EvaluateConfig", "LearningCurveConfig", "compare",
@@ -186,6 +189,8 @@ class CompareResult:
     figures: list[tuple[Path, str]]
     """(path, caption) of every figure written."""
     elapsed: float
+    harm: list[dict] = field(default_factory=list)
+    """Do-no-harm figures per compensator (experiments.harm), when paper-nominal ran."""
 
 
 def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult:
@@ -203,9 +208,10 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
     rolls = run_suite(comps, suite, seeds, console, record=True)
     records = compare_records(rolls)
     paired = paired_records(rolls)
+    harm = harm_records(rolls)
     figures: list[tuple[Path, str]] = []
     if cfg.out is None:
-        return CompareResult(records, paired, rolls, figures, time.perf_counter() - t0)
+        return CompareResult(records, paired, rolls, figures, time.perf_counter() - t0, harm)
     with atomic_dir(cfg.out) as tmp:
         for scen in [s.name for s in suite if s.name in PAPER_SCENARIOS]:
             recorded = {c: rolls[(scen, c)] for c in comps}
@@ -227,8 +233,9 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         atomic_write_text(tmp / "episodes.csv", episodes_csv(rolls.values()))
         atomic_write_json(tmp / "summary.json", records)
         atomic_write_json(tmp / "paired.json", paired)
+        atomic_write_json(tmp / "harm.json", harm)
         elapsed = time.perf_counter() - t0
-        report = report_markdown(records, paired, figures, tmp, policy, seeds, elapsed)
+        report = report_markdown(records, paired, figures, tmp, policy, seeds, elapsed, harm)
         if cfg.sweep is not None:
             section = Path(cfg.sweep) / "sweep.md"
             if not section.exists():
@@ -237,7 +244,7 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
             report += "\n" + section.read_text()
         atomic_write_text(tmp / "report.md", report)
     figures = [(cfg.out / Path(f).relative_to(tmp), c) for f, c in figures]
-    return CompareResult(records, paired, rolls, figures, elapsed)
+    return CompareResult(records, paired, rolls, figures, elapsed, harm)
 
 
 def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,

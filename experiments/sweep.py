@@ -24,6 +24,7 @@ from agents.config import TrainConfig
 from agents.io import atomic_write_json, atomic_write_text
 from agents.validation import SELECTED
 from experiments import stats
+from quad_env.seeds import TEST_SEED
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "full": {"observation": "full"},
@@ -180,12 +181,21 @@ class AggregateConfig:
 
     sweep: Path = Path("runs/sweep")
     """Sweep folder (with ``sweep.json``)."""
-    scenarios: tuple[str, ...] = ("train", "eval-storm", "eval-heavy", "eval-mismatch")
+    scenarios: tuple[str, ...] = ("train", "eval-storm", "eval-heavy", "eval-mismatch",
+                                  "air-breeze", "air-turbulent")
     """Randomised scenarios to score on."""
     episodes: int = 256
-    """Test episodes per scenario, the same for every run and for zero and fuzzy."""
-    seed: int = 1_000_000
+    """Test episodes per scenario, the same for every run and for the references."""
+    seed: int = TEST_SEED
     """First test seed."""
+    references: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned")
+    """Fixed compensators every variant is paired with (zero: the bare IBS)."""
+
+
+DIFFERENCES = (("full", "errors"), ("full-smooth", "full"))
+"""Variant pairs whose difference the aggregate reports (A − B, same episodes)."""
+ALPHA = 0.05
+"""A run is "significantly less successful than bare IBS" at McNemar p < ALPHA."""
 
 
 def _diff_iqm(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -> dict:
@@ -206,10 +216,24 @@ def _diff_iqm(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -
     return {"estimate": est, "ci95": [float(lo), float(hi)]}
 
 
+def _harm_summary(variant: str, runs: list[tuple[str, dict]], refs: dict[str, dict]) -> dict:
+    """Do-no-harm of a variant's runs: per run, and how many pass each check."""
+    from experiments.harm import harm_verdict
+
+    verdicts = [harm_verdict(h, refs["zero"], refs["fuzzy"]) for _, h in runs]
+    return {"variant": variant, "runs": [n for n, _ in runs], "per_run": [h for _, h in runs],
+            "passed": {k: sum(v[k] for v in verdicts) for k in verdicts[0]}}
+
+
 def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
-    """Score every finished trial; write ``aggregate.json``, ``sweep.md`` and a figure."""
+    """Score every finished trial; write ``aggregate.json``, ``sweep.md`` and a figure.
+
+    Rollouts are reduced to scores as they finish (15 runs × 6 scenarios × 256 episodes of
+    full time series would not fit in memory).
+    """
     from agents.policy import PPOCompensator
     from experiments.compensators import make_compensator
+    from experiments.harm import NOMINAL, TRAIN, harm_record, smoothness_figures
     from experiments.records import T_SKIP
     from quad_env.rollout import rollout
 
@@ -222,45 +246,97 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
     if not trials:
         raise ValueError(f"no finished trial in {str(folder)!r}")
     seeds = list(range(cfg.seed, cfg.seed + cfg.episodes))
+    policies = {t["trial"]: PPOCompensator.load(Path(t["folder"]) / SELECTED) for t in trials}
+    ref_comps = {c: make_compensator(c) for c in cfg.references}
+    nominal = {c: rollout(comp, NOMINAL, [0], name=c) for c, comp in ref_comps.items()}
+    nominal.update({n: rollout(p, NOMINAL, [0], name="ppo") for n, p in policies.items()})
+    train_rolls: dict[str, dict] = {}
+    """Smoothness on the train episodes, per reference and trial."""
     records = []
     for scen in cfg.scenarios:
-        refs = {c: rollout(make_compensator(c), scen, seeds, name=c) for c in ("zero", "fuzzy")}
+        refs = {c: rollout(comp, scen, seeds, name=c) for c, comp in ref_comps.items()}
         ref_scores = {c: r.score(T_SKIP) for c, r in refs.items()}
+        zero_ok = refs["zero"].completed
+        if scen == TRAIN:
+            train_rolls.update({c: smoothness_figures(r, "train") for c, r in refs.items()})
         by_variant: dict[str, list] = {}
         for t in trials:
             variant, run_seed = t["trial"].split("/")
-            roll = rollout(PPOCompensator.load(Path(t["folder"]) / SELECTED), scen, seeds,
-                           name="ppo")
-            by_variant.setdefault(variant, []).append((run_seed, roll))
+            roll = rollout(policies[t["trial"]], scen, seeds, name="ppo")
+            if scen == TRAIN:
+                train_rolls[t["trial"]] = smoothness_figures(roll, "train")
+            by_variant.setdefault(variant, []).append(
+                (run_seed, roll.score(T_SKIP), roll.completed))
             if console is not None:
                 console.print(f"scored {t['trial']} on {scen}")
         scores = {}
         for variant, runs in by_variant.items():
-            s = np.stack([r.score(T_SKIP) for _, r in runs])
+            s = np.stack([sc for _, sc, _ in runs])
             scores[variant] = s
-            zero_ok = refs["zero"].completed
-            rec = {"scenario": scen, "variant": variant, "runs": [n for n, _ in runs],
+            mcnemar = [stats.mcnemar_exact(ok, zero_ok)["p_value"] for _, _, ok in runs]
+            worse = [bool(p < ALPHA and ok.sum() < zero_ok.sum())
+                     for p, (_, _, ok) in zip(mcnemar, runs, strict=True)]
+            rec = {"scenario": scen, "variant": variant, "runs": [n for n, _, _ in runs],
                    "episodes": cfg.episodes,
                    "score_3d_iqm_over_runs": stats.run_level_iqm(s),
-                   "vs_fuzzy": stats.run_level_iqm(s - ref_scores["fuzzy"][None]),
-                   "vs_zero": stats.run_level_iqm(s - ref_scores["zero"][None]),
-                   "success_rate_per_run": [float(r.completed.mean()) for _, r in runs],
-                   "mcnemar_p_vs_zero_per_run": [
-                       stats.mcnemar_exact(r.completed, zero_ok)["p_value"] for _, r in runs],
-                   "zero_score_3d_mean": float(ref_scores["zero"].mean()),
-                   "fuzzy_score_3d_mean": float(ref_scores["fuzzy"].mean()),
-                   "zero_success_rate": float(zero_ok.mean()),
-                   "fuzzy_success_rate": float(refs["fuzzy"].completed.mean())}
+                   "success_rate_per_run": [float(ok.mean()) for _, _, ok in runs],
+                   "mcnemar_p_vs_zero_per_run": mcnemar,
+                   "runs_significantly_less_successful_than_zero": int(sum(worse))}
+            for c in cfg.references:
+                rec[f"vs_{c}"] = stats.run_level_iqm(s - ref_scores[c][None])
+                rec[f"{c}_score_3d_mean"] = float(ref_scores[c].mean())
+                rec[f"{c}_success_rate"] = float(refs[c].completed.mean())
             records.append(rec)
-        if {"full", "errors"} <= set(scores):
-            records.append({"scenario": scen, "variant": "full − errors",
-                            "difference": _diff_iqm(scores["full"], scores["errors"])})
+        for a, b in DIFFERENCES:
+            if {a, b} <= set(scores):
+                records.append({"scenario": scen, "variant": f"{a} − {b}",
+                                "difference": _diff_iqm(scores[a], scores[b])})
+        del refs
+    harm_refs = {c: {**harm_record(nominal[c]), **train_rolls.get(c, {})}
+                 for c in cfg.references}
+    harm_runs: dict[str, list] = {}
+    for t in trials:
+        variant, run_seed = t["trial"].split("/")
+        h = {**harm_record(nominal[t["trial"]]), **train_rolls.get(t["trial"], {}),
+             "compensator": t["trial"]}
+        harm_runs.setdefault(variant, []).append((run_seed, h))
+    harm = {"references": list(harm_refs.values()),
+            "variants": [_harm_summary(v, runs, harm_refs) for v, runs in harm_runs.items()]}
     result = {"sweep": str(folder), "scenarios": list(cfg.scenarios), "test_seeds": seeds,
-              "records": records}
+              "references": list(cfg.references), "records": records, "harm": harm,
+              "shipped_candidate": select_shipped(trials)}
     atomic_write_json(folder / "aggregate.json", result)
     atomic_write_text(folder / "sweep.md", sweep_markdown(result))
     _learning_curves(trials, folder / "figures")
     return result
+
+
+def select_shipped(trials: list[dict], variant: str = "full") -> dict[str, Any]:
+    """The run to ship: the ``variant`` run with the lowest validation score.
+
+    Each run's score at its own selected checkpoint, on validation seeds only (never test).
+    """
+    from agents.validation import read_eval_rows
+
+    best = None
+    for t in trials:
+        if t["trial"].split("/")[0] != variant:
+            continue
+        meta = json.loads((Path(t["folder"]) / "selected_policy.json").read_text())["meta"]
+        steps = int(meta["steps"])
+        row = next(r for r in read_eval_rows(Path(t["folder"]) / "eval.csv")
+                   if int(r["steps"]) == steps)
+        score = float(row["score_3d"])
+        if best is None or score < best["validation_score_3d"]:
+            best = {"trial": t["trial"], "folder": t["folder"], "steps": steps,
+                    "validation_score_3d": score,
+                    "validation_success_rate": float(row["success_rate"]),
+                    "selected_by": meta.get("selected_by", "")}
+    if best is None:
+        return {}
+    best["why"] = (f"lowest validation score among the {variant} runs at their selected "
+                   "checkpoints (validation seeds only; test seeds never choose)")
+    return best
 
 
 def _fmt(res: dict) -> str:
@@ -271,31 +347,70 @@ def _fmt(res: dict) -> str:
 
 
 def sweep_markdown(result: dict) -> str:
-    """The report section: per variant and scenario, over runs; the per-seed table."""
+    """The report section: per variant and scenario over runs, do no harm, per-seed table."""
+    from experiments.report import HARM_COLUMNS, harm_rows, markdown_table, num
+
+    refs = result.get("references", ["zero", "fuzzy"])
+    others = [c for c in refs if c != "zero"]
     lines = ["## Training runs (sweep)", "",
              "IQM over training runs of each run's mean failure-aware score [m], with a "
-             "bootstrap over runs and episodes (95 %); differences are paired on the same "
-             f"{len(result['test_seeds'])} test episodes.", "",
-             "| scenario | variant | runs | score IQM | PPO − fuzzy | PPO − zero | success per run "
-             "| min McNemar p vs zero |", "|---|---|---|---|---|---|---|---|"]
+             "bootstrap over runs and episodes (95 %); differences with the fixed "
+             "compensators are paired on the same "
+             f"{len(result['test_seeds'])} test episodes. Success per run; the last column "
+             f"counts runs whose success is significantly below bare IBS's (exact McNemar, "
+             f"p < {ALPHA}).", "",
+             "| scenario | variant | runs | score IQM | "
+             + " | ".join(f"PPO − {c}" for c in [*others, "zero"])
+             + " | success per run | runs below bare IBS |",
+             "|---" * (6 + len(others)) + "|"]
+    ref_lines = ["", "Fixed compensators on the same episodes (mean score [m], success):", "",
+                 "| scenario | " + " | ".join(refs) + " |", "|---" * (1 + len(refs)) + "|"]
     per_seed = ["", "| scenario | variant | seed | mean score [m] | success |",
                 "|---|---|---|---|---|"]
+    seen = set()
     for r in result["records"]:
         if "difference" in r:
             lines.append(f"| {r['scenario']} | {r['variant']} | – | {_fmt(r['difference'])} "
-                         "| – | – | – | – |")
+                         + "| – " * (len(others) + 1) + "| – | – |")
             continue
+        if r["scenario"] not in seen:
+            seen.add(r["scenario"])
+            ref_lines.append(f"| {r['scenario']} | " + " | ".join(
+                f"{num(r.get(f'{c}_score_3d_mean'), 3)} "
+                f"({100 * r.get(f'{c}_success_rate', float('nan')):.1f} %)" for c in refs)
+                + " |")
         s = r["score_3d_iqm_over_runs"]
         lines.append(f"| {r['scenario']} | {r['variant']} | {len(r['runs'])} | "
                      f"{s['estimate']:.3f} [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}] | "
-                     f"{_fmt(r['vs_fuzzy'])} | {_fmt(r['vs_zero'])} | "
+                     + " | ".join(_fmt(r[f"vs_{c}"]) for c in [*others, "zero"]) + " | "
                      + ", ".join(f"{v:.3f}" for v in r["success_rate_per_run"])
-                     + f" | {min(r['mcnemar_p_vs_zero_per_run']):.2g} |")
+                     + f" | {r.get('runs_significantly_less_successful_than_zero', '–')} "
+                     f"of {len(r['runs'])} |")
         for name, mean, ok in zip(r["runs"], s["run_means"], r["success_rate_per_run"],
                                   strict=True):
             per_seed.append(f"| {r['scenario']} | {r['variant']} | {name} | {mean:.4f} | "
                             f"{ok:.3f} |")
-    return "\n".join(lines + per_seed) + "\n"
+    harm = result.get("harm")
+    harm_lines: list[str] = []
+    if harm:
+        rows = harm_rows(harm["references"] + [h for v in harm["variants"]
+                                               for h in v["per_run"]])
+        harm_lines = ["", "### Do no harm, per run", "",
+                      "paper-nominal x, y RMSE and the largest ‖(e_x, e_y)‖ in the 5 s after "
+                      "the 10 m step, against bare IBS; smoothness (mean |Δa| per step, share "
+                      "of power above 2 Hz; on paper-nominal and the train test episodes) "
+                      "against fuzzy.", "", *markdown_table(HARM_COLUMNS, rows), "",
+                      "| variant | runs | " + " | ".join(harm["variants"][0]["passed"])
+                      + " |", "|---" * (2 + len(harm["variants"][0]["passed"])) + "|"]
+        for v in harm["variants"]:
+            harm_lines.append(f"| {v['variant']} | {len(v['runs'])} | "
+                              + " | ".join(f"{k} of {len(v['runs'])}"
+                                           for k in v["passed"].values()) + " |")
+    shipped = result.get("shipped_candidate")
+    ship_lines = (["", f"Shipped policy: `{shipped['trial']}` at {shipped['steps']:,} steps — "
+                   f"{shipped['why']} ({shipped['validation_score_3d']:.4f} m, success "
+                   f"{shipped['validation_success_rate']:.3f})."] if shipped else [])
+    return "\n".join(lines + ref_lines + harm_lines + ship_lines + per_seed) + "\n"
 
 
 def _learning_curves(trials: list[dict], out: Path) -> Path:

@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from quad_env.dynamics import X, Y, Z
-from quad_env.metrics import episode_metrics, failure_aware_rmse
+from quad_env.metrics import action_smoothness, episode_metrics, failure_aware_rmse
 from quad_env.scenarios import Scenario, get_scenario
 from quad_env.seeds import check_evaluation_seeds
 from quad_env.task import (
@@ -53,6 +53,8 @@ class Rollout:
     reference: np.ndarray | None = None
     deterministic: bool = False
     """The scenario holds no randomness (every seed is the same episode)."""
+    action_scale: np.ndarray | None = None
+    """Compensation at action ±1 ``(4,)`` (the env's), for action smoothness."""
 
     @property
     def time(self) -> np.ndarray:
@@ -80,6 +82,12 @@ class Rollout:
     def mean_score(self, t_skip: float = 0.0) -> float:
         """Mean failure-aware 3-D RMSE over all episodes [m]."""
         return float(self.score(t_skip).mean())
+
+    def smoothness(self) -> dict[str, np.ndarray]:
+        """Per-episode action smoothness (:func:`quad_env.metrics.action_smoothness`)."""
+        if self.action_scale is None:
+            raise ValueError("this rollout has no action_scale: smoothness is in action units")
+        return action_smoothness(self.compensation, self.action_scale, self.dt, self.valid)
 
     def metrics(self, t_skip: float = 0.0) -> dict[str, np.ndarray]:
         """Per-episode metrics, the failure-aware ``score_3d`` and ``crashed`` (1.0: failed).
@@ -145,6 +153,7 @@ def rollout(
         dt=parts[0]["dt"],
         error_limit=scen.max_error,
         deterministic=scen.deterministic,
+        action_scale=np.asarray(action_scale, dtype=np.float64),
         **cat,
     )
 

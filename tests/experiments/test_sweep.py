@@ -24,7 +24,7 @@ def test_sweep_runs_skips_and_survives_a_failing_trial(tmp_path, capsys):
     (out / "errors").mkdir(parents=True)
     (out / "errors" / "seed-1").write_text("in the way")
     args = ["sweep", "--config", str(config), "--seeds", "0", "1", "--out", str(out),
-            "--workers", "2", "--no-aggregate"]
+            "--variants", "full", "errors", "--workers", "2", "--no-aggregate"]
     assert main(args) == 1
     report = json.loads((out / "sweep.json").read_text())
     status = {t["trial"]: t["status"] for t in report["trials"]}
@@ -99,6 +99,7 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
     config.write_text(TOML)
     out = tmp_path / "sweep"
     assert main(["sweep", "--config", str(config), "--seeds", "0", "1", "--out", str(out),
+                 "--variants", "full", "errors",
                  "--workers", "2", "--no-aggregate"]) == 0
     result = aggregate(AggregateConfig(sweep=out, scenarios=("hover",), episodes=3))
     recs = {r["variant"]: r for r in result["records"]}
@@ -108,6 +109,18 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
     means = full["score_3d_iqm_over_runs"]["run_means"]
     assert full["score_3d_iqm_over_runs"]["estimate"] == pytest.approx(stats.iqm(means))
     assert len(full["mcnemar_p_vs_zero_per_run"]) == 2
+    assert full["runs_significantly_less_successful_than_zero"] in (0, 1, 2)
+    # Every fixed contender, the tuned fuzzy included, is paired with the runs.
+    for ref in ("zero", "fuzzy", "fuzzy-tuned"):
+        assert full[f"vs_{ref}"]["runs"] == 2
+    harm = {v["variant"]: v for v in result["harm"]["variants"]}
+    assert set(harm) == {"full", "errors"} and len(harm["full"]["per_run"]) == 2
+    assert set(harm["full"]["passed"]) == {"rmse_x_not_above_bare_ibs",
+                                           "rmse_y_not_above_bare_ibs",
+                                           "step_excursion_not_above_bare_ibs",
+                                           "smoothness_not_above_fuzzy"}
+    shipped = result["shipped_candidate"]
+    assert shipped["trial"].startswith("full/") and "validation" in shipped["why"]
     on_disk = json.loads((out / "aggregate.json").read_text())
     assert on_disk["records"][0]["scenario"] == "hover"
     section = (out / "sweep.md").read_text()
