@@ -112,7 +112,45 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
     rows.append({"what": "vector env + fuzzy", "n": n_vec,
                  "value": n_vec * vec_steps * venv.unwrapped.dt / t,
                  "unit": "simulated s / wall s", "target": 1_000})
+    rows += _bench_turbulence(quick, repeats)
     rows.append(_bench_training(quick))
+    return rows
+
+
+def _bench_turbulence(quick: bool, repeats: int) -> list[dict]:
+    """The vector env in airspeed wind with and without its Dryden turbulence, and the ratio.
+
+    Same mean wind, zero action, timed alternately so that both see the same machine.
+    """
+    import dataclasses
+
+    import gymnasium as gym
+
+    from quad_env.scenarios import get_scenario
+
+    rough = get_scenario("air-turbulent")
+    calm = dataclasses.replace(rough, name="air-turbulent-calm", turbulence_wind6=(0.0, 0.0))
+    n_vec, vec_steps = 1024, max(int(50 * (0.05 if quick else 1.0)), 3)
+    envs = {s.name: gym.make_vec("QuadFIBS-v0", num_envs=n_vec, scenario=s) for s in (calm, rough)}
+    zero = np.zeros((n_vec, 4), dtype=np.float32)
+    best = dict.fromkeys(envs, float("inf"))
+    for venv in envs.values():
+        venv.reset(seed=0)
+        venv.step(zero)
+    for _ in range(repeats):
+        for name, venv in envs.items():
+            t0 = time.perf_counter()
+            for _ in range(vec_steps):
+                venv.step(zero)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    dt = envs[rough.name].unwrapped.dt
+    rows = [{"what": f"vector env, zero action, {label}", "n": n_vec,
+             "value": n_vec * vec_steps * dt / best[name], "unit": "simulated s / wall s",
+             "target": None}
+            for name, label in ((calm.name, "airspeed wind"),
+                                (rough.name, "airspeed wind + Dryden turbulence"))]
+    rows.append({"what": "throughput with turbulence / without", "n": n_vec,
+                 "value": best[calm.name] / best[rough.name], "unit": "ratio", "target": 0.85})
     return rows
 
 

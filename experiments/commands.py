@@ -49,7 +49,8 @@ def cmd_bench(args) -> int:
         table.add_column(col, justify="right" if col in ("n", "value", "target") else "left")
     for r in rows:
         met = "" if r["target"] is None else ("yes" if r["value"] >= r["target"] else "NO")
-        table.add_row(r["what"], str(r["n"]), f"{r['value']:,.0f}", r["unit"],
+        value = f"{r['value']:.3f}" if r["unit"] == "ratio" else f"{r['value']:,.0f}"
+        table.add_row(r["what"], str(r["n"]), value, r["unit"],
                       "" if r["target"] is None else f"{r['target']:,}", met)
     console.print(table)
     if args.json:

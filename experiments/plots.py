@@ -217,3 +217,37 @@ def sweep_curves(curves: Mapping[str, Sequence[Mapping[int, float]]], out: Path)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return save(fig, out / "learning_curves.png")
+
+
+def gust_response(time: np.ndarray, air: np.ndarray, rollouts: Mapping[str, object],
+                  episode: int, out: Path, scenario: str) -> Path:
+    """One episode's Dryden gust record and each compensator's position error under it.
+
+    ``air`` is the air velocity ``(T, 3)`` [m/s, world frame] the episode's vehicle meets;
+    ``rollouts`` maps compensator names to rollouts of the same episodes.
+    """
+    fig, axes = plt.subplots(4, 1, figsize=(8.5, 8.5), sharex=True,
+                             gridspec_kw={"height_ratios": [1.3, 1, 1, 1]})
+    for a, name in enumerate(("x (east)", "y (north)", "z (up)")):
+        axes[0].plot(time, air[:, a], lw=0.9, label=name)
+    axes[0].set_ylabel("air velocity [m/s]")
+    axes[0].legend(loc="upper right", ncol=3, fontsize=8)
+    axes[0].set_title(f"{scenario}, episode {episode}: the gust record and the responses")
+    for i, (name, roll) in enumerate(rollouts.items()):
+        valid = roll.valid[episode]
+        for a in range(3):
+            e = np.where(valid, roll.errors[episode, :, a], np.nan)
+            axes[1 + a].plot(roll.time, e, lw=1.0, color=_colour(name, i), label=_label(name))
+        if not valid.all():
+            t_end = roll.time[valid].max(initial=0.0)
+            for ax in axes[1:]:
+                ax.axvline(t_end, color=_colour(name, i), ls=":", lw=1.0)
+            axes[1].text(0.01, 0.92 - 0.12 * i, f"{_label(name)}: {roll.reasons[episode]} "
+                         f"at {t_end:.1f} s", transform=axes[1].transAxes, fontsize=8,
+                         va="top", color=_colour(name, i))
+    for a, ax in enumerate(axes[1:]):
+        ax.set_ylabel(f"e_{AXIS_NAMES[a]} [m]")
+        ax.axhline(0.0, color="0.7", lw=0.6)
+    axes[1].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    return save(fig, Path(out) / f"gust_response_{scenario}.png")

@@ -228,6 +228,9 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
                         "episodes each): the share of episodes that succeed with a 3-D RMSE "
                         "≤ τ, against τ, with pointwise 95 % Wilson bands. Higher is better; "
                         "the right end of a curve is the success rate."))
+        air = [s.name for s in suite if s.name in AIR_SCENARIOS]
+        if air:
+            figures.append(_gust_figure({c: rolls[(air[-1], c)] for c in comps}, tmp))
         if cfg.robustness_map:
             figures.append(_robustness_map(comps, seeds[:ROBUSTNESS_EPISODES], console, tmp))
         atomic_write_text(tmp / "episodes.csv", episodes_csv(rolls.values()))
@@ -245,6 +248,33 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         atomic_write_text(tmp / "report.md", report)
     figures = [(cfg.out / Path(f).relative_to(tmp), c) for f, c in figures]
     return CompareResult(records, paired, rolls, figures, elapsed, harm)
+
+
+def _gust_figure(rolls: dict[str, Rollout], out: Path) -> tuple[Path, str]:
+    """The gust record of one airspeed-wind episode and every compensator's response.
+
+    The episode: the first on which some compensator fails (else the first).
+    """
+    from gymnasium.utils import seeding
+
+    from experiments import plots
+    from quad_env.simulator import air_velocity
+    from quad_env.task import TrackingTask
+
+    first = next(iter(rolls.values()))
+    failed = np.logical_or.reduce([r.failed for r in rolls.values()])
+    episode = int(np.flatnonzero(failed)[0]) if failed.any() else 0
+    seed = int(first.seeds[episode])
+    task = TrackingTask(1, first.scenario)
+    spec = task.sample(seeding.np_random(seed)[0])
+    air = air_velocity(spec.dist, task.dt, first.errors.shape[1])[0]
+    path = plots.gust_response(first.time - task.dt, air, rolls, episode, out / "figures",
+                               first.scenario)
+    return path, (f"{first.scenario}, test seed {seed}: the air velocity the vehicle meets "
+                  "(mean wind + Dryden turbulence, held over each control period) and the "
+                  "position error of each compensator; a dotted line marks where an episode "
+                  "ended early. The episode is the first of the test set on which a "
+                  "compensator failed (else the first).")
 
 
 def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,

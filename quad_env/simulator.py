@@ -188,6 +188,33 @@ def _air_velocity(dist, coef, turb, t, out):
 
 
 @nb.njit(cache=True)
+def _air_record(dist, coef, turb, dt, steps, out):
+    for r in range(dist.shape[0]):
+        for k in range(steps):
+            _air_velocity(dist[r], coef[r], turb[r], k * dt, out[r, k])
+            turbulence.step_row(coef[r], np.int64(dist[r, D_TURB_KEY]), k, turb[r])
+
+
+def air_velocity(dist: np.ndarray, control_dt: float, steps: int) -> np.ndarray:
+    """World-frame air velocity ``(n, steps, 3)`` [m/s] over control periods 0…steps−1.
+
+    The closed loop's own air model (mean wind, Dryden turbulence, wind window) for
+    disturbances ``(n, DIST_SIZE)``, without flying: what each episode's vehicle meets.
+    """
+    d = np.ascontiguousarray(dist, dtype=np.float64)
+    n = d.shape[0]
+    mean = d[:, D_AIR:D_AIR + 3]
+    coef = turbulence.discretise(d[:, D_TURB_SIGMA:D_TURB_SIGMA + 3],
+                                 d[:, D_TURB_LENGTH:D_TURB_LENGTH + 3],
+                                 turbulence.advection_speed(mean), mean, control_dt)
+    turb = np.zeros((n, turbulence.STATE_SIZE))
+    _init_turbulence(coef, d, np.arange(n, dtype=np.int64), turb)
+    out = np.empty((n, int(steps), 3))
+    _air_record(d, coef, turb, float(control_dt), int(steps), out)
+    return out
+
+
+@nb.njit(cache=True)
 def _init_turbulence(coef, dist, rows, turb):
     for r in rows:
         turbulence.init_row(coef[r], np.int64(dist[r, D_TURB_KEY]), turb[r])

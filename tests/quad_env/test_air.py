@@ -233,3 +233,26 @@ def test_bad_wind_parameters_raise_clear_errors():
             Scenario("t-bad", **{field: value})
     with pytest.raises(ValueError, match="axis"):
         turbulence.psd(np.ones(2), 1.0, 1.0, 1.0, "x")
+
+
+def test_air_velocity_record_is_what_the_closed_loop_flies_through():
+    from quad_env.simulator import air_velocity
+
+    scen = Scenario("t-window", duration=6.0, trajectories=("hover",), air_speed=(4.0, 4.0),
+                    turbulence_wind6=(10.0, 10.0), wind_on=(2.0, 2.0),
+                    wind_duration=(3.0, 3.0))
+    spec = scen.sample(seeding.np_random(3)[0], 1)
+    loop = ClosedLoop(1)
+    loop.reset(spec)
+    steps = 300
+    air = air_velocity(spec.dist, loop.rates.control_dt, steps)[0]
+    t = np.arange(steps) * loop.rates.control_dt
+    outside = (t < 2.0) | (t >= 5.0)
+    assert np.all(air[outside] == 0.0) and np.all(np.linalg.norm(air[~outside], axis=1) > 0)
+    mean = spec.dist[0, D_AIR:D_AIR + 3]
+    for k in range(steps):
+        if not outside[k]:
+            gust = np.zeros(3)
+            turbulence.velocity_row(loop.turb_coef[0], loop.turb[0], gust)
+            np.testing.assert_allclose(air[k], mean + gust, rtol=0, atol=1e-12)
+        loop.advance(np.zeros((1, 4)))
