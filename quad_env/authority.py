@@ -43,7 +43,7 @@ from quad_env.simulator import (
     EpisodeSpec,
     external_force,
 )
-from quad_env.turbulence import K_DIR, discretise
+from quad_env.turbulence import wind_axis
 
 TILT_MARGIN = 0.8
 """Inside authority: required tilt ≤ 0.8 × the IBS tilt limit."""
@@ -150,13 +150,12 @@ def air_force(spec: EpisodeSpec, gust_sigmas: float = GUST_SIGMAS) -> np.ndarray
     speeds, tilts = trim_table()
     held = np.isfinite(tilts)
     top = speeds[held].max()
-    coef = discretise(sigma[rows], np.ones((rows.size, 3)), np.ones(rows.size), mean[rows], 1.0)
+    axis = wind_axis(mean[rows])
     speed = np.hypot(mean[rows, 0], mean[rows, 1]) + gust_sigmas * sigma[rows, 0]
     tilt = np.interp(speed, speeds[held], tilts[held])
     weight = spec.plant[rows, P_MASS] * spec.plant[rows, P_G]
     size = np.where(speed <= top, weight * np.tan(tilt), np.inf)
-    out[rows, 0] = size * coef[:, K_DIR]
-    out[rows, 1] = size * coef[:, K_DIR + 1]
+    out[rows, :2] = size[:, None] * axis
     return out
 
 

@@ -195,6 +195,14 @@ def _air_record(dist, coef, turb, dt, steps, out):
             turbulence.step_row(coef[r], np.int64(dist[r, D_TURB_KEY]), k, turb[r])
 
 
+def turbulence_coef(dist: np.ndarray, control_dt: float) -> np.ndarray:
+    """The exactly sampled Dryden filters ``(n, turbulence.COEF_SIZE)`` of disturbance rows."""
+    mean = dist[:, D_AIR:D_AIR + 3]
+    return turbulence.discretise(dist[:, D_TURB_SIGMA:D_TURB_SIGMA + 3],
+                                 dist[:, D_TURB_LENGTH:D_TURB_LENGTH + 3],
+                                 turbulence.advection_speed(mean), mean, control_dt)
+
+
 def air_velocity(dist: np.ndarray, control_dt: float, steps: int) -> np.ndarray:
     """World-frame air velocity ``(n, steps, 3)`` [m/s] over control periods 0…steps−1.
 
@@ -203,10 +211,7 @@ def air_velocity(dist: np.ndarray, control_dt: float, steps: int) -> np.ndarray:
     """
     d = np.ascontiguousarray(dist, dtype=np.float64)
     n = d.shape[0]
-    mean = d[:, D_AIR:D_AIR + 3]
-    coef = turbulence.discretise(d[:, D_TURB_SIGMA:D_TURB_SIGMA + 3],
-                                 d[:, D_TURB_LENGTH:D_TURB_LENGTH + 3],
-                                 turbulence.advection_speed(mean), mean, control_dt)
+    coef = turbulence_coef(d, control_dt)
     turb = np.zeros((n, turbulence.STATE_SIZE))
     _init_turbulence(coef, d, np.arange(n, dtype=np.int64), turb)
     out = np.empty((n, int(steps), 3))
@@ -401,11 +406,7 @@ class ClosedLoop:
         self.status[idx] = STATUS_OK
         self.u_applied[idx] = 0.0
         self.saturation[idx] = 0.0
-        dist = self.dist[idx]
-        mean_air = dist[:, D_AIR:D_AIR + 3]
-        self.turb_coef[idx] = turbulence.discretise(
-            dist[:, D_TURB_SIGMA:D_TURB_SIGMA + 3], dist[:, D_TURB_LENGTH:D_TURB_LENGTH + 3],
-            turbulence.advection_speed(mean_air), mean_air, self.rates.control_dt)
+        self.turb_coef[idx] = turbulence_coef(self.dist[idx], self.rates.control_dt)
         _init_turbulence(self.turb_coef, self.dist, idx.astype(np.int64), self.turb)
 
     def advance(self, compensation: np.ndarray) -> None:

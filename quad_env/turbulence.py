@@ -120,6 +120,14 @@ def advection_speed(mean_air: np.ndarray) -> np.ndarray:
     return np.maximum(np.linalg.norm(np.asarray(mean_air, dtype=np.float64), axis=-1), V_MIN)
 
 
+def wind_axis(mean_air: np.ndarray) -> np.ndarray:
+    """ê_u ``(n, 2)``: the horizontal direction of the mean air velocity ``(n, 3)`` (x if none)."""
+    horizontal = np.asarray(mean_air, dtype=np.float64)[:, :2]
+    norm = np.hypot(horizontal[:, 0], horizontal[:, 1])
+    safe = np.where(norm > 0, norm, 1.0)[:, None]
+    return np.where(norm[:, None] > 0, horizontal / safe, np.array([1.0, 0.0]))
+
+
 def _second_order(sigma, length, speed, dt, out):
     """Exact sampling of H = K(a² + √3 a s)/(s + a)² into ``out (n, 11)``."""
     a = speed / length
@@ -162,11 +170,7 @@ def discretise(sigma: np.ndarray, length: np.ndarray, speed: np.ndarray, mean_ai
     check(sigma, length, speed)
     coef = np.zeros((n, COEF_SIZE))
     coef[:, K_ON] = np.any(sigma > 0, axis=1)
-    horizontal = np.asarray(mean_air, dtype=np.float64)[:, :2]
-    norm = np.hypot(horizontal[:, 0], horizontal[:, 1])
-    safe = np.where(norm > 0, norm, 1.0)
-    coef[:, K_DIR] = np.where(norm > 0, horizontal[:, 0] / safe, 1.0)
-    coef[:, K_DIR + 1] = np.where(norm > 0, horizontal[:, 1] / safe, 0.0)
+    coef[:, K_DIR:K_DIR + 2] = wind_axis(mean_air)
     phi_u = np.exp(-speed / length[:, 0] * dt)
     coef[:, K_U] = phi_u
     coef[:, K_U + 1] = sigma[:, 0] * np.sqrt(1 - phi_u**2)
