@@ -113,7 +113,7 @@ def add_compare(sub) -> None:
                    help="output directory (default results/compare, with --checkpoints "
                         "results/learning-curve)")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
-    p.add_argument("--compensators", nargs="+", default=["zero", "fuzzy", "ppo"],
+    p.add_argument("--compensators", nargs="+", default=["zero", "fuzzy", "fuzzy-tuned", "ppo"],
                    help="contenders in order, each paired against those before it "
                         "(zero | fuzzy | fuzzy-paper | fuzzy-tuned | ppo; ppo is --policy)")
     p.add_argument("--sweep", type=Path, default=None,

@@ -16,8 +16,9 @@ import numpy as np  # noqa: E402
 
 from agents.io import atomic_path  # noqa: E402
 
-COLOURS = {"zero": "C0", "fuzzy": "C1", "ppo": "C2"}
-LABELS = {"zero": "IBS", "fuzzy": "FIBS (fuzzy)", "ppo": "IBS + PPO residual"}
+COLOURS = {"zero": "C0", "fuzzy": "C1", "ppo": "C2", "fuzzy-tuned": "C4"}
+LABELS = {"zero": "IBS", "fuzzy": "FIBS (fuzzy)", "ppo": "IBS + PPO residual",
+          "fuzzy-tuned": "FIBS, tuned gains"}
 
 # (figure number, axis index, what): the paper's Figs 6–11.
 PAPER_FIGURES = (

@@ -165,7 +165,7 @@ class CompareConfig:
 
     policy: str | None = None
     """PPO policy (weights-only .pt or SB3 zip); None: the shipped one."""
-    compensators: tuple[str, ...] = ("zero", "fuzzy", "ppo")
+    compensators: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned", "ppo")
     """Contenders, in order (each is paired against those before it); ``ppo`` is ``policy``."""
     scenarios: tuple[str, ...] = DEFAULT_SUITE
     """The suite."""

@@ -104,7 +104,7 @@ def trim_table() -> tuple[np.ndarray, np.ndarray]:
 
     Bare IBS holding a hover at 10 m in air moving at each of :data:`TRIM_SPEEDS` (the full
     plant: hub forces, rolling moments, translational lift, body drag); the tilt it settles at,
-    or inf where it cannot hold the hover. Measured once per process (≈ 0.3 s).
+    or inf where it cannot hold the hover. Measured once per process (≈ 1 s).
     """
     from quad_env.params import DEFAULT_PARAMS, pack_plant
     from quad_env.simulator import ClosedLoop, no_disturbance
@@ -135,9 +135,9 @@ def trim_table() -> tuple[np.ndarray, np.ndarray]:
 def air_force(spec: EpisodeSpec, gust_sigmas: float = GUST_SIGMAS) -> np.ndarray:
     """Equivalent force of each episode's airspeed wind ``(n, 3)`` [N, world frame].
 
-    The force m g tan(tilt) along the wind that needs the tilt the vehicle was measured to trim
-    at (:func:`trim_table`) in air at the mean horizontal speed plus ``gust_sigmas`` σ_u;
-    infinite beyond the table's held speeds. Zero for episodes without airspeed wind. Vertical
+    A force m g tan(θ) along the wind, θ the tilt the vehicle was measured to trim at
+    (:func:`trim_table`) in air moving at the mean horizontal speed plus ``gust_sigmas`` σ_u;
+    infinite beyond the speeds it could hold. Zero for episodes without airspeed wind. Vertical
     air is left to the margins.
     """
     dist = spec.dist

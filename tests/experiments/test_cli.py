@@ -193,7 +193,7 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
     assert rc == 0
     records = _strict_json(out / "summary.json")
     assert {(r["scenario"], r["compensator"]) for r in records} == {
-        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "ppo")}
+        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "fuzzy-tuned"), ("hover", "ppo")}
     for r in records:
         assert r["episodes"] == 2
         for key in SUMMARY_KEYS:
@@ -203,7 +203,8 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
         assert r["unreliable"] is True and r["common_unreliable"] is True  # 2 < 10 episodes
     paired = _strict_json(out / "paired.json")
     assert {(p["compensator"], p["against"]) for p in paired} == {
-        ("fuzzy", "zero"), ("ppo", "zero"), ("ppo", "fuzzy")}  # each pair once
+        ("fuzzy", "zero"), ("fuzzy-tuned", "zero"), ("fuzzy-tuned", "fuzzy"), ("ppo", "zero"),
+        ("ppo", "fuzzy"), ("ppo", "fuzzy-tuned")}  # each pair once, against those before it
     for p in paired:
         for key in PAIRED_KEYS:
             assert key in p, key
@@ -217,7 +218,7 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
     assert (out / "figures" / "performance_profiles.png").stat().st_size > 1000
     assert not (out / "robustness_map.json").exists()
     episodes = (out / "episodes.csv").read_text().splitlines()
-    assert len(episodes) == 1 + 3 * 2
+    assert len(episodes) == 1 + 4 * 2
     # Paired design: evaluation seeds start at 1 000 000.
     assert {line.split(",")[2] for line in episodes[1:]} == {"1000000", "1000001"}
     _no_temp_files(out)
@@ -561,8 +562,8 @@ def test_commands_are_typed_functions_callable_in_process(tiny_run, tmp_path, mo
     cmp = compare(CompareConfig(policy=str(tiny_run / "policy.pt"), scenarios=("hover",),
                                 episodes=2, out=None, robustness_map=False))
     assert {(r["scenario"], r["compensator"]) for r in cmp.records} == {
-        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "ppo")}
-    assert len(cmp.paired) == 3 and cmp.figures == []
+        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "fuzzy-tuned"), ("hover", "ppo")}
+    assert len(cmp.paired) == 6 and cmp.figures == []
     lc = learning_curve(LearningCurveConfig(runs=(tiny_run,), scenario="hover", episodes=1,
                                             out=None))
     assert [r["steps"] for r in lc.records] == [512, 1024] and lc.figure is None
