@@ -95,6 +95,15 @@ def test_gymnasium_env_checker(observation):
         check_env(QuadFIBSEnv(observation=observation))
 
 
+def test_gymnasium_env_checker_in_airspeed_wind():
+    """Determinism under reseeding includes the Dryden turbulence (its key comes from reset)."""
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        _ignore_unbounded_box_warnings()
+        check_env(QuadFIBSEnv(scenario="air-turbulent"))
+
+
 def test_gymnasium_env_checker_with_rgb_array_rendering():
     from gymnasium.utils.env_checker import check_env
 

@@ -19,7 +19,7 @@ INFO_KEYS = ("tracking_error", "ibs_command", "compensation", "saturation", "tim
 TIGHT = Scenario("test-tight", duration=2.0, trajectories=("circle", "hover"), max_error=0.05)
 # Sensor noise: each sub-env must draw its noise from its own generator, in the single env's order.
 NOISY = Scenario("test-noisy", duration=2.0, trajectories=("circle", "figure8"), sensor_noise=0.01)
-SCENARIOS = {"train": "train", "noisy": NOISY, "tight": TIGHT}
+SCENARIOS = {"train": "train", "noisy": NOISY, "tight": TIGHT, "air": "air-turbulent"}
 
 
 def _singles(n: int, seed: int, **kwargs):
@@ -95,7 +95,7 @@ def test_vector_spaces_and_attributes():
 # --------------------------------------------------------------------------- equivalence
 
 
-@pytest.mark.parametrize("scenario", ["train", "noisy", "tight"])
+@pytest.mark.parametrize("scenario", ["train", "noisy", "tight", "air"])
 def test_next_step_equals_single_envs(scenario):
     n, seed, steps = 4, 100, 75
     kwargs = dict(scenario=SCENARIOS[scenario], max_episode_steps=30)
@@ -144,7 +144,7 @@ def test_next_step_equals_single_envs(scenario):
         assert ends["truncated"] >= n  # 30-step episodes in 75 steps: every env truncates
 
 
-@pytest.mark.parametrize("scenario", ["train", "noisy", "tight"])
+@pytest.mark.parametrize("scenario", ["train", "noisy", "tight", "air"])
 def test_same_step_equals_single_envs(scenario):
     n, seed, steps = 4, 200, 75
     kwargs = dict(scenario=SCENARIOS[scenario], max_episode_steps=30)
