@@ -155,9 +155,9 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     return lines
 
 
-SMOOTH_COLUMNS = ("scenario", "compensator", "mean |Δa| per step", "power above 2 Hz")
+SMOOTH_COLUMNS = ("scenario", "compensator", "mean abs Δa per step", "power above 2 Hz")
 HARM_COLUMNS = ("compensator", "x RMSE [m]", "y RMSE [m]", "step excursion xy [m]",
-                "mean |Δa| nominal", "> 2 Hz nominal", "mean |Δa| train", "> 2 Hz train",
+                "mean abs Δa nominal", "> 2 Hz nominal", "mean abs Δa train", "> 2 Hz train",
                 "no harm (x, y, step, smooth)")
 
 

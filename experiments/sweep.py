@@ -362,7 +362,7 @@ def sweep_markdown(result: dict) -> str:
              "| scenario | variant | runs | score IQM | "
              + " | ".join(f"PPO − {c}" for c in [*others, "zero"])
              + " | success per run | runs below bare IBS |",
-             "|---" * (6 + len(others)) + "|"]
+             "|---" * (7 + len(others)) + "|"]
     ref_lines = ["", "Fixed compensators on the same episodes (mean score [m], success):", "",
                  "| scenario | " + " | ".join(refs) + " |", "|---" * (1 + len(refs)) + "|"]
     per_seed = ["", "| scenario | variant | seed | mean score [m] | success |",

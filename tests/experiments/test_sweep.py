@@ -125,6 +125,16 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
     assert on_disk["records"][0]["scenario"] == "hover"
     section = (out / "sweep.md").read_text()
     assert "## Training runs (sweep)" in section and "| hover | full | 2 |" in section
+    # Every markdown table is well formed: as many cells in each row as in its header.
+    lines = section.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("|---"):
+            width = lines[i - 1].count("|")
+            assert line.count("|") == width, (lines[i - 1], line)
+            for row in lines[i + 1:]:
+                if not row.startswith("|"):
+                    break
+                assert row.count("|") == width, row
     assert (out / "figures" / "learning_curves.png").stat().st_size > 1000
     cmp = tmp_path / "cmp"
     assert main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
