@@ -1,0 +1,113 @@
+"""Where a physics step goes: the closed-loop kernel's parts timed alone.
+
+``python -m experiments.profile_kernel`` — 1024 ``train`` vehicles a few control steps in;
+the reference, the IBS and the plant derivative each called for every vehicle on one thread,
+then the whole kernel on one thread and on all. Figures in docs/benchmarks.md ("Where the
+time goes"); as with ``quadfibs bench``, compare ratios within one run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numba as nb
+import numpy as np
+
+from quad_env.dynamics import derivative_row
+from quad_env.ibs import ibs_row
+from quad_env.references import reference_row
+
+N = 1024
+REPS = 50
+DT = 0.002
+
+
+@nb.njit
+def _references(ref, reps):
+    buf = np.empty((3, 4))
+    total = 0.0
+    for k in range(reps):
+        for r in range(ref.shape[0]):
+            reference_row(ref[r], k * DT, buf)
+            total += buf[0, 0]
+    return total
+
+
+@nb.njit
+def _ibs(state, ref, nominal, gains, integ, comp, reps):
+    buf = np.empty((3, 4))
+    u_cmd, omega, u_app = np.empty(4), np.empty(4), np.empty(4)
+    total = 0.0
+    for k in range(reps):
+        for r in range(state.shape[0]):
+            ibs_row(state[r], k * DT, ref[r], nominal, gains, integ[r], comp[r], DT, buf,
+                    u_cmd, omega, u_app)
+            total += omega[0]
+    return total
+
+
+@nb.njit
+def _derivatives(state, plant, reps):
+    dx = np.empty(state.shape[1])
+    force, air = np.zeros(3), np.zeros(3)
+    total = 0.0
+    for _ in range(reps):
+        for r in range(state.shape[0]):
+            derivative_row(state[r], state[r, 12:16], plant[r], force, air, 1.0, 1.0, dx)
+            total += dx[1]
+    return total
+
+
+def _best(fn: Callable[[], object], repeats: int = 3) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def profile() -> dict[str, float]:
+    """Nanoseconds per vehicle: per call of each part, and per physics step of the kernel."""
+    from gymnasium.utils import seeding
+
+    from quad_env.simulator import _advance_parallel, _advance_serial
+    from quad_env.task import TrackingTask
+
+    task = TrackingTask(N, "train")
+    task.reset_rows(np.arange(N), [task.sample(seeding.np_random(i)[0]) for i in range(N)])
+    loop = task.loop
+    for _ in range(5):
+        loop.advance(np.zeros((N, 4)))
+    comp = np.zeros((N, 4))
+    integ = loop.integ.copy()
+    out = {
+        "reference_row": _best(lambda: _references(loop.ref, REPS)),
+        "ibs_row (with its reference)": _best(lambda: _ibs(
+            loop.state, loop.ref, loop.nominal, loop._gains, integ, comp, REPS)),
+        "derivative_row (4 per RK4 step)": _best(lambda: _derivatives(loop.state, loop.plant,
+                                                                      REPS)),
+    }
+    out = {k: v / (REPS * N) * 1e9 for k, v in out.items()}
+    substeps = loop.rates.substeps
+    for name, kernel in (("kernel, one thread", _advance_serial),
+                         ("kernel, all threads", _advance_parallel)):
+        state, ig, steps = loop.state.copy(), loop.integ.copy(), loop.step_count.copy()
+        status, u, sat = loop.status.copy(), np.zeros((N, 4)), np.zeros(N)
+        coef, turb = loop.turb_coef.copy(), loop.turb.copy()
+
+        def run(kernel=kernel, state=state, ig=ig, steps=steps, status=status, u=u, sat=sat,
+                coef=coef, turb=turb):
+            kernel(state, ig, steps, status, comp, loop.plant, loop.dist, loop.ref,
+                   loop.nominal, loop._gains, loop.rates.physics_dt, substeps,
+                   loop.rates.rk4_substeps, u, sat, coef, turb)
+
+        out[f"{name} (per physics step)"] = _best(run, 5) / (substeps * N) * 1e9
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    for what, ns in profile().items():
+        print(f"{what:40s} {ns:8.1f} ns per vehicle")
