@@ -12,6 +12,7 @@ bare IBS tracks x and y well; a residual should not spoil that. Per compensator:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -36,14 +37,17 @@ def smoothness_figures(roll: Rollout, prefix: str) -> dict[str, float]:
 def harm_record(nominal: Rollout, train: Rollout | None = None) -> dict[str, Any]:
     """The do-no-harm figures of one compensator from its rollouts (module docstring)."""
     m = nominal.metrics(PAPER_T_SKIP)
-    window = (nominal.time > STEP_WINDOW[0]) & (nominal.time <= STEP_WINDOW[1]) & nominal.valid[0]
+    completed = bool(nominal.completed[0])
+    window = (nominal.time > STEP_WINDOW[0]) & (nominal.time <= STEP_WINDOW[1])
+    # A run that ended early is never "no worse": its unflown samples count as infinite error.
+    excursion = (float(np.hypot(nominal.errors[0, window, 0], nominal.errors[0, window, 1]).max())
+                 if completed else math.inf)
     rec: dict[str, Any] = {
         "compensator": nominal.compensator,
-        "paper_nominal_completed": bool(nominal.completed[0]),
-        "rmse_x": float(m["rmse_x"][0]),
-        "rmse_y": float(m["rmse_y"][0]),
-        "step_excursion_xy": float(np.hypot(nominal.errors[0, window, 0],
-                                            nominal.errors[0, window, 1]).max(initial=0.0)),
+        "paper_nominal_completed": completed,
+        "rmse_x": float(m["rmse_x"][0]) if completed else math.inf,
+        "rmse_y": float(m["rmse_y"][0]) if completed else math.inf,
+        "step_excursion_xy": excursion,
         **smoothness_figures(nominal, "nominal"),
     }
     if train is not None:
@@ -65,10 +69,16 @@ def harm_verdict(candidate: dict[str, Any], base: dict[str, Any],
     figure no larger than ``smooth_reference``'s (the fuzzy compensator).
     """
     keys = [k for k in candidate if k.endswith(SMOOTHNESS) and k in smooth_reference]
+
+    def no_worse(a: dict, b: dict, key: str) -> bool:
+        # A paper-nominal run that ended early has infinite figures (null once in JSON).
+        x, y = a.get(key), b.get(key)
+        return (math.inf if x is None else x) <= (math.inf if y is None else y)
+
     return {
-        "rmse_x_not_above_bare_ibs": candidate["rmse_x"] <= base["rmse_x"],
-        "rmse_y_not_above_bare_ibs": candidate["rmse_y"] <= base["rmse_y"],
-        "step_excursion_not_above_bare_ibs":
-            candidate["step_excursion_xy"] <= base["step_excursion_xy"],
-        "smoothness_not_above_fuzzy": all(candidate[k] <= smooth_reference[k] for k in keys),
+        "rmse_x_not_above_bare_ibs": no_worse(candidate, base, "rmse_x"),
+        "rmse_y_not_above_bare_ibs": no_worse(candidate, base, "rmse_y"),
+        "step_excursion_not_above_bare_ibs": no_worse(candidate, base, "step_excursion_xy"),
+        "smoothness_not_above_fuzzy": all(no_worse(candidate, smooth_reference, k)
+                                          for k in keys),
     }

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from agents.io import atomic_write_bytes, atomic_write_json
+from agents.io import atomic_write_bytes, atomic_write_json, sha256
 
 
 def ship(sweep: str | Path, dest: str | Path) -> dict:
@@ -30,6 +30,10 @@ def ship(sweep: str | Path, dest: str | Path) -> dict:
         atomic_write_bytes(dest / f"policy{suffix}", data)
     manifest = json.loads((run / "manifest.json").read_text())
     meta = json.loads((run / "selected_policy.json").read_text())["meta"]
+    # The hashes are of the files shipped here; the run's own stay under run_files.
+    manifest["run_files"] = manifest.pop("files", {})
+    manifest["files"] = {f"policy{suffix}": sha256(dest / f"policy{suffix}")
+                         for suffix in (".json", ".pt")}
     manifest["shipped"] = {
         "file": "selected_policy.pt (+ .json) of the run, shipped as policy.pt",
         "run": chosen["trial"], "run_seed": manifest["config"]["seed"],

@@ -324,8 +324,12 @@ def select_shipped(trials: list[dict], variant: str = "full") -> dict[str, Any]:
             continue
         meta = json.loads((Path(t["folder"]) / "selected_policy.json").read_text())["meta"]
         steps = int(meta["steps"])
-        row = next(r for r in read_eval_rows(Path(t["folder"]) / "eval.csv")
-                   if int(r["steps"]) == steps)
+        rows = [r for r in read_eval_rows(Path(t["folder"]) / "eval.csv")
+                if int(r["steps"]) == steps]
+        if not rows:
+            raise ValueError(f"{t['folder']}/eval.csv has no row for its selected checkpoint "
+                             f"({steps:,} steps): the run folder is incomplete")
+        row = rows[-1]  # a resumed run may have evaluated a step twice: the latest counts
         score = float(row["score_3d"])
         if best is None or score < best["validation_score_3d"]:
             best = {"trial": t["trial"], "folder": t["folder"], "steps": steps,

@@ -303,6 +303,8 @@ def action_smoothness(
         x = a[i, :k]
         change[i] = np.abs(np.diff(x, axis=0)).mean()
         power = np.abs(np.fft.rfft(x - x.mean(axis=0), axis=0)) ** 2
+        # One-sided periodogram: every bin but DC (and Nyquist, for even k) stands for ±f.
+        power[1:(k + 1) // 2] *= 2.0
         freq = np.fft.rfftfreq(k, dt)
         total = power.sum()
         # An action that never changes has only round-off power: its share is 0.

@@ -13,8 +13,10 @@ spectra over ω ∈ [0, ∞) [rad/s] are (MIL-F-8785C, 3.7.2)::
 each integrating to σ². The shaping filters H_u = K_u/(1 + s/a) and
 H_v = K_v (a² + √3 a s)/(s + a)² are sampled *exactly* at the control period Δt: with Φ = e^{AΔt}
 and the stationary covariance P (closed form), x_{k+1} = Φ x_k + chol(P − Φ P Φᵀ) z_k reproduces
-the continuous process at the samples for any Δt, and x_0 ~ N(0, P) makes it stationary from
-t = 0. The air is held over each control period, like the force wind.
+the continuous process at the samples for any Δt (Q_d = P − ΦPΦᵀ, evaluated as the integral
+through incomplete gamma functions so that it stays accurate when Δt ≪ L/V), and
+x_0 ~ N(0, P) makes it stationary from t = 0. The air is held over each control period, like
+the force wind.
 
 The white noise z is counter-based: a SplitMix64 hash of (episode key, control step, component)
 through Box–Muller. Every episode's turbulence is a function of its key alone — seeds reproduce
@@ -27,6 +29,7 @@ import math
 
 import numba as nb
 import numpy as np
+from scipy.special import gammainc
 
 FT = 0.3048
 """One foot [m] (the military specifications are written in feet)."""
@@ -139,9 +142,17 @@ def _second_order(sigma, length, speed, dt, out):
     # e^{AΔt} = e^{−aΔt} (I + Δt (A + aI)) for the double pole, A = [[0, 1], [−a², −2a]].
     f11, f12 = e * (1 + a * dt), e * dt
     f21, f22 = -e * a**2 * dt, e * (1 - a * dt)
-    q11 = p11 - (f11 * f11 * p11 + f12 * f12 * p22)
-    q12 = -(f11 * f21 * p11 + f12 * f22 * p22)
-    q22 = p22 - (f21 * f21 * p11 + f22 * f22 * p22)
+    # Q_d = q ∫₀^Δt e^{As}BBᵀe^{Aᵀs} ds with e^{As}B = e^{−as}(s, 1 − as): moments
+    # I_n = ∫₀^Δt sⁿ e^{−2as} ds = n!/(2a)^{n+1}·P(n+1, 2aΔt) through the regularised incomplete
+    # gamma, accurate for any aΔt (P − ΦPΦᵀ would cancel catastrophically when aΔt is small).
+    b = 2 * a
+    x = b * dt
+    i0 = gammainc(1, x) / b
+    i1 = gammainc(2, x) / b**2
+    i2 = 2 * gammainc(3, x) / b**3
+    q11 = q * i2
+    q12 = q * (i1 - a * i2)
+    q22 = q * (i0 - 2 * a * i1 + a * a * i2)
     l11 = np.sqrt(np.maximum(q11, 0.0))
     l21 = np.where(l11 > 0, q12 / np.where(l11 > 0, l11, 1.0), 0.0)
     l22 = np.sqrt(np.maximum(q22 - l21 * l21, 0.0))
@@ -173,7 +184,7 @@ def discretise(sigma: np.ndarray, length: np.ndarray, speed: np.ndarray, mean_ai
     coef[:, K_DIR:K_DIR + 2] = wind_axis(mean_air)
     phi_u = np.exp(-speed / length[:, 0] * dt)
     coef[:, K_U] = phi_u
-    coef[:, K_U + 1] = sigma[:, 0] * np.sqrt(1 - phi_u**2)
+    coef[:, K_U + 1] = sigma[:, 0] * np.sqrt(-np.expm1(-2 * speed / length[:, 0] * dt))
     coef[:, K_U + 2] = sigma[:, 0]
     for axis, k0 in ((1, K_V), (2, K_W)):
         _second_order(sigma[:, axis], length[:, axis], speed, dt, coef[:, k0:k0 + 11])
