@@ -28,3 +28,18 @@ def test_ship_copies_the_selected_policy_and_says_why(tiny_run, tmp_path):
 def test_ship_refuses_an_unscored_sweep(tmp_path):
     with pytest.raises(ValueError, match="score the sweep first"):
         ship(tmp_path, tmp_path / "dest")
+
+
+def test_shipped_manifest_hashes_the_files_it_ships(tiny_run, tmp_path):
+    from agents.io import sha256
+
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    (sweep / "aggregate.json").write_text(json.dumps({"shipped_candidate": {
+        "trial": "full/seed-0", "folder": str(tiny_run), "validation_score_3d": 0.5,
+        "why": "test"}}))
+    ship(sweep, tmp_path / "dest")
+    manifest = json.loads((tmp_path / "dest/manifest.json").read_text())
+    for name in ("policy.pt", "policy.json"):
+        assert manifest["files"][name] == sha256(tmp_path / "dest" / name)
+    assert "run_files" in manifest

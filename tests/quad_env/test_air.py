@@ -256,3 +256,27 @@ def test_air_velocity_record_is_what_the_closed_loop_flies_through():
             turbulence.velocity_row(loop.turb_coef[0], loop.turb[0], gust)
             np.testing.assert_allclose(air[k], mean + gust, rtol=0, atol=1e-12)
         loop.advance(np.zeros((1, 4)))
+
+
+@pytest.mark.parametrize("length,speed,dt", [(10.0, 5.0, 0.02), (533.0, 1.0, 0.002)])
+def test_dryden_noise_covariance_is_exact_even_when_the_step_is_tiny(length, speed, dt):
+    """chol(Q_d) against scipy: Q_d = q∫₀^Δt e^{As}BBᵀe^{Aᵀs} ds by quadrature (q = π)."""
+    from scipy.integrate import quad
+    from scipy.linalg import expm
+
+    a = speed / length
+    A = np.array([[0.0, 1.0], [-a * a, -2 * a]])
+    B = np.array([0.0, 1.0])
+
+    def entry(i, j):
+        return quad(lambda s: (expm(A * s) @ B)[i] * (expm(A * s) @ B)[j], 0.0, dt,
+                    epsabs=0, epsrel=1e-13)[0] * math.pi
+
+    q = np.array([[entry(0, 0), entry(0, 1)], [entry(1, 0), entry(1, 1)]])
+    chol = np.linalg.cholesky(q)
+    coef = turbulence.discretise(np.ones((1, 3)), np.full((1, 3), length), np.array([speed]),
+                                 np.array([[speed, 0.0, 0.0]]), dt)[0]
+    k0 = turbulence.K_V
+    np.testing.assert_allclose(coef[k0 + 4:k0 + 7], [chol[0, 0], chol[1, 0], chol[1, 1]],
+                               rtol=1e-9)
+    np.testing.assert_allclose(coef[k0:k0 + 4], expm(A * dt).ravel(), rtol=1e-12, atol=1e-15)

@@ -280,3 +280,16 @@ def test_action_smoothness_uses_only_samples_before_the_end():
         action_smoothness(comp, np.ones(4), 0.02, cutoff_hz=30.0)
     with pytest.raises(ValueError, match="action_scale"):
         action_smoothness(comp, np.zeros(4), 0.02)
+
+
+def test_action_smoothness_weighs_the_spectrum_one_sided():
+    """Equal variance at 0.5 Hz and at Nyquist (step-to-step ±a chatter): half above 2 Hz."""
+    from quad_env.metrics import action_smoothness
+
+    steps = 1000
+    slow = _tone(0.5, steps, amp=math.sqrt(2.0))[0, :, 0]  # variance 1
+    chatter = np.where(np.arange(steps) % 2 == 0, 1.0, -1.0)  # variance 1, at 25 Hz
+    comp = np.zeros((1, steps, 4))
+    comp[0, :, 0] = slow + chatter
+    got = action_smoothness(comp, np.ones(4), 0.02)["high_frequency_share"][0]
+    assert got == pytest.approx(0.5, abs=1e-9)
