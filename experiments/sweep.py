@@ -355,7 +355,29 @@ def sweep_markdown(result: dict) -> str:
     from experiments.report import HARM_COLUMNS, harm_rows, markdown_table, num
 
     refs = result.get("references", ["zero", "fuzzy"])
-    others = [c for c in refs if c != "zero"]
+    vs = [*(c for c in refs if c != "zero"), "zero"]
+    runs_rows, ref_rows, seed_rows = [], [], []
+    seen = set()
+    for r in result["records"]:
+        if "difference" in r:
+            runs_rows.append([r["scenario"], r["variant"], "–", _fmt(r["difference"]),
+                              *["–"] * (len(vs) + 2)])
+            continue
+        if r["scenario"] not in seen:
+            seen.add(r["scenario"])
+            ref_rows.append([r["scenario"], *(
+                f"{num(r.get(f'{c}_score_3d_mean'), 3)} "
+                f"({100 * r.get(f'{c}_success_rate', float('nan')):.1f} %)" for c in refs)])
+        s = r["score_3d_iqm_over_runs"]
+        runs_rows.append([
+            r["scenario"], r["variant"], str(len(r["runs"])),
+            f"{s['estimate']:.3f} [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}]",
+            *(_fmt(r[f"vs_{c}"]) for c in vs),
+            ", ".join(f"{v:.3f}" for v in r["success_rate_per_run"]),
+            f"{r.get('runs_significantly_less_successful_than_zero', '–')} of {len(r['runs'])}"])
+        for name, mean, ok in zip(r["runs"], s["run_means"], r["success_rate_per_run"],
+                                  strict=True):
+            seed_rows.append([r["scenario"], r["variant"], name, f"{mean:.4f}", f"{ok:.3f}"])
     lines = ["## Training runs (sweep)", "",
              "IQM over training runs of each run's mean failure-aware score [m], with a "
              "bootstrap over runs and episodes (95 %); differences with the fixed "
@@ -363,58 +385,33 @@ def sweep_markdown(result: dict) -> str:
              f"{len(result['test_seeds'])} test episodes. Success per run; the last column "
              f"counts runs whose success is significantly below bare IBS's (exact McNemar, "
              f"p < {ALPHA}).", "",
-             "| scenario | variant | runs | score IQM | "
-             + " | ".join(f"PPO − {c}" for c in [*others, "zero"])
-             + " | success per run | runs below bare IBS |",
-             "|---" * (7 + len(others)) + "|"]
-    ref_lines = ["", "Fixed compensators on the same episodes (mean score [m], success):", "",
-                 "| scenario | " + " | ".join(refs) + " |", "|---" * (1 + len(refs)) + "|"]
-    per_seed = ["", "| scenario | variant | seed | mean score [m] | success |",
-                "|---|---|---|---|---|"]
-    seen = set()
-    for r in result["records"]:
-        if "difference" in r:
-            lines.append(f"| {r['scenario']} | {r['variant']} | – | {_fmt(r['difference'])} "
-                         + "| – " * (len(others) + 1) + "| – | – |")
-            continue
-        if r["scenario"] not in seen:
-            seen.add(r["scenario"])
-            ref_lines.append(f"| {r['scenario']} | " + " | ".join(
-                f"{num(r.get(f'{c}_score_3d_mean'), 3)} "
-                f"({100 * r.get(f'{c}_success_rate', float('nan')):.1f} %)" for c in refs)
-                + " |")
-        s = r["score_3d_iqm_over_runs"]
-        lines.append(f"| {r['scenario']} | {r['variant']} | {len(r['runs'])} | "
-                     f"{s['estimate']:.3f} [{s['ci95'][0]:.3f}, {s['ci95'][1]:.3f}] | "
-                     + " | ".join(_fmt(r[f"vs_{c}"]) for c in [*others, "zero"]) + " | "
-                     + ", ".join(f"{v:.3f}" for v in r["success_rate_per_run"])
-                     + f" | {r.get('runs_significantly_less_successful_than_zero', '–')} "
-                     f"of {len(r['runs'])} |")
-        for name, mean, ok in zip(r["runs"], s["run_means"], r["success_rate_per_run"],
-                                  strict=True):
-            per_seed.append(f"| {r['scenario']} | {r['variant']} | {name} | {mean:.4f} | "
-                            f"{ok:.3f} |")
+             *markdown_table(["scenario", "variant", "runs", "score IQM",
+                              *(f"PPO − {c}" for c in vs), "success per run",
+                              "runs below bare IBS"], runs_rows),
+             "", "Fixed compensators on the same episodes (mean score [m], success):", "",
+             *markdown_table(["scenario", *refs], ref_rows)]
     harm = result.get("harm")
-    harm_lines: list[str] = []
     if harm:
         rows = harm_rows(harm["references"] + [h for v in harm["variants"]
                                                for h in v["per_run"]])
-        harm_lines = ["", "### Do no harm, per run", "",
-                      "paper-nominal x, y RMSE and the largest ‖(e_x, e_y)‖ in the 5 s after "
-                      "the 10 m step, against bare IBS; smoothness (mean |Δa| per step, share "
-                      "of power above 2 Hz; on paper-nominal and the train test episodes) "
-                      "against fuzzy.", "", *markdown_table(HARM_COLUMNS, rows), "",
-                      "| variant | runs | " + " | ".join(harm["variants"][0]["passed"])
-                      + " |", "|---" * (2 + len(harm["variants"][0]["passed"])) + "|"]
-        for v in harm["variants"]:
-            harm_lines.append(f"| {v['variant']} | {len(v['runs'])} | "
-                              + " | ".join(f"{k} of {len(v['runs'])}"
-                                           for k in v["passed"].values()) + " |")
+        checks = list(harm["variants"][0]["passed"])
+        lines += ["", "### Do no harm, per run", "",
+                  "paper-nominal x, y RMSE and the largest ‖(e_x, e_y)‖ in the 5 s after "
+                  "the 10 m step, against bare IBS; smoothness (mean |Δa| per step, share "
+                  "of power above 2 Hz; on paper-nominal and the train test episodes) "
+                  "against fuzzy.", "", *markdown_table(HARM_COLUMNS, rows), "",
+                  *markdown_table(["variant", "runs", *checks], [
+                      [v["variant"], str(len(v["runs"])),
+                       *(f"{v['passed'][k]} of {len(v['runs'])}" for k in checks)]
+                      for v in harm["variants"]])]
     shipped = result.get("shipped_candidate")
-    ship_lines = (["", f"Shipped policy: `{shipped['trial']}` at {shipped['steps']:,} steps — "
-                   f"{shipped['why']} ({shipped['validation_score_3d']:.4f} m, success "
-                   f"{shipped['validation_success_rate']:.3f})."] if shipped else [])
-    return "\n".join(lines + ref_lines + harm_lines + ship_lines + per_seed) + "\n"
+    if shipped:
+        lines += ["", f"Shipped policy: `{shipped['trial']}` at {shipped['steps']:,} steps — "
+                  f"{shipped['why']} ({shipped['validation_score_3d']:.4f} m, success "
+                  f"{shipped['validation_success_rate']:.3f})."]
+    lines += ["", *markdown_table(["scenario", "variant", "seed", "mean score [m]", "success"],
+                                  seed_rows)]
+    return "\n".join(lines) + "\n"
 
 
 def _learning_curves(trials: list[dict], out: Path) -> Path:
