@@ -14,7 +14,8 @@ from collections.abc import Callable
 import numpy as np
 
 
-def _best(fn: Callable[[], None], repeats: int) -> float:
+def best_of(fn: Callable[[], object], repeats: int) -> float:
+    """The shortest of ``repeats`` wall-clock timings of ``fn()`` [s]."""
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -59,7 +60,8 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
         x[:, dynamics.OMEGA.start] += 1.0
         cmd = x[:, dynamics.OMEGA].copy()
         dynamics.rk4(x, cmd, p, 0.002, 2)
-        t = _best(lambda x=x, cmd=cmd, steps=steps: dynamics.rk4(x, cmd, p, 0.002, steps), repeats)
+        t = best_of(lambda x=x, cmd=cmd, steps=steps: dynamics.rk4(x, cmd, p, 0.002, steps),
+                    repeats)
         rows.append({"what": "full plant + RK4", "n": n, "value": n * steps / t,
                      "unit": "physics steps/s", "target": target})
     for n, periods in ((1, 20_000), (1024, 20)):
@@ -74,7 +76,7 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
                 loop.advance(comp)
 
         advance()
-        t = _best(advance, repeats)
+        t = best_of(advance, repeats)
         rows.append({"what": "closed loop (plant + IBS + RK4)", "n": n,
                      "value": n * periods * loop.rates.substeps / t,
                      "unit": "physics steps/s", "target": None})
@@ -91,7 +93,7 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
                 o, _ = env.reset()
 
     single()
-    t = _best(single, repeats)
+    t = best_of(single, repeats)
     rows.append({"what": "gym.make env + fuzzy", "n": 1, "value": n_steps / t,
                  "unit": "env steps/s", "target": 10_000})
     n_vec = 1024
@@ -108,7 +110,7 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
         state["obs"] = o
 
     vector()
-    t = _best(vector, repeats)
+    t = best_of(vector, repeats)
     rows.append({"what": "vector env + fuzzy", "n": n_vec,
                  "value": n_vec * vec_steps * venv.unwrapped.dt / t,
                  "unit": "simulated s / wall s", "target": 1_000})

@@ -8,12 +8,12 @@ time goes"); as with ``quadfibs bench``, compare ratios within one run.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numba as nb
 import numpy as np
 
+from experiments.bench import best_of
 from quad_env.dynamics import derivative_row
 from quad_env.ibs import ibs_row
 from quad_env.references import reference_row
@@ -60,13 +60,9 @@ def _derivatives(state, plant, reps):
 
 
 def _best(fn: Callable[[], object], repeats: int = 3) -> float:
+    """:func:`experiments.bench.best_of` after one untimed call (compilation, caches)."""
     fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return best_of(fn, repeats)
 
 
 def profile() -> dict[str, float]:
