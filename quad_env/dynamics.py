@@ -30,11 +30,11 @@ bottom add batching and validation. There is no other copy of these equations.
 from __future__ import annotations
 
 import math
-import types
 
 import numba as nb
 import numpy as np
 
+from quad_env.jit import kernel, row, serial_and_parallel
 from quad_env.mixer import rotor_map
 from quad_env.params import (
     P_ARM,
@@ -93,10 +93,7 @@ GROUND_FADE = 1.0 / 64.0
 DESIGN_MODEL = float(PlantModel.DESIGN)
 """The packed plant's model code for the design model (compiled in as a constant)."""
 
-_jit = nb.njit(cache=True, error_model="numpy")
-
-
-@_jit
+@row
 def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected) into ``out (3, 3)``."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -113,7 +110,7 @@ def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     out[2, 2] = cf * ct
 
 
-@_jit
+@row
 def ground_effect(z: float, p: np.ndarray) -> float:
     """Share k_ge of the induced velocity removed near the floor (eq. 6 corrected).
 
@@ -127,13 +124,13 @@ def ground_effect(z: float, p: np.ndarray) -> float:
     return max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
 
 
-@_jit
+@row
 def wrap_angle(angle: float) -> float:
     """``angle`` wrapped to [−π, π) [rad]."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@_jit
+@row
 def _rotor_omega_dot(x: np.ndarray, omega_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) -> float:
     """Motor lag Ω̇ᵢ = (clip(Ω_cmd,ᵢ) − Ωᵢ)/τᵢ into ``dx[12:16]``; returns Ω̇_r = Σ sᵢΩ̇ᵢ."""
     omega_r_dot = 0.0
@@ -148,7 +145,7 @@ def _rotor_omega_dot(x: np.ndarray, omega_cmd: np.ndarray, p: np.ndarray, dx: np
     return omega_r_dot
 
 
-@_jit
+@row
 def derivative_row(
     x: np.ndarray,
     omega_cmd: np.ndarray,
@@ -309,7 +306,7 @@ def derivative_row(
     dx[11] = fwy / m
 
 
-@_jit
+@row
 def rk4_row(
     x: np.ndarray,
     omega_cmd: np.ndarray,
@@ -374,29 +371,16 @@ def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
                 crashed[r] = True
 
 
-def serial_and_parallel(fn):
-    """Compile one batch loop twice: on one core and across all cores (``prange``).
-
-    The parallel build gets its own function name: numba's on-disk cache is keyed by the
-    function's name and line, so two builds of one function would share (and swap) entries.
-    """
-    clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel",
-                               fn.__defaults__, fn.__closure__)
-    clone.__qualname__ = fn.__qualname__ + "_parallel"
-    return (nb.njit(cache=True, error_model="numpy")(fn),
-            nb.njit(cache=True, error_model="numpy", parallel=True)(clone))
-
-
 _rk4_batch_serial, _rk4_batch_parallel = serial_and_parallel(_rk4_batch)
 
 
-@_jit
+@kernel
 def _derivative_batch(state, omega_cmd, plant, force_ext, air, out):
     for r in range(state.shape[0]):
         derivative_row(state[r], omega_cmd[r], plant[r], force_ext[r], air[r], 1.0, 1.0, out[r])
 
 
-@_jit
+@kernel
 def _rotation_batch(angles, out):
     for r in range(angles.shape[0]):
         rotation_row(angles[r, 0], angles[r, 1], angles[r, 2], out[r])

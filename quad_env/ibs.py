@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 from dataclasses import astuple, dataclass
 
-import numba as nb
 import numpy as np
 
 from quad_env.dynamics import (
@@ -40,6 +39,7 @@ from quad_env.dynamics import (
     Z,
     wrap_angle,
 )
+from quad_env.jit import row
 from quad_env.mixer import mix_row
 from quad_env.params import N_G, N_IXX, N_IYY, N_IZZ, N_JTP, N_MASS
 from quad_env.references import reference_row
@@ -112,7 +112,7 @@ PAPER_GAINS = IBSGains()
 """The paper's attitude and altitude gains with our position gains (2, 0.5, 1)."""
 
 
-@nb.njit(cache=True, error_model="numpy")
+@row
 def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
     """Roll and pitch [rad] that point the thrust along the world force (fx, fy, fz) at yaw ψ.
 
@@ -127,7 +127,7 @@ def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, 
     return phi, theta
 
 
-@nb.njit(cache=True, error_model="numpy")
+@row
 def ibs_row(
     x: np.ndarray,
     t: float,

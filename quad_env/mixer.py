@@ -7,15 +7,13 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from quad_env.jit import kernel, row
 from quad_env.params import N_ARM, N_B, N_D, N_OMEGA_MAX, N_OMEGA_MIN, NOMINAL_SIZE
 
-_jit = nb.njit(cache=True, error_model="numpy")
 
-
-@_jit
+@row
 def rotor_map(w1: float, w2: float, w3: float, w4: float, b: float, arm: float, d: float):
     """(U1, U2, U3, U4) from squared rotor speeds wᵢ = Ωᵢ² [rad²/s²]."""
     return (
@@ -26,7 +24,7 @@ def rotor_map(w1: float, w2: float, w3: float, w4: float, b: float, arm: float, 
     )
 
 
-@_jit
+@row
 def mix_row(u: np.ndarray, nominal: np.ndarray, omega_out: np.ndarray, u_out: np.ndarray) -> bool:
     """Rotor speeds for the command ``u (4,)``, clipped to the limits; returns True if clipped.
 
@@ -65,7 +63,7 @@ def mix_row(u: np.ndarray, nominal: np.ndarray, omega_out: np.ndarray, u_out: np
     return clipped
 
 
-@_jit
+@kernel
 def _mix_batch(u, nominal, omega, u_applied, clipped):
     for r in range(u.shape[0]):
         clipped[r] = mix_row(u[r], nominal, omega[r], u_applied[r])

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
+
+from quad_env.jit import kernel, row
 
 N_SINES = 4
 """Sinusoids per axis."""
@@ -26,25 +27,25 @@ REF_SIZE = 4 + 3 * N_SINES
 AXES = ("x", "y", "z", "psi")
 
 
-@nb.njit(cache=True, error_model="numpy")
+@row
 def reference_row(coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
     """Evaluate one reference ``coeffs (4, REF_SIZE)`` at ``t`` [s] into ``out (3, 4)``.
 
     Rows of ``out``: position (m, m, m, rad), velocity (per s), acceleration (per s²).
     """
+    # Indexed in two dimensions: a row view (coeffs[a]) would cost an atomic refcount pair.
     for a in range(4):
-        c = coeffs[a]
-        pos = c[R_OFFSET] + c[R_RATE] * t
-        if t > c[R_STEP_TIME]:
-            pos += c[R_STEP_HEIGHT]
-        vel = c[R_RATE]
+        pos = coeffs[a, R_OFFSET] + coeffs[a, R_RATE] * t
+        if t > coeffs[a, R_STEP_TIME]:
+            pos += coeffs[a, R_STEP_HEIGHT]
+        vel = coeffs[a, R_RATE]
         acc = 0.0
         for k in range(N_SINES):
-            amp = c[R_SINES + 3 * k]
+            amp = coeffs[a, R_SINES + 3 * k]
             if amp == 0.0:
                 continue
-            w = c[R_SINES + 3 * k + 1]
-            arg = w * t + c[R_SINES + 3 * k + 2]
+            w = coeffs[a, R_SINES + 3 * k + 1]
+            arg = w * t + coeffs[a, R_SINES + 3 * k + 2]
             s = math.sin(arg)
             pos += amp * s
             vel += amp * w * math.cos(arg)
@@ -54,7 +55,7 @@ def reference_row(coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
         out[2, a] = acc
 
 
-@nb.njit(cache=True, error_model="numpy")
+@kernel
 def _reference_batch(coeffs, t, out):
     for r in range(coeffs.shape[0]):
         reference_row(coeffs[r], t[r], out[r])

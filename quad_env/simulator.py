@@ -28,9 +28,9 @@ from quad_env.dynamics import (
     Y,
     Z,
     rk4_row,
-    serial_and_parallel,
 )
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
+from quad_env.jit import kernel, row, serial_and_parallel
 from quad_env.params import (
     DEFAULT_PARAMS,
     P_TAU1,
@@ -139,7 +139,7 @@ def pack_disturbance(
     return d
 
 
-@nb.njit(cache=True, error_model="numpy")
+@row
 def _external_force(dist: np.ndarray, t: float, out: np.ndarray) -> None:
     if dist[D_WIND_ON] <= t < dist[D_WIND_OFF]:
         for a in range(3):
@@ -155,7 +155,7 @@ def _external_force(dist: np.ndarray, t: float, out: np.ndarray) -> None:
         out[2] = 0.0
 
 
-@nb.njit(cache=True, error_model="numpy")
+@kernel
 def _external_force_grid(dist, t, out):
     for r in range(dist.shape[0]):
         for k in range(t.shape[0]):
@@ -174,7 +174,7 @@ def external_force(dist: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True, error_model="numpy")
+@row
 def _air_velocity(dist, coef, turb, t, out):
     """Air velocity over the control period starting at ``t`` [s]: mean + turbulence."""
     if dist[D_WIND_ON] <= t < dist[D_WIND_OFF]:
@@ -237,8 +237,14 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         u_app = np.empty(4)
         force = np.empty(3)
         air = np.empty(3)
+        # Row views made once per control period, not per physics step (each is an atomic
+        # refcount pair on an array both threads share).
         x = state[r]
         d = dist[r]
+        ref_r = ref[r]
+        integ_r = integ[r]
+        comp_r = comp[r]
+        plant_r = plant[r]
         # Wind (force and air) and gusts are held over the control period.
         _external_force(d, step[r] * dt, force)
         _air_velocity(d, turb_coef[r], turb[r], step[r] * dt, air)
@@ -246,7 +252,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         n_sat = 0
         for _ in range(n_sub):
             t = step[r] * dt
-            if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
+            if ibs_row(x, t, ref_r, nominal, gains, integ_r, comp_r, dt, ref_buf, u_cmd,
                        omega_cmd, u_app):
                 n_sat += 1
             ms = 1.0
@@ -256,7 +262,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
                 js = d[D_INERTIA_SCALE]
             crashed = False
             for _ in range(n_rk4):
-                if rk4_row(x, omega_cmd, plant[r], force, air, ms, js, dt / n_rk4, work):
+                if rk4_row(x, omega_cmd, plant_r, force, air, ms, js, dt / n_rk4, work):
                     crashed = True
             step[r] += 1
             finite = True

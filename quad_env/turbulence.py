@@ -31,6 +31,8 @@ import numba as nb
 import numpy as np
 from scipy.special import gammainc
 
+from quad_env.jit import row
+
 FT = 0.3048
 """One foot [m] (the military specifications are written in feet)."""
 V_MIN = 1.0
@@ -223,7 +225,7 @@ def init_row(coef: np.ndarray, key: int, x: np.ndarray) -> None:
         x[2 + 2 * axis] = coef[k0 + 10] * gaussian(key, 0, _INIT + 2 + 2 * axis)
 
 
-@nb.njit(cache=True)
+@row
 def step_row(coef: np.ndarray, key: int, step: int, x: np.ndarray) -> None:
     """Advance one row's filter state ``x (5,)`` by one sample, with the noise of ``step``."""
     if coef[K_ON] == 0.0:
@@ -240,7 +242,7 @@ def step_row(coef: np.ndarray, key: int, step: int, x: np.ndarray) -> None:
         x[i + 1] = coef[k0 + 2] * a + coef[k0 + 3] * b + coef[k0 + 5] * z1 + coef[k0 + 6] * z2
 
 
-@nb.njit(cache=True)
+@row
 def velocity_row(coef: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """Add the turbulence velocity of state ``x`` to ``out (3,)`` [m/s, world frame]."""
     if coef[K_ON] == 0.0:
