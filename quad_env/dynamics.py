@@ -127,7 +127,11 @@ def ground_effect(z: float, p: np.ndarray) -> float:
 @row
 def wrap_angle(angle: float) -> float:
     """``angle`` wrapped to [−π, π) [rad]."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    shifted = angle + math.pi
+    if 0.0 <= shifted < 2.0 * math.pi:
+        # Already in range: the modulo would return ``shifted`` itself (same bits, no fmod).
+        return shifted - math.pi
+    return shifted % (2.0 * math.pi) - math.pi
 
 
 @row

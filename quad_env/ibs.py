@@ -49,6 +49,10 @@ OMEGA0 = OMEGA.start
 N_INTEGRATORS = 6
 """Integrator states X1..X6 = ∫e1, ∫e3, ∫e5, ∫e7, ∫e9, ∫e11."""
 
+G_MAX_TILT, G_MIN_THRUST, G_TAN_TILT, G_COS_TILT = range(18, 22)
+"""Slots of :meth:`IBSGains.pack` after the 18 loop gains (c1..c12, λ1..λ6)."""
+GAINS_SIZE = 22
+
 
 @dataclass(frozen=True)
 class IBSGains:
@@ -99,8 +103,13 @@ class IBSGains:
                 raise ValueError(f"IBSGains.{name} = {value!r} is invalid; valid range is {valid}")
 
     def pack(self) -> np.ndarray:
-        """The gains as a float64 vector in field order (read by the compiled core)."""
-        return np.array(astuple(self), dtype=np.float64)
+        """The gains as a float64 vector ``(GAINS_SIZE,)`` read by the compiled core.
+
+        The fields in order (slots 0–19), then the tilt limit's tangent and cosine
+        (``G_TAN_TILT``, ``G_COS_TILT``), computed once here instead of at every IBS call.
+        """
+        return np.array([*astuple(self), math.tan(self.max_tilt), math.cos(self.max_tilt)],
+                        dtype=np.float64)
 
     def loop(self, index: int) -> tuple[float, float, float]:
         """(c, c′, λ) of loop ``index``: 0 roll, 1 pitch, 2 yaw, 3 altitude, 4 x, 5 y."""
@@ -165,8 +174,7 @@ def ibs_row(
     c7, c8, c9, c10, c11, c12 = gains[6], gains[7], gains[8], gains[9], gains[10], gains[11]
     lam1, lam2, lam3, lam4, lam5, lam6 = (gains[12], gains[13], gains[14], gains[15],
                                           gains[16], gains[17])
-    max_tilt = gains[18]
-    min_thrust = gains[19]
+    min_thrust = gains[G_MIN_THRUST]
     m = nominal[N_MASS]
     ixx, iyy, izz = nominal[N_IXX], nominal[N_IYY], nominal[N_IZZ]
     jtp, g = nominal[N_JTP], nominal[N_G]
@@ -203,13 +211,13 @@ def ibs_row(
     if floor_active:
         fz = min_thrust * m * g
     fh = math.sqrt(fx * fx + fy * fy)
-    fh_max = fz * math.tan(max_tilt)
+    fh_max = fz * gains[G_TAN_TILT]
     tilt_active = fh > fh_max
     if tilt_active:
         fx *= fh_max / fh
         fy *= fh_max / fh
     phi_d, theta_d = force_attitude(fx, fy, fz, psi)
-    tilt = max(math.cos(phi) * math.cos(theta), math.cos(max_tilt))
+    tilt = max(math.cos(phi) * math.cos(theta), gains[G_COS_TILT])
     u_cmd[0] = fz / tilt
 
     # Attitude loops (eqs. 16–18 corrected, erratum 3); desired rates are zero.

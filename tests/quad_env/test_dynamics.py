@@ -632,3 +632,16 @@ def test_rejects_bad_commands_plant_and_force():
         derivative(x, np.zeros(4), bad_plant)
     with pytest.raises(ValueError, match=r"force_ext must be shaped \(3,\) or \(2, 3\)"):
         derivative(x, np.zeros(4), FULL, force_ext=np.zeros(2))
+
+
+def test_wrap_angle_matches_the_python_modulo_bit_for_bit():
+    """The in-range shortcut of wrap_angle returns exactly what (a + π) % 2π − π does."""
+    rng = np.random.default_rng(3)
+    edges = [0.0, -0.0, math.pi, -math.pi, math.nextafter(math.pi, 0.0), 2 * math.pi,
+             -2 * math.pi, 3 * math.pi, -7.0, 1e6, -1e6, 5e-324]
+    for a in [*edges, *rng.uniform(-20.0, 20.0, 2000)]:
+        want = (a + math.pi) % (2.0 * math.pi) - math.pi
+        got = dynamics.wrap_angle(float(a))
+        assert math.copysign(1.0, got) == math.copysign(1.0, want) and got == want, a
+        assert -math.pi <= got < math.pi
+    assert math.isnan(dynamics.wrap_angle(math.nan))

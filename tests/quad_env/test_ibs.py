@@ -17,7 +17,17 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from quad_env import dynamics, references
-from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
+from quad_env.ibs import (
+    G_COS_TILT,
+    G_MAX_TILT,
+    G_MIN_THRUST,
+    G_TAN_TILT,
+    GAINS_SIZE,
+    N_INTEGRATORS,
+    PAPER_GAINS,
+    IBSGains,
+    ibs_row,
+)
 from quad_env.params import DESIGN_PARAMS, pack_nominal, pack_plant
 from quad_env.simulator import ClosedLoop, EpisodeSpec, Rates, no_disturbance
 
@@ -461,8 +471,10 @@ def test_paper_gains_and_loop_accessor():
     assert (g.c9, g.c10, g.lam5) == (g.c11, g.c12, g.lam6) == (2, 0.5, 1)
     assert g.loop(0) == (10, 2, 1000) and g.loop(2) == (2, 2, 0.01) and g.loop(3) == (3.5, 1.5, 0.1)
     packed = g.pack()
-    assert packed.dtype == np.float64 and packed.shape == (20,)
-    assert packed[18] == g.max_tilt and packed[19] == g.min_thrust_fraction
+    assert packed.dtype == np.float64 and packed.shape == (GAINS_SIZE,) == (22,)
+    assert packed[G_MAX_TILT] == g.max_tilt and packed[G_MIN_THRUST] == g.min_thrust_fraction
+    assert packed[G_TAN_TILT] == math.tan(g.max_tilt)
+    assert packed[G_COS_TILT] == math.cos(g.max_tilt)
 
 
 GAIN_FIELDS = [f"c{i}" for i in range(1, 13)] + [f"lam{i}" for i in range(1, 7)]
