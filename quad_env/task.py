@@ -13,8 +13,24 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quad_env.dynamics import DPHI, DPSI, DTHETA, DX, DY, DZ, PHI, PSI, THETA, X, Y, Z, wrap_angle
+from quad_env.dynamics import (
+    DPHI,
+    DPSI,
+    DTHETA,
+    DX,
+    DY,
+    DZ,
+    PARALLEL_MIN_BATCH,
+    PHI,
+    PSI,
+    THETA,
+    X,
+    Y,
+    Z,
+    wrap_angle,
+)
 from quad_env.ibs import PAPER_GAINS, IBSGains
+from quad_env.jit import serial_and_parallel
 from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
 from quad_env.references import reference_row
 from quad_env.scenarios import Scenario, get_scenario
@@ -119,11 +135,10 @@ def pack_config(reward: RewardConfig, max_error: float) -> np.ndarray:
     return cfg
 
 
-@nb.njit(cache=True, error_model="numpy")
 def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight, status, cfg,
              obs, err, reward, code):
-    ref_buf = np.empty((3, 4))
-    for r in range(state.shape[0]):
+    for r in nb.prange(state.shape[0]):
+        ref_buf = np.empty((3, 4))
         x = state[r]
         reference_row(ref[r], step[r] * dt, ref_buf)
         e = err[r]
@@ -182,6 +197,9 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
             rew -= cfg[C_PENALTY]
         reward[r] = rew
         code[r] = c
+
+
+_observe_serial, _observe_parallel = serial_and_parallel(_observe)
 
 
 @nb.njit(cache=True)
@@ -325,7 +343,8 @@ class TrackingTask:
 
     def _evaluate(self) -> None:
         loop = self.loop
-        _observe(loop.state, loop.ref, loop.step_count, self.rates.physics_dt, loop.u_applied,
+        observe = _observe_parallel if self.n >= PARALLEL_MIN_BATCH else _observe_serial
+        observe(loop.state, loop.ref, loop.step_count, self.rates.physics_dt, loop.u_applied,
                  self.prev_action, self.action_change, self._weight, loop.status, self._cfg,
                  self.obs, self.error,
                  self.reward, self.code)

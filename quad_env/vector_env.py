@@ -113,7 +113,9 @@ class QuadFIBSVectorEnv(VectorEnv):
         self.task.reset_rows(rows, [self.task.sample(self._rngs[i]) for i in rows])
 
     def _obs(self, rows: np.ndarray) -> np.ndarray:
-        return self.task.noisy_obs(rows, [self._rngs[i] for i in rows]).astype(np.float32)
+        # Without sensor noise no generator is drawn from: skip building the list of them.
+        rngs = [self._rngs[i] for i in rows] if self.task.scenario.sensor_noise > 0 else []
+        return self.task.noisy_obs(rows, rngs).astype(np.float32)
 
     def step(self, actions):
         task = self.task
