@@ -5,15 +5,19 @@ crazyflow (JAX) needs its own virtual environment::
     python3 -m venv /tmp/cfvenv && /tmp/cfvenv/bin/pip install crazyflow
     python -m experiments.bench_crazyflow --crazyflow-python /tmp/cfvenv/bin/python
 
-Both run at zero action, timed the same way (best of ``--repeats`` timings of ``--steps``
-vector steps after a warm-up, resets excluded), alternating so that host noise hits both; the
-figure is simulated seconds per wall second (num_envs × steps × 0.02 s / wall time).
+Both run at zero action, timed the same way (``--repeats`` alternating runs of each, every run
+one timing of ``--steps`` vector steps after a warm-up, resets excluded), so that host noise
+hits both; the
+figure is simulated seconds per wall second (num_envs × steps × 0.02 s / wall time). On a
+noisy host the ratio of each alternating pair says more than any single figure: the median of
+the pairs and best against best are printed.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import time
@@ -77,9 +81,12 @@ def main(argv: list[str] | None = None) -> int:
         ours.append(N_ENVS * args.steps * CONTROL_DT / quadfibs_seconds(N_ENVS, args.steps))
         theirs.append(N_ENVS * args.steps * CONTROL_DT
                       / crazyflow_seconds(args.crazyflow_python, N_ENVS, args.steps))
+    pairs = [a / b for a, b in zip(ours, theirs, strict=True)]
     print(f"QuadFIBS-v0      n={N_ENVS}: " + ", ".join(f"{v:,.0f}" for v in ours) + " sim-s/s")
     print(f"DroneReachPos-v0 n={N_ENVS}: " + ", ".join(f"{v:,.0f}" for v in theirs) + " sim-s/s")
-    print(f"ratio (best / best): {max(ours) / max(theirs):.2f}")
+    print("ratio per alternating pair: " + ", ".join(f"{r:.2f}" for r in pairs))
+    print(f"ratio, median of pairs: {statistics.median(pairs):.2f}; "
+          f"best / best: {max(ours) / max(theirs):.2f}")
     return 0
 
 
