@@ -1,8 +1,8 @@
 """Where a physics step goes: the closed-loop kernel's parts timed alone.
 
 ``python -m experiments.profile_kernel`` — 1024 ``train`` vehicles a few control steps in;
-the reference, the IBS and the plant derivative each called for every vehicle on one thread,
-then the whole kernel on one thread and on all. Figures in docs/benchmarks.md ("Where the
+the reference and the IBS each called for every vehicle on one thread, the plant's RK4 step
+through its block kernel on one thread, then the whole kernel on one thread and on all. Figures in docs/benchmarks.md ("Where the
 time goes"); as with ``quadfibs bench``, compare ratios within one run.
 """
 
@@ -14,7 +14,7 @@ import numba as nb
 import numpy as np
 
 from experiments.bench import best_of
-from quad_env.dynamics import derivative_row
+from quad_env.dynamics import _rk4_batch_serial
 from quad_env.ibs import ibs_row
 from quad_env.references import reference_row
 
@@ -47,18 +47,6 @@ def _ibs(state, ref, nominal, gains, integ, comp, reps):
     return total
 
 
-@nb.njit
-def _derivatives(state, plant, reps):
-    dx = np.empty(state.shape[1])
-    force, air = np.zeros(3), np.zeros(3)
-    total = 0.0
-    for _ in range(reps):
-        for r in range(state.shape[0]):
-            derivative_row(state[r], state[r, 12:16], plant[r], force, air, 1.0, 1.0, dx)
-            total += dx[1]
-    return total
-
-
 def _best(fn: Callable[[], object], repeats: int = 3) -> float:
     """:func:`experiments.bench.best_of` after one untimed call (compilation, caches)."""
     fn()
@@ -83,10 +71,13 @@ def profile() -> dict[str, float]:
         "reference_row": _best(lambda: _references(loop.ref, REPS)),
         "ibs_row (with its reference)": _best(lambda: _ibs(
             loop.state, loop.ref, loop.nominal, loop._gains, integ, comp, REPS)),
-        "derivative_row (4 per RK4 step)": _best(lambda: _derivatives(loop.state, loop.plant,
-                                                                      REPS)),
     }
     out = {k: v / (REPS * N) * 1e9 for k, v in out.items()}
+    # The plant alone: RK4 steps (four derivative_block calls each) through the block kernel.
+    state, cmd = loop.state.copy(), np.ascontiguousarray(loop.state[:, 12:16])
+    zeros, crashed = np.zeros((N, 3)), np.zeros(N, dtype=np.bool_)
+    out["plant RK4 step (4 derivatives), one thread"] = _best(lambda: _rk4_batch_serial(
+        state, cmd, loop.plant, zeros, zeros, DT, REPS, crashed)) / (REPS * N) * 1e9
     substeps = loop.rates.substeps
     for name, kernel in (("kernel, one thread", _advance_serial),
                          ("kernel, all threads", _advance_parallel)):
@@ -106,4 +97,4 @@ def profile() -> dict[str, float]:
 
 if __name__ == "__main__":  # pragma: no cover
     for what, ns in profile().items():
-        print(f"{what:40s} {ns:8.1f} ns per vehicle")
+        print(f"{what:48s} {ns:8.1f} ns per vehicle")

@@ -111,17 +111,22 @@ def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
 
 
 @row
+def ground_effect_of(z: float, on: float, radius: float, height: float) -> float:
+    """:func:`ground_effect` from the plant's entries: ``on`` (P_GROUND), R and h [m]."""
+    if on == 0.0:
+        return 0.0
+    z_rotor = max(z + height, 0.5 * radius)
+    return max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
+
+
+@row
 def ground_effect(z: float, p: np.ndarray) -> float:
     """Share k_ge of the induced velocity removed near the floor (eq. 6 corrected).
 
     δv = v(R/4z_r)² with the rotor height z_r = max(z + h, R/2) (finite as z → 0), minus its
     value at two radii so that it vanishes exactly above z_r = 2R.
     """
-    if p[P_GROUND] == 0.0:
-        return 0.0
-    radius = p[P_RADIUS]
-    z_rotor = max(z + p[P_HEIGHT], 0.5 * radius)
-    return max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
+    return ground_effect_of(z, p[P_GROUND], p[P_RADIUS], p[P_HEIGHT])
 
 
 @row
@@ -134,19 +139,301 @@ def wrap_angle(angle: float) -> float:
     return shifted % (2.0 * math.pi) - math.pi
 
 
+# --- The plant over a block of vehicles -------------------------------------------------------
+# A block holds up to LANES vehicles in structure-of-arrays layout: states (20, lanes), plant
+# vectors (PLANT_SIZE, lanes), one vehicle per column. Every stage of the derivative is a loop
+# over the lanes with no calls in it (the trigonometry has a loop of its own) and no branch
+# that cannot become a select, so the compiler evaluates several vehicles per instruction.
+# Each lane does the scalar arithmetic in the scalar order (no fastmath: no reassociation, no
+# fused multiply-add), so a vehicle's result does not depend on its lane, its block or the
+# batch size: batch = loop bit for bit.
+
+LANES = 16
+"""Vehicles per block (a block's scratch, ≈ 25 kB, stays in the L1 cache)."""
+
+(T_CF, T_SF, T_CT, T_ST, T_CP, T_SP, T_R00, T_R01, T_R02, T_R10, T_R11, T_R12, T_R20, T_R21,
+ T_R22, T_VWX, T_VWY, T_VWZ, T_VBX, T_VBY, T_VBZ, T_RHO_A, T_K_T, T_DESCENT, T_K_GE,
+ T_APPARENT, T_OMEGA_R, T_OMEGA_R_DOT, T_FBX, T_FBY, T_FBZ, T_TX, T_TY, T_TZ) = range(34)
+T_SIZE = 34
+"""Rows of a block's scratch ``(T_SIZE, lanes)``: trigonometry, R, air-relative velocity in
+the world and body frames, per-vehicle rotor constants, Ω_r, Ω̇_r and the load sums."""
+
+
 @row
-def _rotor_omega_dot(x: np.ndarray, omega_cmd: np.ndarray, p: np.ndarray, dx: np.ndarray) -> float:
-    """Motor lag Ω̇ᵢ = (clip(Ω_cmd,ᵢ) − Ωᵢ)/τᵢ into ``dx[12:16]``; returns Ω̇_r = Σ sᵢΩ̇ᵢ."""
-    omega_r_dot = 0.0
+def derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, n):
+    """Time derivatives of the ``n`` vehicles in the first lanes of a block.
+
+    Args:
+        s: states ``(20, lanes)``, one vehicle per column.
+        cmd: commanded rotor speeds ``(4, lanes)`` [rad/s] (clipped to the limits here).
+        p: packed plant vectors ``(PLANT_SIZE, lanes)`` (see :func:`quad_env.params.pack_plant`).
+        force: external world-frame forces ``(3, lanes)`` [N] (the paper's force wind).
+        air: world-frame air velocities ``(3, lanes)`` [m/s] (airspeed wind; the design model,
+            which has no aerodynamics, ignores it).
+        mass_scale: multipliers on the mass ``(lanes,)`` (payload change) [-].
+        inertia_scale: multipliers on Ixx, Iyy, Izz ``(lanes,)`` [-].
+        ds: output ``(20, lanes)``.
+        tmp: scratch ``(T_SIZE, lanes)``.
+        n: lanes in use.
+    """
+    for v in range(n):
+        tmp[T_CF, v] = math.cos(s[PHI, v])
+        tmp[T_SF, v] = math.sin(s[PHI, v])
+        tmp[T_CT, v] = math.cos(s[THETA, v])
+        tmp[T_ST, v] = math.sin(s[THETA, v])
+        tmp[T_CP, v] = math.cos(s[PSI, v])
+        tmp[T_SP, v] = math.sin(s[PSI, v])
+    # Each stage owns its loop over the lanes: an inlined call inside the loop would bring the
+    # refcount calls of its array arguments into the loop body and stop the vectoriser.
+    _kinematics(s, cmd, p, air, ds, tmp, n)
     for i in range(4):
-        tau = p[P_TAU1 + i]
-        if tau > 0.0:
-            cmd = min(max(omega_cmd[i], p[P_OMEGA_MIN]), p[P_OMEGA_MAX])
-            dx[12 + i] = (cmd - x[12 + i]) / tau
-        else:
-            dx[12 + i] = 0.0
-        omega_r_dot += SPIN[i] * dx[12 + i]
-    return omega_r_dot
+        _rotor_loads(s, p, ds, tmp, i, n)
+    _body_accelerations(s, p, force, mass_scale, inertia_scale, ds, tmp, n)
+    for v in range(n):
+        if p[P_MODEL, v] == DESIGN_MODEL:
+            _design_lane(s, p, force, mass_scale[v], inertia_scale[v], ds, tmp, v)
+
+
+@row
+def _kinematics(s, cmd, p, air, ds, tmp, n):
+    """R, the air-relative velocity, motor lag, kinematics and per-vehicle rotor constants."""
+    for v in range(n):
+        cf, sf, ct, st = tmp[T_CF, v], tmp[T_SF, v], tmp[T_CT, v], tmp[T_ST, v]
+        cp, sp = tmp[T_CP, v], tmp[T_SP, v]
+        # R (eq. 1); its third column is the thrust direction in the world frame.
+        r00 = ct * cp
+        r01 = sf * st * cp - cf * sp
+        r02 = cf * st * cp + sf * sp
+        r10 = ct * sp
+        r11 = cf * cp + sf * st * sp
+        r12 = cf * st * sp - sf * cp
+        r20 = -st
+        r21 = sf * ct
+        r22 = cf * ct
+        tmp[T_R00, v] = r00
+        tmp[T_R01, v] = r01
+        tmp[T_R02, v] = r02
+        tmp[T_R10, v] = r10
+        tmp[T_R11, v] = r11
+        tmp[T_R12, v] = r12
+        tmp[T_R20, v] = r20
+        tmp[T_R21, v] = r21
+        tmp[T_R22, v] = r22
+        omega_r = 0.0
+        omega_r_dot = 0.0
+        for i in range(4):
+            omega_r += SPIN[i] * s[12 + i, v]
+            # Motor lag Ω̇ᵢ = (clip(Ω_cmd,ᵢ) − Ωᵢ)/τᵢ (τᵢ = 0: RK4 sets the speed, Ω̇ᵢ = 0).
+            tau = p[P_TAU1 + i, v]
+            clipped = min(max(cmd[i, v], p[P_OMEGA_MIN, v]), p[P_OMEGA_MAX, v])
+            rate = (clipped - s[12 + i, v]) / tau if tau > 0.0 else 0.0
+            ds[12 + i, v] = rate
+            omega_r_dot += SPIN[i] * rate
+        tmp[T_OMEGA_R, v] = omega_r
+        tmp[T_OMEGA_R_DOT, v] = omega_r_dot
+        ds[PHI, v] = s[DPHI, v]
+        ds[THETA, v] = s[DTHETA, v]
+        ds[PSI, v] = s[DPSI, v]
+        ds[Z, v] = s[DZ, v]
+        ds[X, v] = s[DX, v]
+        ds[Y, v] = s[DY, v]
+        # Air-relative velocity v − w (world) and v_b = Rᵀ (v − w) (body).
+        vwx, vwy, vwz = s[DX, v] - air[0, v], s[DY, v] - air[1, v], s[DZ, v] - air[2, v]
+        tmp[T_VWX, v] = vwx
+        tmp[T_VWY, v] = vwy
+        tmp[T_VWZ, v] = vwz
+        tmp[T_VBX, v] = r00 * vwx + r10 * vwy + r20 * vwz
+        tmp[T_VBY, v] = r01 * vwx + r11 * vwy + r21 * vwz
+        tmp[T_VBZ, v] = r02 * vwx + r12 * vwy + r22 * vwz
+        radius = p[P_RADIUS, v]
+        rho = p[P_RHO, v]
+        area = math.pi * radius * radius
+        rho_a = rho * area
+        tmp[T_RHO_A, v] = rho_a
+        tmp[T_K_T, v] = p[P_SIGMA_A, v] * rho_a
+        # Vortex-ring clamp: the hover induced velocity of the nominal vehicle.
+        v_hover = math.sqrt(p[P_MASS, v] * p[P_G, v] / (8.0 * rho_a))
+        tmp[T_DESCENT, v] = -DESCENT_CLAMP * v_hover
+        tmp[T_K_GE, v] = ground_effect_of(s[Z, v], p[P_GROUND, v], radius, p[P_HEIGHT, v])
+        tmp[T_APPARENT, v] = APPARENT_MASS * rho * radius**3
+        tmp[T_FBX, v] = 0.0
+        tmp[T_FBY, v] = 0.0
+        tmp[T_FBZ, v] = 0.0
+        tmp[T_TX, v] = 0.0
+        tmp[T_TY, v] = 0.0
+        tmp[T_TZ, v] = 0.0
+
+
+@row
+def _rotor_loads(s, p, ds, tmp, i, n):
+    """Rotor ``i`` of every lane: inflow rate, blade-element loads (eqs. 2–6), their sums."""
+    for v in range(n):
+        arm = p[P_ARM, v]
+        h = p[P_HEIGHT, v]
+        radius = p[P_RADIUS, v]
+        theta0 = p[P_THETA0, v]
+        theta_tw = p[P_THETA_TW, v]
+        cd = p[P_CD, v]
+        lift_slope = p[P_LIFT_SLOPE, v]
+        k_t = tmp[T_K_T, v]
+        apparent_mass = tmp[T_APPARENT, v]
+        dphi, dtheta, dpsi = s[DPHI, v], s[DTHETA, v], s[DPSI, v]
+        omega = s[12 + i, v]
+        vi = max(s[16 + i, v], 0.0)
+        rx = ROTOR_X[i] * arm
+        ry = ROTOR_Y[i] * arm
+        # Rotor hub velocity v_b + ω × rᵢ with rᵢ = (rx, ry, h).
+        vx = tmp[T_VBX, v] + dtheta * h - dpsi * ry
+        vy = tmp[T_VBY, v] + dpsi * rx - dphi * h
+        vc = max(tmp[T_VBZ, v] + dphi * ry - dtheta * rx, tmp[T_DESCENT, v])
+        vxy2 = vx * vx + vy * vy
+        lam = vc + vi
+        # Momentum theory: 2ρA·vᵢ·|v_rotor + vᵢ| is the thrust the induced flow carries.
+        momentum = 2.0 * tmp[T_RHO_A, v] * vi * math.sqrt(vxy2 + lam * lam)
+        tip = omega * radius
+        # Inflow with the ground-effect correction (eq. 6 corrected: δv = vᵢ(R/4z)²).
+        lam_v = vc + vi * (1.0 - tmp[T_K_GE, v])
+        # Eq. (2) multiplied out by (ΩR)²: λ(ΩR)² = (ΩR)·lam_v, μ²(ΩR)² = vxy².
+        thrust = k_t * ((tip * tip / 6.0 + vxy2 / 4.0) * theta0
+                        - (tip * tip + vxy2) * theta_tw / 8.0 - tip * lam_v / 4.0)
+        # A thrust coefficient error scales the blade loads; the inflow follows the true thrust.
+        thrust = max(thrust, 0.0) * p[P_THRUST_SCALE, v]
+        # Eq. (3): hub force, opposite to the in-plane airspeed of the hub.
+        hub = k_t * (tip * cd / (4.0 * lift_slope) + lam_v * (theta0 - 0.5 * theta_tw) / 4.0)
+        hx = -hub * vx
+        hy = -hub * vy
+        # Eq. (4): drag torque on the rotor; the body feels −sᵢQᵢ.
+        q = (
+            k_t
+            * radius
+            * ((tip * tip + vxy2) * cd / (8.0 * lift_slope)
+               + lam_v * (tip * theta0 / 6.0 - tip * theta_tw / 8.0 - lam_v / 4.0))
+            * p[P_TORQUE_SCALE, v]
+        )
+        # Eq. (5): rolling moment about the in-plane airspeed direction, sign set by the spin.
+        rm = -SPIN[i] * k_t * radius * (tip * (theta0 / 6.0 - theta_tw / 8.0) - lam_v / 8.0)
+        # Below OMEGA_AERO_MIN the blade loads are zero: only the induced flow decays. Written as
+        # selects (each sum keeps its value) so that the lanes stay branch-free.
+        idle = omega < OMEGA_AERO_MIN
+        # Pitt–Peters apparent mass: the induced velocity relaxes to the momentum value.
+        ds[16 + i, v] = -momentum / apparent_mass if idle else (thrust - momentum) / apparent_mass
+        fbx, fby, fbz = tmp[T_FBX, v], tmp[T_FBY, v], tmp[T_FBZ, v]
+        tx, ty, tz = tmp[T_TX, v], tmp[T_TY, v], tmp[T_TZ, v]
+        tmp[T_FBX, v] = fbx if idle else fbx + hx
+        tmp[T_FBY, v] = fby if idle else fby + hy
+        tmp[T_FBZ, v] = fbz if idle else fbz + thrust
+        # Σ rᵢ × Fᵢ with Fᵢ = (hx, hy, T) (erratum 8) plus the rolling moments.
+        tmp[T_TX, v] = tx if idle else tx + (ry * thrust - h * hy + rm * vx)
+        tmp[T_TY, v] = ty if idle else ty + (h * hx - rx * thrust + rm * vy)
+        tmp[T_TZ, v] = tz if idle else tz + (rx * hy - ry * hx - SPIN[i] * q)
+
+
+@row
+def _body_accelerations(s, p, force, mass_scale, inertia_scale, ds, tmp, n):
+    """Rigid-body accelerations of every lane from the summed rotor loads and body drag."""
+    for v in range(n):
+        m = p[P_MASS, v] * mass_scale[v]
+        ixx = p[P_IXX, v] * inertia_scale[v]
+        iyy = p[P_IYY, v] * inertia_scale[v]
+        izz = p[P_IZZ, v] * inertia_scale[v]
+        jtp = p[P_JTP, v]
+        dphi, dtheta, dpsi = s[DPHI, v], s[DTHETA, v], s[DPSI, v]
+        omega_r = tmp[T_OMEGA_R, v]
+        tz = tmp[T_TZ, v] - jtp * tmp[T_OMEGA_R_DOT, v]
+        ds[DPHI, v] = (dtheta * dpsi * (iyy - izz) - jtp * dtheta * omega_r + tmp[T_TX, v]) / ixx
+        ds[DTHETA, v] = (dphi * dpsi * (izz - ixx) + jtp * dphi * omega_r + tmp[T_TY, v]) / iyy
+        ds[DPSI, v] = (dtheta * dphi * (ixx - iyy) + tz) / izz
+        drag = p[P_BODY_DRAG, v]
+        vwx, vwy, vwz = tmp[T_VWX, v], tmp[T_VWY, v], tmp[T_VWZ, v]
+        fbx, fby, fbz = tmp[T_FBX, v], tmp[T_FBY, v], tmp[T_FBZ, v]
+        fwx = (tmp[T_R00, v] * fbx + tmp[T_R01, v] * fby + tmp[T_R02, v] * fbz + force[0, v]
+               - drag * vwx * abs(vwx))
+        fwy = (tmp[T_R10, v] * fbx + tmp[T_R11, v] * fby + tmp[T_R12, v] * fbz + force[1, v]
+               - drag * vwy * abs(vwy))
+        fwz = (tmp[T_R20, v] * fbx + tmp[T_R21, v] * fby + tmp[T_R22, v] * fbz + force[2, v]
+               - drag * vwz * abs(vwz))
+        ds[DZ, v] = fwz / m - p[P_G, v]
+        ds[DX, v] = fwx / m
+        ds[DY, v] = fwy / m
+
+
+@row
+def _design_lane(s, p, force, mass_scale, inertia_scale, ds, tmp, v):
+    """Lane ``v`` under the design model, eq. (7) with the corrected b's (erratum 2)."""
+    m = p[P_MASS, v] * mass_scale
+    ixx = p[P_IXX, v] * inertia_scale
+    iyy = p[P_IYY, v] * inertia_scale
+    izz = p[P_IZZ, v] * inertia_scale
+    jtp = p[P_JTP, v]
+    g = p[P_G, v]
+    dphi, dtheta, dpsi = s[DPHI, v], s[DTHETA, v], s[DPSI, v]
+    omega_r = tmp[T_OMEGA_R, v]
+    b = p[P_B, v] * p[P_THRUST_SCALE, v]
+    d = p[P_D, v] * p[P_TORQUE_SCALE, v]
+    u1, u2, u3, u4 = rotor_map(s[12, v] ** 2, s[13, v] ** 2, s[14, v] ** 2, s[15, v] ** 2, b,
+                               p[P_ARM, v], d)
+    ds[DPHI, v] = dtheta * dpsi * (iyy - izz) / ixx - dtheta * jtp / ixx * omega_r + u2 / ixx
+    ds[DTHETA, v] = dphi * dpsi * (izz - ixx) / iyy + dphi * jtp / iyy * omega_r + u3 / iyy
+    ds[DPSI, v] = dtheta * dphi * (ixx - iyy) / izz + u4 / izz
+    ds[DZ, v] = -g + (tmp[T_R22, v] * u1 + force[2, v]) / m
+    ds[DX, v] = (tmp[T_R02, v] * u1 + force[0, v]) / m
+    ds[DY, v] = (tmp[T_R12, v] * u1 + force[1, v]) / m
+    for i in range(4):
+        ds[16 + i, v] = 0.0
+
+
+@row
+def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k1, k2, k3, k4, xs, tmp, n,
+              crashed):
+    """Advance the ``n`` vehicles of a block by one RK4 step of ``dt`` seconds in place.
+
+    Arrays as :func:`derivative_block`; ``k1``–``k4`` and ``xs`` are scratch ``(20, lanes)``;
+    ``crashed (lanes,)`` is set True for a vehicle that crashes (never reset here). The rotor
+    command is held over the step. Ground contact is handled after the step: below z = 0 the
+    vehicle rests on the floor; touching it faster than :data:`CRASH_SPEED` is a crash.
+    """
+    for v in range(n):
+        for i in range(4):
+            if p[P_TAU1 + i, v] <= 0.0:
+                # No motor lag on this rotor: its speed follows the command at once.
+                s[12 + i, v] = min(max(cmd[i, v], p[P_OMEGA_MIN, v]), p[P_OMEGA_MAX, v])
+    derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, k1, tmp, n)
+    for j in range(STATE_SIZE):
+        for v in range(n):
+            xs[j, v] = s[j, v] + 0.5 * dt * k1[j, v]
+    derivative_block(xs, cmd, p, force, air, mass_scale, inertia_scale, k2, tmp, n)
+    for j in range(STATE_SIZE):
+        for v in range(n):
+            xs[j, v] = s[j, v] + 0.5 * dt * k2[j, v]
+    derivative_block(xs, cmd, p, force, air, mass_scale, inertia_scale, k3, tmp, n)
+    for j in range(STATE_SIZE):
+        for v in range(n):
+            xs[j, v] = s[j, v] + dt * k3[j, v]
+    derivative_block(xs, cmd, p, force, air, mass_scale, inertia_scale, k4, tmp, n)
+    for j in range(STATE_SIZE):
+        for v in range(n):
+            s[j, v] += dt / 6.0 * (k1[j, v] + 2.0 * k2[j, v] + 2.0 * k3[j, v] + k4[j, v])
+    for v in range(n):
+        if s[Z, v] < 0.0:
+            if s[DZ, v] < -CRASH_SPEED:
+                crashed[v] = True
+            # Resting on the floor: no penetration, no sliding, level attitude.
+            s[Z, v] = 0.0
+            s[DZ, v] = max(s[DZ, v], 0.0)
+            s[DX, v] = 0.0
+            s[DY, v] = 0.0
+            s[PHI, v] = 0.0
+            s[THETA, v] = 0.0
+            s[DPHI, v] = 0.0
+            s[DTHETA, v] = 0.0
+            s[DPSI, v] = 0.0
+
+
+@row
+def _column(values, out, v):
+    """Copy ``values (k,)`` into column ``v`` of ``out (k, lanes)``."""
+    for j in range(values.shape[0]):
+        out[j, v] = values[j]
 
 
 @row
@@ -160,219 +447,69 @@ def derivative_row(
     inertia_scale: float,
     dx: np.ndarray,
 ) -> None:
-    """Time derivative of one vehicle's state.
+    """Time derivative of one vehicle's state: :func:`derivative_block` with one lane.
 
     Args:
         x: state ``(20,)``.
         omega_cmd: commanded rotor speeds ``(4,)`` [rad/s] (clipped to the limits here).
         p: packed plant vector ``(PLANT_SIZE,)`` (see :func:`quad_env.params.pack_plant`).
         force_ext: external world-frame force ``(3,)`` [N] (the paper's force wind).
-        air: world-frame air velocity ``(3,)`` [m/s] (airspeed wind; the design model, which
-            has no aerodynamics, ignores it).
+        air: world-frame air velocity ``(3,)`` [m/s].
         mass_scale: multiplier on the mass (payload change) [-].
         inertia_scale: multiplier on Ixx, Iyy, Izz [-].
         dx: output ``(20,)``.
     """
-    m = p[P_MASS] * mass_scale
-    ixx = p[P_IXX] * inertia_scale
-    iyy = p[P_IYY] * inertia_scale
-    izz = p[P_IZZ] * inertia_scale
-    jtp = p[P_JTP]
-    arm = p[P_ARM]
-    g = p[P_G]
-    phi, dphi, theta, dtheta, psi, dpsi = x[0], x[1], x[2], x[3], x[4], x[5]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    # Third column of R (eq. 1): the thrust direction in the world frame.
-    r02 = cf * st * cp + sf * sp
-    r12 = cf * st * sp - sf * cp
-    r22 = cf * ct
-    omega_r = 0.0
-    for i in range(4):
-        omega_r += SPIN[i] * x[12 + i]
-    omega_r_dot = _rotor_omega_dot(x, omega_cmd, p, dx)
-    dx[0] = dphi
-    dx[2] = dtheta
-    dx[4] = dpsi
-    dx[6] = x[7]
-    dx[8] = x[9]
-    dx[10] = x[11]
-
-    if p[P_MODEL] == DESIGN_MODEL:
-        # Design model, eq. (7) with the corrected b's (erratum 2).
-        b = p[P_B] * p[P_THRUST_SCALE]
-        d = p[P_D] * p[P_TORQUE_SCALE]
-        u1, u2, u3, u4 = rotor_map(x[12] ** 2, x[13] ** 2, x[14] ** 2, x[15] ** 2, b, arm, d)
-        dx[1] = dtheta * dpsi * (iyy - izz) / ixx - dtheta * jtp / ixx * omega_r + u2 / ixx
-        dx[3] = dphi * dpsi * (izz - ixx) / iyy + dphi * jtp / iyy * omega_r + u3 / iyy
-        dx[5] = dtheta * dphi * (ixx - iyy) / izz + u4 / izz
-        dx[7] = -g + (r22 * u1 + force_ext[2]) / m
-        dx[9] = (r02 * u1 + force_ext[0]) / m
-        dx[11] = (r12 * u1 + force_ext[1]) / m
-        for i in range(4):
-            dx[16 + i] = 0.0
-        return
-
-    # Full plant. Air-relative velocity in the body frame v_b = Rᵀ (v − w).
-    r00 = ct * cp
-    r01 = sf * st * cp - cf * sp
-    r10 = ct * sp
-    r11 = cf * cp + sf * st * sp
-    r20 = -st
-    r21 = sf * ct
-    vwx, vwy, vwz = x[9] - air[0], x[11] - air[1], x[7] - air[2]
-    vbx = r00 * vwx + r10 * vwy + r20 * vwz
-    vby = r01 * vwx + r11 * vwy + r21 * vwz
-    vbz = r02 * vwx + r12 * vwy + r22 * vwz
-
-    radius = p[P_RADIUS]
-    rho = p[P_RHO]
-    sigma_a = p[P_SIGMA_A]
-    lift_slope = p[P_LIFT_SLOPE]
-    theta0 = p[P_THETA0]
-    theta_tw = p[P_THETA_TW]
-    cd = p[P_CD]
-    h = p[P_HEIGHT]
-    area = math.pi * radius * radius
-    rho_a = rho * area
-    k_t = sigma_a * rho_a
-    # Vortex-ring clamp: the hover induced velocity of the nominal vehicle.
-    v_hover = math.sqrt(p[P_MASS] * g / (8.0 * rho_a))
-    descent_limit = -DESCENT_CLAMP * v_hover
-    k_ge = ground_effect(x[6], p)
-
-    fbx = 0.0
-    fby = 0.0
-    fbz = 0.0
-    tx = 0.0
-    ty = 0.0
-    tz = 0.0
-    apparent_mass = APPARENT_MASS * rho * radius**3
-    for i in range(4):
-        omega = x[12 + i]
-        vi = max(x[16 + i], 0.0)
-        rx = ROTOR_X[i] * arm
-        ry = ROTOR_Y[i] * arm
-        # Rotor hub velocity v_b + ω × rᵢ with rᵢ = (rx, ry, h).
-        vx = vbx + dtheta * h - dpsi * ry
-        vy = vby + dpsi * rx - dphi * h
-        vc = max(vbz + dphi * ry - dtheta * rx, descent_limit)
-        vxy2 = vx * vx + vy * vy
-        lam = vc + vi
-        # Momentum theory: 2ρA·vᵢ·|v_rotor + vᵢ| is the thrust the induced flow carries.
-        momentum = 2.0 * rho_a * vi * math.sqrt(vxy2 + lam * lam)
-        if omega < OMEGA_AERO_MIN:
-            dx[16 + i] = -momentum / apparent_mass
-            continue
-        tip = omega * radius
-        # Inflow with the ground-effect correction (eq. 6 corrected: δv = vᵢ(R/4z)²).
-        lam_v = vc + vi * (1.0 - k_ge)
-        # Eq. (2) multiplied out by (ΩR)²: λ(ΩR)² = (ΩR)·lam_v, μ²(ΩR)² = vxy².
-        thrust = k_t * ((tip * tip / 6.0 + vxy2 / 4.0) * theta0
-                        - (tip * tip + vxy2) * theta_tw / 8.0 - tip * lam_v / 4.0)
-        # A thrust coefficient error scales the blade loads; the inflow follows the true thrust.
-        thrust = max(thrust, 0.0) * p[P_THRUST_SCALE]
-        # Pitt–Peters apparent mass: the induced velocity relaxes to the momentum value.
-        dx[16 + i] = (thrust - momentum) / apparent_mass
-        # Eq. (3): hub force, opposite to the in-plane airspeed of the hub.
-        hub = k_t * (tip * cd / (4.0 * lift_slope) + lam_v * (theta0 - 0.5 * theta_tw) / 4.0)
-        hx = -hub * vx
-        hy = -hub * vy
-        # Eq. (4): drag torque on the rotor; the body feels −sᵢQᵢ.
-        q = (
-            k_t
-            * radius
-            * ((tip * tip + vxy2) * cd / (8.0 * lift_slope)
-               + lam_v * (tip * theta0 / 6.0 - tip * theta_tw / 8.0 - lam_v / 4.0))
-            * p[P_TORQUE_SCALE]
-        )
-        # Eq. (5): rolling moment about the in-plane airspeed direction, sign set by the spin.
-        rm = -SPIN[i] * k_t * radius * (tip * (theta0 / 6.0 - theta_tw / 8.0) - lam_v / 8.0)
-        fbx += hx
-        fby += hy
-        fbz += thrust
-        # Σ rᵢ × Fᵢ with Fᵢ = (hx, hy, T) (erratum 8) plus the rolling moments.
-        tx += ry * thrust - h * hy + rm * vx
-        ty += h * hx - rx * thrust + rm * vy
-        tz += rx * hy - ry * hx - SPIN[i] * q
-
-    tz -= jtp * omega_r_dot
-    dx[1] = (dtheta * dpsi * (iyy - izz) - jtp * dtheta * omega_r + tx) / ixx
-    dx[3] = (dphi * dpsi * (izz - ixx) + jtp * dphi * omega_r + ty) / iyy
-    dx[5] = (dtheta * dphi * (ixx - iyy) + tz) / izz
-    drag = p[P_BODY_DRAG]
-    fwx = r00 * fbx + r01 * fby + r02 * fbz + force_ext[0] - drag * vwx * abs(vwx)
-    fwy = r10 * fbx + r11 * fby + r12 * fbz + force_ext[1] - drag * vwy * abs(vwy)
-    fwz = r20 * fbx + r21 * fby + r22 * fbz + force_ext[2] - drag * vwz * abs(vwz)
-    dx[7] = fwz / m - g
-    dx[9] = fwx / m
-    dx[11] = fwy / m
-
-
-@row
-def rk4_row(
-    x: np.ndarray,
-    omega_cmd: np.ndarray,
-    p: np.ndarray,
-    force_ext: np.ndarray,
-    air: np.ndarray,
-    mass_scale: float,
-    inertia_scale: float,
-    dt: float,
-    work: np.ndarray,
-) -> bool:
-    """Advance one vehicle by one RK4 step of ``dt`` seconds in place; returns True on a crash.
-
-    ``work`` is scratch space ``(5, 20)``. The rotor command is held over the step. Ground
-    contact is handled after the step: below z = 0 the vehicle rests on the floor; touching it
-    faster than :data:`CRASH_SPEED` is a crash.
-    """
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    xs = work[4]
-    for i in range(4):
-        if p[P_TAU1 + i] <= 0.0:
-            # No motor lag on this rotor: its speed follows the command at once.
-            x[12 + i] = min(max(omega_cmd[i], p[P_OMEGA_MIN]), p[P_OMEGA_MAX])
-    derivative_row(x, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k1)
+    s = np.empty((STATE_SIZE, 1))
+    cmd = np.empty((4, 1))
+    pb = np.empty((p.shape[0], 1))
+    f = np.empty((3, 1))
+    w = np.empty((3, 1))
+    _column(x, s, 0)
+    _column(omega_cmd, cmd, 0)
+    _column(p, pb, 0)
+    _column(force_ext, f, 0)
+    _column(air, w, 0)
+    ds = np.empty((STATE_SIZE, 1))
+    derivative_block(s, cmd, pb, f, w, np.full(1, mass_scale), np.full(1, inertia_scale), ds,
+                     np.empty((T_SIZE, 1)), 1)
     for j in range(STATE_SIZE):
-        xs[j] = x[j] + 0.5 * dt * k1[j]
-    derivative_row(xs, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k2)
-    for j in range(STATE_SIZE):
-        xs[j] = x[j] + 0.5 * dt * k2[j]
-    derivative_row(xs, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k3)
-    for j in range(STATE_SIZE):
-        xs[j] = x[j] + dt * k3[j]
-    derivative_row(xs, omega_cmd, p, force_ext, air, mass_scale, inertia_scale, k4)
-    for j in range(STATE_SIZE):
-        x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    crashed = False
-    if x[Z] < 0.0:
-        if x[DZ] < -CRASH_SPEED:
-            crashed = True
-        # Resting on the floor: no penetration, no sliding, level attitude.
-        x[Z] = 0.0
-        x[DZ] = max(x[DZ], 0.0)
-        x[DX] = 0.0
-        x[DY] = 0.0
-        x[PHI] = 0.0
-        x[THETA] = 0.0
-        x[DPHI] = 0.0
-        x[DTHETA] = 0.0
-        x[DPSI] = 0.0
-    return crashed
+        dx[j] = ds[j, 0]
 
 
 def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
-    for r in nb.prange(state.shape[0]):
-        work = np.empty((5, STATE_SIZE))
+    n = state.shape[0]
+    for b in nb.prange((n + LANES - 1) // LANES):
+        lo = b * LANES
+        lanes = min(LANES, n - lo)
+        s = np.empty((STATE_SIZE, LANES))
+        cmd = np.empty((4, LANES))
+        p = np.empty((plant.shape[1], LANES))
+        f = np.empty((3, LANES))
+        w = np.empty((3, LANES))
+        k1, k2, k3, k4, xs = (np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
+                              np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
+                              np.empty((STATE_SIZE, LANES)))
+        tmp = np.empty((T_SIZE, LANES))
+        ones = np.ones(LANES)
+        hit = np.zeros(LANES, dtype=np.bool_)
+        for v in range(lanes):
+            r = lo + v
+            for j in range(STATE_SIZE):
+                s[j, v] = state[r, j]
+            for j in range(4):
+                cmd[j, v] = omega_cmd[r, j]
+            for j in range(plant.shape[1]):
+                p[j, v] = plant[r, j]
+            for j in range(3):
+                f[j, v] = force_ext[r, j]
+                w[j, v] = air[r, j]
         for _ in range(n_steps):
-            if rk4_row(state[r], omega_cmd[r], plant[r], force_ext[r], air[r], 1.0, 1.0, dt,
-                       work):
-                crashed[r] = True
+            rk4_block(s, cmd, p, f, w, ones, ones, dt, k1, k2, k3, k4, xs, tmp, lanes, hit)
+        for v in range(lanes):
+            r = lo + v
+            for j in range(STATE_SIZE):
+                state[r, j] = s[j, v]
+            crashed[r] = hit[v]
 
 
 _rk4_batch_serial, _rk4_batch_parallel = serial_and_parallel(_rk4_batch)

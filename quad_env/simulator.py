@@ -21,13 +21,15 @@ from quad_env.dynamics import (
     DX,
     DY,
     DZ,
+    LANES,
     PARALLEL_MIN_BATCH,
     PSI,
     STATE_SIZE,
+    T_SIZE,
     X,
     Y,
     Z,
-    rk4_row,
+    rk4_block,
 )
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
 from quad_env.jit import kernel, row, serial_and_parallel
@@ -227,58 +229,106 @@ def _init_turbulence(coef, dist, rows, turb):
 
 def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
              n_sub, n_rk4, u_out, sat_out, turb_coef, turb):
-    for r in nb.prange(state.shape[0]):
-        if status[r] != STATUS_OK:
+    n = state.shape[0]
+    for b in nb.prange((n + LANES - 1) // LANES):
+        # One block of up to LANES running vehicles: the IBS per vehicle, the plant and RK4
+        # for the block at once (dynamics.rk4_block), in structure-of-arrays scratch.
+        rows = np.empty(LANES, dtype=np.int64)
+        lanes = 0
+        for r in range(b * LANES, min(n, (b + 1) * LANES)):
+            if status[r] == STATUS_OK:
+                rows[lanes] = r
+                lanes += 1
+        if lanes == 0:
             continue
-        work = np.empty((5, STATE_SIZE))
+        s = np.empty((STATE_SIZE, LANES))
+        cmd = np.empty((4, LANES))
+        p = np.empty((plant.shape[1], LANES))
+        force = np.empty((3, LANES))
+        air = np.empty((3, LANES))
+        ms = np.ones(LANES)
+        js = np.ones(LANES)
+        k1, k2, k3, k4, xs = (np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
+                              np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
+                              np.empty((STATE_SIZE, LANES)))
+        tmp = np.empty((T_SIZE, LANES))
+        crashed = np.zeros(LANES, dtype=np.bool_)
+        steps = np.empty(LANES, dtype=np.int64)
+        n_sat = np.zeros(LANES, dtype=np.int64)
+        running = np.ones(LANES, dtype=np.bool_)
+        codes = np.full(LANES, STATUS_OK, dtype=np.int64)
+        u_app = np.zeros((4, LANES))
+        x = np.empty(STATE_SIZE)
         ref_buf = np.empty((3, 4))
         u_cmd = np.empty(4)
         omega_cmd = np.empty(4)
-        u_app = np.empty(4)
-        force = np.empty(3)
-        air = np.empty(3)
-        # Row views made once per control period, not per physics step (each is an atomic
-        # refcount pair on an array both threads share).
-        x = state[r]
-        d = dist[r]
-        ref_r = ref[r]
-        integ_r = integ[r]
-        comp_r = comp[r]
-        plant_r = plant[r]
-        # Wind (force and air) and gusts are held over the control period.
-        _external_force(d, step[r] * dt, force)
-        _air_velocity(d, turb_coef[r], turb[r], step[r] * dt, air)
-        period = step[r] // n_sub
-        n_sat = 0
-        for _ in range(n_sub):
-            t = step[r] * dt
-            if ibs_row(x, t, ref_r, nominal, gains, integ_r, comp_r, dt, ref_buf, u_cmd,
-                       omega_cmd, u_app):
-                n_sat += 1
-            ms = 1.0
-            js = 1.0
-            if t >= d[D_MASS_TIME]:
-                ms = d[D_MASS_SCALE]
-                js = d[D_INERTIA_SCALE]
-            crashed = False
-            for _ in range(n_rk4):
-                if rk4_row(x, omega_cmd, plant_r, force, air, ms, js, dt / n_rk4, work):
-                    crashed = True
-            step[r] += 1
-            finite = True
+        applied = np.empty(4)
+        f = np.empty(3)
+        w = np.empty(3)
+        for v in range(lanes):
+            r = rows[v]
             for j in range(STATE_SIZE):
-                if not math.isfinite(x[j]):
-                    finite = False
-            if not finite:
-                status[r] = STATUS_NONFINITE
-                break
-            if crashed:
-                status[r] = STATUS_CRASHED
-                break
-        for i in range(4):
-            u_out[r, i] = u_app[i]
-        sat_out[r] = n_sat / n_sub
-        turbulence.step_row(turb_coef[r], np.int64(d[D_TURB_KEY]), period, turb[r])
+                s[j, v] = state[r, j]
+            for j in range(plant.shape[1]):
+                p[j, v] = plant[r, j]
+            steps[v] = step[r]
+            # Wind (force and air) and gusts are held over the control period.
+            _external_force(dist[r], step[r] * dt, f)
+            _air_velocity(dist[r], turb_coef[r], turb[r], step[r] * dt, w)
+            for j in range(3):
+                force[j, v] = f[j]
+                air[j, v] = w[j]
+        for _ in range(n_sub):
+            for v in range(lanes):
+                if not running[v]:
+                    continue
+                r = rows[v]
+                t = steps[v] * dt
+                for j in range(STATE_SIZE):
+                    x[j] = s[j, v]
+                if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
+                           omega_cmd, applied):
+                    n_sat[v] += 1
+                for i in range(4):
+                    cmd[i, v] = omega_cmd[i]
+                    u_app[i, v] = applied[i]
+                if t >= dist[r, D_MASS_TIME]:
+                    ms[v] = dist[r, D_MASS_SCALE]
+                    js[v] = dist[r, D_INERTIA_SCALE]
+                crashed[v] = False
+            for _ in range(n_rk4):
+                rk4_block(s, cmd, p, force, air, ms, js, dt / n_rk4, k1, k2, k3, k4, xs, tmp,
+                          lanes, crashed)
+            for v in range(lanes):
+                if not running[v]:
+                    continue
+                steps[v] += 1
+                finite = True
+                for j in range(STATE_SIZE):
+                    if not math.isfinite(s[j, v]):
+                        finite = False
+                if not finite:
+                    codes[v] = STATUS_NONFINITE
+                elif crashed[v]:
+                    codes[v] = STATUS_CRASHED
+                if codes[v] != STATUS_OK:
+                    # Stopped here: keep this state (the lane keeps computing, unread).
+                    running[v] = False
+                    r = rows[v]
+                    for j in range(STATE_SIZE):
+                        state[r, j] = s[j, v]
+        for v in range(lanes):
+            r = rows[v]
+            if running[v]:
+                for j in range(STATE_SIZE):
+                    state[r, j] = s[j, v]
+            for i in range(4):
+                u_out[r, i] = u_app[i, v]
+            sat_out[r] = n_sat[v] / n_sub
+            period = step[r] // n_sub
+            step[r] = steps[v]
+            status[r] = codes[v]
+            turbulence.step_row(turb_coef[r], np.int64(dist[r, D_TURB_KEY]), period, turb[r])
 
 
 _advance_serial, _advance_parallel = serial_and_parallel(_advance)

@@ -645,3 +645,39 @@ def test_wrap_angle_matches_the_python_modulo_bit_for_bit():
         assert math.copysign(1.0, got) == math.copysign(1.0, want) and got == want, a
         assert -math.pi <= got < math.pi
     assert math.isnan(dynamics.wrap_angle(math.nan))
+
+
+def test_derivative_block_lanes_are_independent_and_match_one_vehicle():
+    """derivative_block over a full block equals it one lane at a time, bit for bit, for a
+    mix of full-plant and design-model vehicles, idle rotors, τ = 0 motors, air and payload;
+    lanes past ``n`` are left alone."""
+    rng = np.random.default_rng(5)
+    lanes = dynamics.LANES
+    s = rng.normal(0.0, 0.5, (dynamics.STATE_SIZE, lanes))
+    s[Z] = rng.uniform(0.0, 3.0, lanes)
+    s[12:16] = rng.uniform(150.0, 300.0, (4, lanes))
+    s[12, 3] = 0.5  # an idle rotor
+    s[16:20] = rng.uniform(0.0, 6.0, (4, lanes))
+    p = np.tile(FULL[:, None], (1, lanes))
+    p[:, 1::4] = DESIGN[:, None]
+    p[P_TAU1 + 2, 6] = 0.0
+    cmd = rng.uniform(100.0, 400.0, (4, lanes))
+    force = rng.normal(0.0, 1.0, (3, lanes))
+    air = rng.normal(0.0, 4.0, (3, lanes))
+    ms = rng.uniform(1.0, 1.4, lanes)
+    js = rng.uniform(1.0, 1.4, lanes)
+    tmp = np.empty((dynamics.T_SIZE, lanes))
+    full = np.full((dynamics.STATE_SIZE, lanes), 7.0)
+    dynamics.derivative_block(s, cmd, p, force, air, ms, js, full, tmp, lanes)
+    for v in range(lanes):
+        one = np.full((dynamics.STATE_SIZE, lanes), 7.0)
+        cols = [v] + [c for c in range(lanes) if c != v]  # vehicle v alone in lane 0
+        dynamics.derivative_block(s[:, cols], cmd[:, cols], p[:, cols], force[:, cols],
+                                  air[:, cols], ms[cols], js[cols], one, tmp, 1)
+        np.testing.assert_array_equal(one[:, 0], full[:, v], err_msg=f"lane {v}")
+        assert np.all(one[:, 1:] == 7.0)
+        row = np.empty(dynamics.STATE_SIZE)
+        dynamics.derivative_row(s[:, v].copy(), cmd[:, v].copy(), p[:, v].copy(),
+                                force[:, v].copy(), air[:, v].copy(), ms[v], js[v], row)
+        np.testing.assert_array_equal(row, full[:, v])
+    assert np.all(full[16:20, 1::4] == 0.0) and np.all(np.isfinite(full))

@@ -266,8 +266,6 @@ def test_lyapunov_function_does_not_increase_along_roll_step():
     x[PHI] = 0.1
     integ = np.zeros(N_INTEGRATORS)
     dt = 1e-4
-    work = np.empty((5, dynamics.STATE_SIZE))
-    no_force = np.zeros(3)
     buf, u, om, ua = np.empty((3, 4)), np.empty(4), np.empty(4), np.empty(4)
     values = []
     for k in range(20000):
@@ -277,7 +275,7 @@ def test_lyapunov_function_does_not_increase_along_roll_step():
         clipped = ibs_row(x, k * dt, ref, ibs.nominal, ibs.gains, integ, np.zeros(4), dt, buf,
                           u, om, ua)
         assert not clipped, f"rotor clipped at step {k}"
-        dynamics.rk4_row(x, om, PLANT, no_force, no_force, 1.0, 1.0, dt, work)
+        x[:] = dynamics.rk4(x[None], om, PLANT, dt)[0][0]
     v = np.array(values)
     rises = np.diff(v)
     assert rises.max() <= 1e-12 * v[0], f"V rose by {rises.max():.3e} (V0 = {v[0]:.3f})"

@@ -347,3 +347,34 @@ def test_spec_shapes_match_the_documented_layout():
     row = spec.row(1)
     assert row.n == 1 and np.array_equal(row.state0[0], spec.state0[1])
     np.testing.assert_array_equal(FULL, spec.plant[0])
+
+
+@pytest.mark.parametrize(("n", "scenario"), [(dynamics.LANES + 3, "train"),
+                                             (2 * dynamics.LANES + 5, "air-turbulent")])
+def test_block_kernel_matches_one_vehicle_at_a_time_with_stopped_neighbours(n, scenario):
+    """Lanes are independent: a vehicle's run does not depend on its block, its lane or the
+    neighbours that crash or go non-finite mid-period (the serial kernel at n = 19, the
+    parallel one at n = 37; both with a partly filled last block)."""
+    spec = get_scenario(scenario).sample(np.random.default_rng(11), n)
+    for r in (2, dynamics.LANES + 1):  # falls onto the floor at > CRASH_SPEED
+        spec.state0[r, Z] = 0.05
+        spec.state0[r, DZ] = -5.0
+    comp = np.random.default_rng(12).uniform(-2.0, 2.0, (25, n, 4)) * [1, 1, 1, 0.01]
+    comp[3:, 5, 0] = np.nan  # row 5 goes non-finite in its fourth period
+    batch = ClosedLoop(n)
+    batch.reset(spec)
+    for k in range(25):
+        batch.advance(comp[k])
+    assert batch.status[2] == STATUS_CRASHED and batch.status[5] == STATUS_NONFINITE
+    # A stopped row keeps the state of the physics step it stopped on, not its period's start.
+    assert batch.state[2, Z] == 0.0 and batch.step_count[2] % batch.rates.substeps != 0
+    assert not np.all(np.isfinite(batch.state[5]))
+    assert np.count_nonzero(batch.status == STATUS_OK) == n - 3
+    for i in range(n):
+        single = ClosedLoop(1)
+        single.reset(spec.row(i))
+        for k in range(25):
+            single.advance(comp[k, i:i + 1])
+        for name in ("state", "integ", "step_count", "status", "u_applied", "saturation", "turb"):
+            np.testing.assert_array_equal(getattr(single, name)[0], getattr(batch, name)[i],
+                                          err_msg=f"row {i}: {name}")
