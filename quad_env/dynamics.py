@@ -24,7 +24,10 @@ The rotational equations keep the paper's near-hover form: Euler rates stand in 
 rates (J ω̇ = moments), as in eq. (7) and its moment lists.
 
 Everything here is a numba-compiled function over plain arrays; the Python wrappers at the
-bottom add batching and validation. There is no other copy of these equations.
+bottom add batching and validation. The equations are written once, for a *block* of up to
+:data:`LANES` vehicles in structure-of-arrays layout (:func:`derivative_block`,
+:func:`rk4_block`), which the compiler vectorises across vehicles; :func:`derivative_row` is
+that block with one lane. There is no other copy of these equations.
 """
 
 from __future__ import annotations

@@ -1,14 +1,15 @@
 """How the compiled core is built: one numba decorator per role, so every part compiles alike.
 
 * :data:`kernel` — a compiled function called from Python (a batch loop or a helper).
-* :data:`row` — a per-vehicle function (one row of a batch: the plant derivative, RK4, the IBS,
-  the mixer, the reference, the wind) that batch kernels call in their inner loops. Row
-  functions are inlined into their callers at numba-IR level. Left as calls, every compiled
-  call increfs and decrefs each array argument with an atomic instruction — ten per plant
-  derivative, ≈ 70 per physics step — and on two threads that share one batch array those
-  contend for one cache line; inlined, numba prunes them (docs/benchmarks.md, "Where the time
-  goes"). Inlining changes no arithmetic: results are bit-identical. A row function called
-  from Python (tests, helpers) still compiles on its own.
+* :data:`row` — a piece of a kernel's inner loop (the plant's block stages, RK4, the IBS, the
+  mixer, the reference, the wind), inlined into its callers at numba-IR level. Left as calls,
+  every compiled call increfs and decrefs each array argument with an atomic instruction
+  (≈ 70 per physics step in the row-by-row kernel this replaced), and on two threads sharing
+  one batch array those contend for one cache line; inlined, numba prunes most of them. An
+  inlined call *inside* a loop that should vectorise still brings its argument refcounts into
+  the loop body, so the plant's stages each own their loop over the lanes
+  (:func:`quad_env.dynamics.derivative_block`). Inlining changes no arithmetic: results are
+  bit-identical. A row function called from Python (tests, helpers) compiles on its own.
 * :func:`serial_and_parallel` — one batch loop built twice, on one core and on all.
 
 All roles use numpy's error model (division by zero gives inf/NaN, caught by the kernels'
