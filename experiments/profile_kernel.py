@@ -2,8 +2,9 @@
 
 ``python -m experiments.profile_kernel`` — 1024 ``train`` vehicles a few control steps in;
 the reference and the IBS each called for every vehicle on one thread, the plant's RK4 step
-through its block kernel on one thread, then the whole kernel on one thread and on all. Figures in docs/benchmarks.md ("Where the
-time goes"); as with ``quadfibs bench``, compare ratios within one run.
+through its block kernel on one thread, then the whole kernel on one thread and on all.
+Figures in docs/benchmarks.md ("Where the time goes"); as with ``quadfibs bench``, compare
+ratios within one run.
 """
 
 from __future__ import annotations

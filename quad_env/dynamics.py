@@ -149,7 +149,8 @@ def wrap_angle(angle: float) -> float:
 # that cannot become a select, so the compiler evaluates several vehicles per instruction.
 # Each lane does the scalar arithmetic in the scalar order (no fastmath: no reassociation, no
 # fused multiply-add), so a vehicle's result does not depend on its lane, its block or the
-# batch size: batch = loop bit for bit.
+# batch size: batch = loop bit for bit (for finite values; once a state is NaN, which stops
+# its row, the NaN's sign bit may depend on the lane). Not so with Intel's SVML (jit.py).
 
 LANES = 16
 """Vehicles per block (a block's scratch, ≈ 25 kB, stays in the L1 cache)."""

@@ -15,10 +15,15 @@
 All roles use numpy's error model (division by zero gives inf/NaN, caught by the kernels'
 finiteness checks, instead of raising inside a compiled loop) and numba's on-disk cache.
 
-numba keys a cached function to its own file only: after an edit of a row function in one
-module, a kernel in another module would load its cached machine code with the old row
-inlined. :func:`drop_stale_cache` (run on import) empties this package's numba cache when any
-of its sources changed since the cache was written.
+numba stamps a cached function with its own source file only: after an edit of a row
+function in one module, a kernel in another module would load its cached machine code with the
+old row inlined. :func:`stamp_package_caches` (run on import) adds the digest of all of this
+package's sources to the stamp of every cached function defined in it, wherever numba keeps
+the cache (in the tree, ``NUMBA_CACHE_DIR`` or the per-user directory); an entry written from
+other sources — by an older checkout, or by a process still running older code — is then
+recompiled instead of loaded. It uses numba's cache-locator classes (not public API); should a
+numba release drop them, :func:`drop_stale_cache` empties the in-tree cache on a source change
+instead.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import os
 import types
+import warnings
 from pathlib import Path
 
 import numba as nb
@@ -44,12 +50,48 @@ def sources_digest(package: Path = PACKAGE) -> str:
     return h.hexdigest()
 
 
+def _stamped(base: type, package: Path, digest: str) -> type:
+    """A numba cache locator like ``base`` for functions of ``package``, its stamp + digest."""
+
+    class PackageStamped(base):
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if Path(py_file).resolve().parent != package:
+                return None
+            return super().from_function(py_func, py_file)
+
+        def get_source_stamp(self):
+            return (super().get_source_stamp(), digest)
+
+    PackageStamped.__name__ = PackageStamped.__qualname__ = f"PackageStamped{base.__name__}"
+    return PackageStamped
+
+
+def stamp_package_caches(package: Path = PACKAGE) -> bool:
+    """Key every cached numba function of ``package`` to the digest of all its sources.
+
+    Returns False (and changes nothing) if this numba has no cache-locator classes to extend.
+    """
+    try:
+        from numba.core import caching
+
+        impl = caching.CacheImpl
+        bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator,
+                 caching.UserWideCacheLocator)
+        locators = list(impl._locator_classes)
+    except AttributeError:
+        return False
+    package = package.resolve()
+    ours = [_stamped(base, package, sources_digest(package)) for base in bases]
+    impl._locator_classes = ours + locators
+    return True
+
+
 def drop_stale_cache(package: Path = PACKAGE) -> bool:
     """Delete the package's numba cache files if its sources changed; True if it did.
 
-    Only the default cache location (the package's ``__pycache__``) is managed; with
-    ``NUMBA_CACHE_DIR`` set, clear that directory after editing the core. An unwritable cache
-    is left alone (numba then compiles as usual).
+    The fallback of :func:`stamp_package_caches`: it manages only the in-tree cache (the
+    package's ``__pycache__``), not ``NUMBA_CACHE_DIR`` or the per-user cache directory.
     """
     cache = package / "__pycache__"
     digest = sources_digest(package)
@@ -71,8 +113,15 @@ def drop_stale_cache(package: Path = PACKAGE) -> bool:
     return True
 
 
-if not os.environ.get("NUMBA_CACHE_DIR"):
+if not stamp_package_caches():
     drop_stale_cache()
+
+if nb.config.USING_SVML:
+    # With Intel's SVML numba vectorises the plant's trigonometry loop with SVML's sin/cos
+    # (≤ 4 ulp, not glibc's): lanes in the vector body and in the scalar tail of a block would
+    # round differently, and a vehicle's run would depend on its batch.
+    warnings.warn("numba is using Intel SVML: QuadFIBS's batch = loop bit-for-bit guarantee "
+                  "needs NUMBA_DISABLE_INTEL_SVML=1 in the environment", stacklevel=2)
 
 kernel = nb.njit(cache=True, error_model="numpy")
 """Decorator: a compiled function called from Python."""

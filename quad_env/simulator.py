@@ -278,7 +278,10 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
             for j in range(3):
                 force[j, v] = f[j]
                 air[j, v] = w[j]
+        n_running = lanes
         for _ in range(n_sub):
+            if n_running == 0:
+                break
             for v in range(lanes):
                 if not running[v]:
                     continue
@@ -314,6 +317,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
                 if codes[v] != STATUS_OK:
                     # Stopped here: keep this state (the lane keeps computing, unread).
                     running[v] = False
+                    n_running -= 1
                     r = rows[v]
                     for j in range(STATE_SIZE):
                         state[r, j] = s[j, v]
