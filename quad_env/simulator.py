@@ -2,8 +2,10 @@
 
 One compiled kernel advances every vehicle by one control period: at each physics step the
 IBS computes U from the state, the reference and the held compensation, the mixer turns it
-into rotor commands, and RK4 integrates the plant under the disturbances. The single env, the
-vector env, the evaluator and the paper reproduction all drive this one kernel through
+into rotor commands, and RK4 integrates the plant under the disturbances. It works on blocks
+of up to ``dynamics.LANES`` running vehicles: the IBS per vehicle, the plant for the block at
+once (vectorised across vehicles, with each vehicle's arithmetic unchanged). The single env,
+the vector env, the evaluator and the paper reproduction all drive this one kernel through
 :class:`ClosedLoop`.
 """
 
