@@ -7,10 +7,9 @@ crazyflow (JAX) needs its own virtual environment::
 
 Both run at zero action, timed the same way (``--repeats`` alternating runs of each, every run
 one timing of ``--steps`` vector steps after a warm-up, resets excluded), so that host noise
-hits both; the
-figure is simulated seconds per wall second (num_envs × steps × 0.02 s / wall time). On a
-noisy host the ratio of each alternating pair says more than any single figure: the median of
-the pairs and best against best are printed.
+hits both; the figure is simulated seconds per wall second (num_envs × steps × 0.02 s / wall
+time). On a noisy host the ratio of each alternating pair says more than any single figure:
+the median of the pairs and best against best are printed.
 """
 
 from __future__ import annotations

@@ -434,10 +434,25 @@ def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k1, k2, k3, 
 
 
 @row
-def _column(values, out, v):
+def load_column(values, out, v):
     """Copy ``values (k,)`` into column ``v`` of ``out (k, lanes)``."""
     for j in range(values.shape[0]):
         out[j, v] = values[j]
+
+
+@row
+def store_column(block, v, out):
+    """Copy column ``v`` of ``block (k, lanes)`` into ``out (k,)``."""
+    for j in range(out.shape[0]):
+        out[j] = block[j, v]
+
+
+@row
+def rk4_scratch(lanes):
+    """Scratch ``k1``–``k4``, ``xs`` and ``tmp`` of :func:`rk4_block` for ``lanes`` lanes."""
+    return (np.empty((STATE_SIZE, lanes)), np.empty((STATE_SIZE, lanes)),
+            np.empty((STATE_SIZE, lanes)), np.empty((STATE_SIZE, lanes)),
+            np.empty((STATE_SIZE, lanes)), np.empty((T_SIZE, lanes)))
 
 
 @row
@@ -468,16 +483,15 @@ def derivative_row(
     pb = np.empty((p.shape[0], 1))
     f = np.empty((3, 1))
     w = np.empty((3, 1))
-    _column(x, s, 0)
-    _column(omega_cmd, cmd, 0)
-    _column(p, pb, 0)
-    _column(force_ext, f, 0)
-    _column(air, w, 0)
+    load_column(x, s, 0)
+    load_column(omega_cmd, cmd, 0)
+    load_column(p, pb, 0)
+    load_column(force_ext, f, 0)
+    load_column(air, w, 0)
     ds = np.empty((STATE_SIZE, 1))
     derivative_block(s, cmd, pb, f, w, np.full(1, mass_scale), np.full(1, inertia_scale), ds,
                      np.empty((T_SIZE, 1)), 1)
-    for j in range(STATE_SIZE):
-        dx[j] = ds[j, 0]
+    store_column(ds, 0, dx)
 
 
 def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
@@ -490,30 +504,21 @@ def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
         p = np.empty((plant.shape[1], LANES))
         f = np.empty((3, LANES))
         w = np.empty((3, LANES))
-        k1, k2, k3, k4, xs = (np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
-                              np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
-                              np.empty((STATE_SIZE, LANES)))
-        tmp = np.empty((T_SIZE, LANES))
+        k1, k2, k3, k4, xs, tmp = rk4_scratch(LANES)
         ones = np.ones(LANES)
         hit = np.zeros(LANES, dtype=np.bool_)
         for v in range(lanes):
             r = lo + v
-            for j in range(STATE_SIZE):
-                s[j, v] = state[r, j]
-            for j in range(4):
-                cmd[j, v] = omega_cmd[r, j]
-            for j in range(plant.shape[1]):
-                p[j, v] = plant[r, j]
-            for j in range(3):
-                f[j, v] = force_ext[r, j]
-                w[j, v] = air[r, j]
+            load_column(state[r], s, v)
+            load_column(omega_cmd[r], cmd, v)
+            load_column(plant[r], p, v)
+            load_column(force_ext[r], f, v)
+            load_column(air[r], w, v)
         for _ in range(n_steps):
             rk4_block(s, cmd, p, f, w, ones, ones, dt, k1, k2, k3, k4, xs, tmp, lanes, hit)
         for v in range(lanes):
-            r = lo + v
-            for j in range(STATE_SIZE):
-                state[r, j] = s[j, v]
-            crashed[r] = hit[v]
+            store_column(s, v, state[lo + v])
+            crashed[lo + v] = hit[v]
 
 
 _rk4_batch_serial, _rk4_batch_parallel = serial_and_parallel(_rk4_batch)

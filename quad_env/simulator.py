@@ -27,11 +27,13 @@ from quad_env.dynamics import (
     PARALLEL_MIN_BATCH,
     PSI,
     STATE_SIZE,
-    T_SIZE,
     X,
     Y,
     Z,
+    load_column,
     rk4_block,
+    rk4_scratch,
+    store_column,
 )
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
 from quad_env.jit import kernel, row, serial_and_parallel
@@ -250,10 +252,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         air = np.empty((3, LANES))
         ms = np.ones(LANES)
         js = np.ones(LANES)
-        k1, k2, k3, k4, xs = (np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
-                              np.empty((STATE_SIZE, LANES)), np.empty((STATE_SIZE, LANES)),
-                              np.empty((STATE_SIZE, LANES)))
-        tmp = np.empty((T_SIZE, LANES))
+        k1, k2, k3, k4, xs, tmp = rk4_scratch(LANES)
         crashed = np.zeros(LANES, dtype=np.bool_)
         steps = np.empty(LANES, dtype=np.int64)
         n_sat = np.zeros(LANES, dtype=np.int64)
@@ -269,10 +268,8 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
         w = np.empty(3)
         for v in range(lanes):
             r = rows[v]
-            for j in range(STATE_SIZE):
-                s[j, v] = state[r, j]
-            for j in range(plant.shape[1]):
-                p[j, v] = plant[r, j]
+            load_column(state[r], s, v)
+            load_column(plant[r], p, v)
             steps[v] = step[r]
             # Wind (force and air) and gusts are held over the control period.
             _external_force(dist[r], step[r] * dt, f)
@@ -289,8 +286,7 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
                     continue
                 r = rows[v]
                 t = steps[v] * dt
-                for j in range(STATE_SIZE):
-                    x[j] = s[j, v]
+                store_column(s, v, x)
                 if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
                            omega_cmd, applied):
                     n_sat[v] += 1
@@ -320,14 +316,11 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
                     # Stopped here: keep this state (the lane keeps computing, unread).
                     running[v] = False
                     n_running -= 1
-                    r = rows[v]
-                    for j in range(STATE_SIZE):
-                        state[r, j] = s[j, v]
+                    store_column(s, v, state[rows[v]])
         for v in range(lanes):
             r = rows[v]
             if running[v]:
-                for j in range(STATE_SIZE):
-                    state[r, j] = s[j, v]
+                store_column(s, v, state[r])
             for i in range(4):
                 u_out[r, i] = u_app[i, v]
             sat_out[r] = n_sat[v] / n_sub
