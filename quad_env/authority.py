@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env import dynamics, references
+from quad_env import dynamics, portable, references
 from quad_env.params import P_B, P_G, P_MASS, P_OMEGA_MAX, P_THRUST_SCALE
 from quad_env.simulator import (
     D_AIR,
@@ -123,9 +123,9 @@ def trim_table() -> tuple[np.ndarray, np.ndarray]:
     worst = np.zeros(n)
     for k in range(steps):
         loop.advance(np.zeros((n, 4)))
-        c = np.cos(loop.state[:, dynamics.PHI]) * np.cos(loop.state[:, dynamics.THETA])
+        c = portable.cos(loop.state[:, dynamics.PHI]) * portable.cos(loop.state[:, dynamics.THETA])
         if k >= tail:
-            tilt += np.arccos(np.clip(c, -1.0, 1.0)) / (steps - tail)
+            tilt += portable.arccos(np.clip(c, -1.0, 1.0)) / (steps - tail)
             err = np.linalg.norm(loop.tracking_error()[:, :3], axis=1)
             worst = np.maximum(worst, err)
     held = (loop.status == 0) & (worst < 0.5)  # settled within 0.5 m over the last 5 s
@@ -151,10 +151,11 @@ def air_force(spec: EpisodeSpec, gust_sigmas: float = GUST_SIGMAS) -> np.ndarray
     held = np.isfinite(tilts)
     top = speeds[held].max()
     axis = wind_axis(mean[rows])
-    speed = np.hypot(mean[rows, 0], mean[rows, 1]) + gust_sigmas * sigma[rows, 0]
+    speed = (np.sqrt(mean[rows, 0] * mean[rows, 0] + mean[rows, 1] * mean[rows, 1])
+             + gust_sigmas * sigma[rows, 0])
     tilt = np.interp(speed, speeds[held], tilts[held])
     weight = spec.plant[rows, P_MASS] * spec.plant[rows, P_G]
-    size = np.where(speed <= top, weight * np.tan(tilt), np.inf)
+    size = np.where(speed <= top, weight * portable.tan(tilt), np.inf)
     out[rows, :2] = size[:, None] * axis
     return out
 
@@ -176,9 +177,9 @@ def requirement(spec: EpisodeSpec, duration: float, grid_dt: float = GRID_DT) ->
     blowing = (t[None, :] >= spec.dist[:, D_WIND_ON, None]) & (t[None, :]
                                                                  < spec.dist[:, D_WIND_OFF, None])
     force -= blowing[..., None] * air_force(spec)[:, None, :]
-    horizontal = np.hypot(force[..., 0], force[..., 1])
+    horizontal = np.sqrt(force[..., 0] * force[..., 0] + force[..., 1] * force[..., 1])
     return Requirement(
-        tilt=np.arctan2(horizontal, force[..., 2]).max(axis=1),
+        tilt=portable.arctan2(horizontal, force[..., 2]).max(axis=1),
         thrust=np.linalg.norm(force, axis=-1).max(axis=1),
         thrust_max=4.0 * plant[:, P_B] * plant[:, P_THRUST_SCALE] * plant[:, P_OMEGA_MAX] ** 2,
         min_altitude=ref[:, :, 0, 2].min(axis=1),

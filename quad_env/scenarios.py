@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env import references, turbulence
+from quad_env import portable, references, turbulence
 from quad_env.authority import requirement
 from quad_env.dynamics import (
     DPSI,
@@ -269,7 +269,7 @@ class Scenario:
         gust = rng.uniform(*self.gust_std, size=(n, 1, 1))
         k = (n, 3, N_GUST_SINES)
         amp = gust * math.sqrt(2.0 / N_GUST_SINES) * np.ones(k)
-        freq = np.exp(rng.uniform(*np.log(self.gust_frequency), size=k))
+        freq = portable.exp(rng.uniform(*portable.log(self.gust_frequency), size=k))
         phase = rng.uniform(0.0, 2 * math.pi, size=k)
         mass_time = _uniform(rng, self.mass_time, n)
         mass_scale = rng.uniform(*self.mass_scale, size=n)
@@ -294,7 +294,7 @@ class Scenario:
     def _draw_air(self, rng: np.random.Generator, n: int, ref: np.ndarray) -> dict:
         heading = rng.uniform(0.0, 2 * math.pi, size=n)
         speed = rng.uniform(*self.air_speed, size=n)
-        air = np.stack([speed * np.cos(heading), speed * np.sin(heading),
+        air = np.stack([speed * portable.cos(heading), speed * portable.sin(heading),
                         rng.uniform(*self.air_vertical, size=n)], axis=-1)
         wind6 = rng.uniform(*self.turbulence_wind6, size=n)
         altitude = references.evaluate(ref, 0.0)[:, 0, 2]
@@ -369,7 +369,8 @@ def _start_state(ref: np.ndarray, offset: np.ndarray, p: np.ndarray,
         x[:, DPSI] = r0[:, 1, 3]
     for i in range(n):
         x[i, PHI], x[i, THETA] = force_attitude(force[i, 0], force[i, 1], force[i, 2], x[i, PSI])
-        x[i, OMEGA] = math.sqrt(np.linalg.norm(force[i]) / (4.0 * p[P_B]))
+        fx, fy, fz = force[i]
+        x[i, OMEGA] = math.sqrt(math.sqrt(fx * fx + fy * fy + fz * fz) / (4.0 * p[P_B]))
         if p[P_MODEL] != PlantModel.DESIGN:
             x[i, INFLOW] = static_inflow(x[i, OMEGA], p, x[i, Z])
     return x

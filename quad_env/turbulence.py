@@ -31,6 +31,7 @@ import numba as nb
 import numpy as np
 from scipy.special import gammainc
 
+from quad_env import portable
 from quad_env.jit import row
 
 FT = 0.3048
@@ -90,9 +91,9 @@ def low_altitude(altitude: np.ndarray, wind6: np.ndarray) -> tuple[np.ndarray, n
     h = np.clip(alt / FT, *ALTITUDE_RANGE_FT)
     base = 0.177 + 0.000823 * h
     sigma_w = 0.1 * w20
-    sigma_uv = sigma_w / base**0.4
+    sigma_uv = sigma_w / portable.power(base, 0.4)
     l_w = h * FT
-    l_uv = h / base**1.2 * FT
+    l_uv = h / portable.power(base, 1.2) * FT
     return (np.stack([sigma_uv, sigma_uv, sigma_w], axis=-1),
             np.stack([l_uv, l_uv, l_w], axis=-1))
 
@@ -128,7 +129,7 @@ def advection_speed(mean_air: np.ndarray) -> np.ndarray:
 def wind_axis(mean_air: np.ndarray) -> np.ndarray:
     """ê_u ``(n, 2)``: the horizontal direction of the mean air velocity ``(n, 3)`` (x if none)."""
     horizontal = np.asarray(mean_air, dtype=np.float64)[:, :2]
-    norm = np.hypot(horizontal[:, 0], horizontal[:, 1])
+    norm = np.sqrt(horizontal[:, 0] * horizontal[:, 0] + horizontal[:, 1] * horizontal[:, 1])
     safe = np.where(norm > 0, norm, 1.0)[:, None]
     return np.where(norm[:, None] > 0, horizontal / safe, np.array([1.0, 0.0]))
 
@@ -138,9 +139,9 @@ def _second_order(sigma, length, speed, dt, out):
     a = speed / length
     q = math.pi  # white-noise intensity of a unit one-sided spectrum
     k = sigma * np.sqrt(length / (math.pi * speed))
-    p11 = q / (4 * a**3)
+    p11 = q / (4 * portable.power(a, 3.0))
     p22 = q / (4 * a)
-    e = np.exp(-a * dt)
+    e = portable.exp(-a * dt)
     # e^{AΔt} = e^{−aΔt} (I + Δt (A + aI)) for the double pole, A = [[0, 1], [−a², −2a]].
     f11, f12 = e * (1 + a * dt), e * dt
     f21, f22 = -e * a**2 * dt, e * (1 - a * dt)
@@ -151,7 +152,7 @@ def _second_order(sigma, length, speed, dt, out):
     x = b * dt
     i0 = gammainc(1, x) / b
     i1 = gammainc(2, x) / b**2
-    i2 = 2 * gammainc(3, x) / b**3
+    i2 = 2 * gammainc(3, x) / portable.power(b, 3.0)
     q11 = q * i2
     q12 = q * (i1 - a * i2)
     q22 = q * (i0 - 2 * a * i1 + a * a * i2)
@@ -184,9 +185,9 @@ def discretise(sigma: np.ndarray, length: np.ndarray, speed: np.ndarray, mean_ai
     coef = np.zeros((n, COEF_SIZE))
     coef[:, K_ON] = np.any(sigma > 0, axis=1)
     coef[:, K_DIR:K_DIR + 2] = wind_axis(mean_air)
-    phi_u = np.exp(-speed / length[:, 0] * dt)
+    phi_u = portable.exp(-speed / length[:, 0] * dt)
     coef[:, K_U] = phi_u
-    coef[:, K_U + 1] = sigma[:, 0] * np.sqrt(-np.expm1(-2 * speed / length[:, 0] * dt))
+    coef[:, K_U + 1] = sigma[:, 0] * np.sqrt(-portable.expm1(-2 * speed / length[:, 0] * dt))
     coef[:, K_U + 2] = sigma[:, 0]
     for axis, k0 in ((1, K_V), (2, K_W)):
         _second_order(sigma[:, axis], length[:, axis], speed, dt, coef[:, k0:k0 + 11])
