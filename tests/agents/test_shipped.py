@@ -1,5 +1,7 @@
 """The shipped policy: small, weights-only, made by the documented config, chosen on validation
-seeds; what it does and does not beat, on the failure-aware score."""
+seeds (behaviour); what it does and does not beat, on the failure-aware score — the README's
+claims, in the ``results`` tier (``python -m pytest -m results``): a better policy changes
+the claim and its test together."""
 
 import json
 import sys
@@ -53,6 +55,7 @@ def _scores(comp, scenario, seeds):
     return roll.score(2.0), roll.completed
 
 
+@pytest.mark.results
 @pytest.mark.parametrize("scenario,margin", [("eval-heavy", 0.2), ("paper-wind", 0.02)])
 def test_shipped_policy_beats_the_fuzzy_compensator(scenario, margin):
     """Failure-aware score, mean paired difference: the whole interval below −margin [m].
@@ -72,6 +75,7 @@ def test_shipped_policy_beats_the_fuzzy_compensator(scenario, margin):
         assert diff["estimate"] < -margin, diff
 
 
+@pytest.mark.results
 def test_shipped_policy_wins_most_train_episodes_but_fails_some_that_fuzzy_completes():
     """What the README reports on `train`: PPO scores better on most paired episodes, yet it
     tilts out of a few that fuzzy and bare IBS complete (256 test seeds: 3 of 256)."""
