@@ -26,6 +26,7 @@ import numpy as np
 
 from agents.action_filter import filter_alpha, filter_step
 from baselines.compensator import check_obs
+from quad_env.jit import kernel
 
 WEIGHTS_FORMAT = "quadfibs-ppo-weights/1"
 
@@ -43,12 +44,51 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}"
 
 
-def _activation(name: str):
-    if name == "tanh":
-        return np.tanh
-    if name == "relu":
-        return lambda v: np.maximum(v, 0.0)
-    raise CheckpointError(f"unsupported activation {name!r}; valid: tanh, relu")
+ACTIVATIONS = {"tanh": 1, "relu": 2}
+"""Hidden-layer activations the forward pass knows, with their kernel codes."""
+
+
+def _activation(name: str) -> int:
+    if name not in ACTIVATIONS:
+        raise CheckpointError(f"unsupported activation {name!r}; valid: tanh, relu")
+    return ACTIVATIONS[name]
+
+
+@kernel
+def _dense(h_t, w, b, act, out_t):
+    """out_t = act(w @ h_t + b) on transposed batches: ``h_t (k, n)`` → ``out_t (m, n)``.
+
+    Each output is b_j + w_j0·h_0 + w_j1·h_1 + … summed in that order (no BLAS kernel, whose
+    summation order and FMA use depend on the CPU), vectorised across the batch; tanh is the
+    C library's. The same bits on every x86-64 CPU.
+    """
+    n = h_t.shape[1]
+    for j in range(w.shape[0]):
+        for r in range(n):
+            out_t[j, r] = b[j]
+        for k in range(w.shape[1]):
+            wjk = w[j, k]
+            for r in range(n):
+                out_t[j, r] += wjk * h_t[k, r]
+        if act == 1:
+            for r in range(n):
+                out_t[j, r] = math.tanh(out_t[j, r])
+        elif act == 2:
+            for r in range(n):
+                out_t[j, r] = max(out_t[j, r], 0.0)
+
+
+def forward(layers: list[tuple[np.ndarray, np.ndarray]], act: int, h: np.ndarray) -> np.ndarray:
+    """The MLP ``layers`` [(w (m, k), b (m,)), …] on normalised inputs ``h (n, k)`` → ``(n, m)``.
+
+    Hidden layers use activation code ``act`` (:data:`ACTIVATIONS`), the last none.
+    """
+    h_t = np.ascontiguousarray(np.asarray(h, dtype=np.float64).T)
+    for i, (w, b) in enumerate(layers):
+        out_t = np.empty((w.shape[0], h_t.shape[1]))
+        _dense(h_t, w, b, act if i < len(layers) - 1 else 0, out_t)
+        h_t = out_t
+    return h_t.T
 
 
 class PPOCompensator:
@@ -71,7 +111,8 @@ class PPOCompensator:
             raise CheckpointError(f"policy config lacks {missing}; needs {list(REQUIRED_KEYS)}")
         if not layers:
             raise CheckpointError("policy has no layers")
-        self.layers = layers
+        self.layers = [(np.ascontiguousarray(w, dtype=np.float64),
+                         np.ascontiguousarray(b, dtype=np.float64)) for w, b in layers]
         self.config = config
         self.obs_dim = int(config["obs_dim"])
         self.observation = str(config["observation"])
@@ -108,10 +149,7 @@ class PPOCompensator:
                 f"{self.observation!r}); got {arr.shape[1]}"
             )
         h = np.clip((arr - self._mean) / self._std, -self._clip, self._clip)
-        for w, b in self.layers[:-1]:
-            h = self._act(h @ w.T + b)
-        w, b = self.layers[-1]
-        action = np.clip(h @ w.T + b, -1.0, 1.0)
+        action = np.clip(forward(self.layers, self._act, h), -1.0, 1.0)
         if self._alpha < 1.0:
             if self._filtered is None:
                 self._filtered = np.zeros_like(action)
