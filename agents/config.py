@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from quad_env.seeds import VALIDATION_SEED
+from quad_env.task import OBSERVATION_MODES
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,10 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.{name} = {value!r} is invalid; valid: finite > 0")
         if self.gamma > 1 or self.gae_lambda > 1:
             raise ValueError("TrainConfig.gamma and gae_lambda must be in (0, 1]")
-        if self.observation not in ("full", "errors"):
+        if self.observation not in OBSERVATION_MODES:
             raise ValueError(
-                f"TrainConfig.observation = {self.observation!r}; valid: full, errors"
+                f"TrainConfig.observation = {self.observation!r}; valid: "
+                f"{', '.join(OBSERVATION_MODES)}"
             )
         if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
             raise ValueError(f"TrainConfig.net_arch = {self.net_arch!r}; valid: positive sizes")

@@ -37,7 +37,8 @@ class QuadFIBSEnv(gym.Env):
     Finite values outside [-1, 1] are clipped; NaN/inf or a wrong shape raise ``ValueError``.
 
     ## Observation Space
-    ``Box(-inf, inf, (24,), float32)`` in physical units (``observation="errors"``: first 8):
+    ``Box(-inf, inf, (24,), float32)`` in physical units (``observation="errors"``: first 8;
+    ``observation="extended"``: 28, rows 24–27 below):
 
     | Num | Observation | Unit |
     |-----|-------------|------|
@@ -49,6 +50,8 @@ class QuadFIBSEnv(gym.Env):
     | 16 | IBS thrust U1 minus the nominal weight mg | N |
     | 17–19 | IBS torques U2, U3, U4 | N·m |
     | 20–23 | previous action | - |
+    | 24 | ``extended`` only: yaw ψ | rad |
+    | 25–27 | ``extended`` only: world-frame rotor force U1·R(φ, θ, ψ)e_z, applied U1 | N |
 
     The disturbance itself is never observed. Scenarios with sensor noise add Gaussian noise to
     entries 0–7.

@@ -56,8 +56,15 @@ OBS_UNITS = (
 )
 OBS_FULL = len(OBS_NAMES)
 OBS_ERRORS = 8
-OBSERVATION_MODES = {"full": OBS_FULL, "errors": OBS_ERRORS}
-"""``full``: all 24 entries; ``errors``: only e and ė — the fuzzy compensator's inputs."""
+EXTENDED_NAMES = ("psi", "rotor_force_x", "rotor_force_y", "rotor_force_z")
+"""Entries 24–27 of the ``extended`` mode: the yaw angle and the world-frame rotor force
+U1·R(φ, θ, ψ)e_z of the applied (clipped) IBS command at the end of the control period."""
+EXTENDED_UNITS = ("rad", "N", "N", "N")
+OBS_EXTENDED = OBS_FULL + len(EXTENDED_NAMES)
+OBSERVATION_MODES = {"full": OBS_FULL, "errors": OBS_ERRORS, "extended": OBS_EXTENDED}
+"""``full``: the 24 entries of :data:`OBS_NAMES`; ``errors``: only e and ė — the fuzzy
+compensator's inputs; ``extended``: ``full`` plus ψ and the world-frame rotor force
+(:data:`EXTENDED_NAMES`) — what a disturbance observer needs, offered to every contender."""
 
 TERMINATION_REASONS = ("", "crash", "nonfinite", "tilt", "tracking_error")
 T_NONE, T_CRASH, T_NONFINITE, T_TILT, T_ERROR = range(5)
@@ -118,6 +125,9 @@ O_IBS = 16
 """IBS command U1 − mg, U2, U3, U4: entries 16–19."""
 O_PREV_ACTION = 20
 """Previous action: entries 20–23."""
+O_PSI = 24
+"""``extended`` only: ψ [rad] (entry 24), then the world-frame rotor force (25–27) [N]."""
+O_ROTOR_FORCE = 25
 
 
 def pack_config(reward: RewardConfig, max_error: float) -> np.ndarray:
@@ -166,6 +176,17 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
                 o[O_IBS + j] = u_applied[r, j]
             for j in range(4):
                 o[O_PREV_ACTION + j] = prev_action[r, j]
+        if o.shape[0] > OBS_FULL:
+            phi, theta, psi = x[PHI], x[THETA], x[PSI]
+            cf, sf = math.cos(phi), math.sin(phi)
+            ct, st = math.cos(theta), math.sin(theta)
+            cp, sp = math.cos(psi), math.sin(psi)
+            thrust = u_applied[r, 0]
+            o[O_PSI] = psi
+            # Third column of R = Rz(ψ)·Ry(θ)·Rx(φ) (quad_env.dynamics.rotation_row).
+            o[O_ROTOR_FORCE] = thrust * (cf * st * cp + sf * sp)
+            o[O_ROTOR_FORCE + 1] = thrust * (cf * st * sp - sf * cp)
+            o[O_ROTOR_FORCE + 2] = thrust * (cf * ct)
         pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         a2 = 0.0
         da2 = 0.0
@@ -219,7 +240,7 @@ class TrackingTask:
     Args:
         n: batch size.
         scenario: scenario name or :class:`Scenario`.
-        observation: ``"full"`` (24 entries) or ``"errors"`` (8).
+        observation: ``"full"`` (24 entries), ``"errors"`` (8) or ``"extended"`` (28).
         action_scale: physical compensation at action ±1 ``(4,)`` (N, N, N, N·m).
         params: nominal parameters (the IBS's model and the plant before randomisation).
         gains: IBS gains.

@@ -62,7 +62,7 @@ def _expected_reward(err: np.ndarray, action: np.ndarray, scale=3.0, w_psi=0.1, 
 
 def test_observation_tables_are_consistent():
     assert len(OBS_NAMES) == len(OBS_UNITS) == 24
-    assert OBSERVATION_MODES == {"full": 24, "errors": 8}
+    assert OBSERVATION_MODES == {"full": 24, "errors": 8, "extended": 28}
     assert OBS_NAMES[:8] == ("e_x", "e_y", "e_z", "e_psi", "de_x", "de_y", "de_z", "de_psi")
     assert TrackingTask(1, observation="errors").obs_dim == 8
     assert TrackingTask(1, observation="full").obs_dim == 24
@@ -94,6 +94,30 @@ def test_errors_mode_observation_is_the_first_eight():
         err.step(a)
     assert err.obs.shape == (2, 8)
     np.testing.assert_array_equal(err.obs, full.obs[:, :8])
+
+
+def test_extended_observation_adds_yaw_and_the_world_rotor_force():
+    """Entries 24–27 against scipy's rotation (Rz(ψ)Ry(θ)Rx(φ) applied to U1·e_z)."""
+    from scipy.spatial.transform import Rotation
+
+    from quad_env.dynamics import PHI, PSI, THETA
+
+    full = _task(3, "train", seed=9)
+    ext = _task(3, "train", seed=9, observation="extended")
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        a = rng.uniform(-1, 1, (3, 4))
+        full.step(a)
+        ext.step(a)
+    assert ext.obs.shape == (3, 28)
+    np.testing.assert_array_equal(ext.obs[:, :24], full.obs)
+    s = ext.loop.state
+    np.testing.assert_array_equal(ext.obs[:, 24], s[:, PSI])
+    rot = Rotation.from_euler("ZYX", np.stack([s[:, PSI], s[:, THETA], s[:, PHI]], axis=1))
+    thrust = ext.loop.u_applied[:, 0]
+    want = rot.apply(np.stack([np.zeros(3), np.zeros(3), thrust], axis=1))
+    np.testing.assert_allclose(ext.obs[:, 25:28], want, rtol=1e-12, atol=1e-12)
+    assert np.abs(want[:, :2]).max() > 0.05   # tilted: the check is not only the z axis
 
 
 @pytest.mark.parametrize("yaw_shift", [2 * math.pi - 0.1, -2 * math.pi + 0.3, math.pi + 0.2,
