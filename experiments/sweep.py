@@ -73,6 +73,9 @@ class SweepConfig:
             raise ValueError(f"sweep seeds {self.seeds!r} are invalid; valid: distinct >= 0")
         if self.workers is not None and self.workers < 1:
             raise ValueError(f"workers = {self.workers!r} is invalid; valid: >= 1")
+        # Workers on a cluster start in another directory: a relative folder would land
+        # elsewhere on every node. The driver's absolute path is what they all must see.
+        object.__setattr__(self, "out", Path(self.out).expanduser().resolve())
 
     def trials(self) -> list[Trial]:
         out = []
@@ -94,7 +97,56 @@ def status(trial: Trial) -> str:
     return "partial"
 
 
-def _run_trial(trial: Trial) -> dict[str, Any]:
+TOKEN = ".sweep-node-check.json"
+"""File the driver writes in the sweep folder: a random token and the digest of the code it
+runs. A worker that cannot read it, or runs other code, refuses its trial with one line."""
+
+
+def code_digest() -> str:
+    """SHA-256 of the QuadFIBS sources this process runs (all four packages)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for package in ("quad_env", "baselines", "agents", "experiments"):
+        for path in sorted((root / package).glob("*.py")):
+            h.update(f"{package}/{path.name}".encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def write_node_check(out: Path) -> dict[str, str]:
+    """The driver's token and code digest, written to ``out`` for the workers to check."""
+    import secrets
+    import socket
+
+    check = {"token": secrets.token_hex(16), "digest": code_digest(),
+             "driver": socket.gethostname()}
+    atomic_write_json(Path(out) / TOKEN, check)
+    return check
+
+
+def node_mismatch(out: Path, expected: dict[str, str]) -> str | None:
+    """None if this node sees the driver's sweep folder and runs its code, else why not."""
+    import socket
+
+    host = socket.gethostname()
+    try:
+        seen = json.loads((Path(out) / TOKEN).read_text())
+    except (OSError, ValueError):
+        seen = None
+    if not seen or seen.get("token") != expected["token"]:
+        return (f"node {host} does not see the driver's sweep folder {out} "
+                f"(written on {expected['driver']}): a cluster needs one shared filesystem, "
+                "mounted at the same absolute path on every node")
+    if code_digest() != expected["digest"]:
+        return (f"node {host} runs other QuadFIBS code than the driver (source digest "
+                f"{code_digest()[:12]} against {expected['digest'][:12]}): install the same "
+                "checkout on every node")
+    return None
+
+
+def _run_trial(trial: Trial, check: dict[str, str] | None = None) -> dict[str, Any]:
     """One trial in a worker: train (or resume) and report; never raises."""
     import os
 
@@ -102,11 +154,19 @@ def _run_trial(trial: Trial) -> dict[str, Any]:
     from agents.train import train
 
     t0 = time.perf_counter()
+    if check is not None:
+        problem = node_mismatch(trial.folder.parents[1], check)
+        if problem:
+            return {"trial": trial.name, "status": "failed", "seconds": 0.0, "error": problem}
     try:
+        ckpts = list_checkpoints(trial.folder) if trial.folder.is_dir() else []
         resume = status(trial) == "partial"
         train(trial.config, trial.folder, resume=resume)
-        return {"trial": trial.name, "status": "done", "resumed": resume,
-                "seconds": time.perf_counter() - t0}
+        res = {"trial": trial.name, "status": "done", "resumed": resume,
+               "seconds": time.perf_counter() - t0}
+        if resume:
+            res["resumed_from_steps"] = int(ckpts[-1][0])
+        return res
     except Exception as exc:  # one failing trial must not stop the others
         return {"trial": trial.name, "status": "failed", "seconds": time.perf_counter() - t0,
                 "error": f"{type(exc).__name__}: {exc}",
@@ -140,7 +200,8 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
             ray.init(runtime_env={"env_vars": {"NUMBA_NUM_THREADS": "1",
                                                "OMP_NUM_THREADS": "1"}}, **kwargs)
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_trial)
-        pending = {remote.remote(t): t for t in todo}
+        check = write_node_check(cfg.out)
+        pending = {remote.remote(t, check): t for t in todo}
         try:
             with _progress(console) as progress:
                 bar = progress.add_task(f"sweep: {len(todo)} trial(s) to run", total=len(todo))
@@ -152,8 +213,10 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
                         results[res["trial"]] = res
                         progress.advance(bar)
                         if console is not None:
+                            resumed = (f", resumed at {res['resumed_from_steps']:,} steps"
+                                       if "resumed_from_steps" in res else "")
                             console.print(f"{res['trial']}: {res['status']} "
-                                          f"({res['seconds'] / 60:.1f} min)"
+                                          f"({res['seconds'] / 60:.1f} min{resumed})"
                                           + (f" — {res['error']}" if "error" in res else ""))
         finally:
             if started:

@@ -86,6 +86,9 @@ def test_sweep_resumes_an_interrupted_trial(tmp_path, monkeypatch):
     first = (trial.folder / "rl_model_128_steps.zip").stat().st_mtime_ns
     [result] = sweep(cfg)
     assert result["status"] == "done" and result["resumed"] is True
+    assert result["resumed_from_steps"] == 128          # the driver prints and records it
+    recorded = json.loads((cfg.out / "sweep.json").read_text())["trials"][0]
+    assert recorded["resumed_from_steps"] == 128
     assert [s for s, _ in list_checkpoints(trial.folder)] == [128, 256]
     assert (trial.folder / "rl_model_128_steps.zip").stat().st_mtime_ns == first
     assert status(trial) == "done"
@@ -141,3 +144,29 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
                  "--policy", str(out / "full/seed-0/selected_policy.pt"), "--sweep", str(out),
                  "--out", str(cmp)]) == 0
     assert "## Training runs (sweep)" in (cmp / "report.md").read_text()
+
+
+def test_a_relative_sweep_folder_is_made_absolute_on_the_driver(tmp_path, monkeypatch):
+    from experiments.sweep import SweepConfig
+
+    monkeypatch.chdir(tmp_path)
+    cfg = SweepConfig(out="runs/rel")
+    assert cfg.out == tmp_path / "runs" / "rel" and cfg.out.is_absolute()
+    assert all(t.folder.is_absolute() for t in cfg.trials())
+
+
+def test_a_node_without_the_shared_folder_or_with_other_code_refuses(tmp_path, monkeypatch):
+    from experiments import sweep as sw
+
+    out = tmp_path / "sweep"
+    check = sw.write_node_check(out)
+    assert sw.node_mismatch(out, check) is None
+    other = tmp_path / "elsewhere"            # a node whose disk does not hold the folder
+    msg = sw.node_mismatch(other, check)
+    assert "does not see the driver's sweep folder" in msg and "shared filesystem" in msg
+    monkeypatch.setattr(sw, "code_digest", lambda: "0" * 64)
+    assert "runs other QuadFIBS code" in sw.node_mismatch(out, check)
+    trial = sw.SweepConfig(out=other, seeds=(0,), variants=("full",)).trials()[0]
+    res = sw._run_trial(trial, check)
+    assert res["status"] == "failed" and "does not see" in res["error"]
+    assert not trial.folder.exists()          # refused before any training
