@@ -418,25 +418,32 @@ def performance_profile(scores: Any, success: Any, taus: Any) -> np.ndarray:
     return ((s[None, :] <= t[:, None]) & ok[None, :]).mean(axis=1)
 
 
+def _check_runs(scores: Any, name: str = "scores") -> np.ndarray:
+    s = np.asarray(scores, dtype=np.float64)
+    if s.ndim != 2 or s.shape[0] < 1 or s.shape[1] < 1:
+        raise ValueError(f"{name} must be shaped (runs, episodes) with both >= 1, got {s.shape}")
+    if not np.isfinite(s).all():
+        raise ValueError(f"{name} contain NaN or inf")
+    return s
+
+
 def run_level_iqm(scores: Any, n_boot: int = 2000, confidence: float = 0.95,
                   seed: int | np.random.Generator = 0) -> dict[str, Any]:
-    """IQM over training runs of each run's mean episode score, with a two-level bootstrap.
+    """IQM over training runs of each run's mean episode score, with a crossed bootstrap.
 
     ``scores`` is ``(runs, episodes)``: one row per training run (the unit of replication),
-    the same episodes in every row. The point estimate is the IQM over runs of the row means
-    (rliable's aggregate, with runs as the samples). The interval resamples runs with
-    replacement and, inside each drawn run, its episodes with replacement — the stratified
-    bootstrap over runs and episodes — so it carries both the seed-to-seed and the
-    episode-to-episode variation. With one run it reduces to the episode bootstrap of the mean.
+    the *same* episodes in every row — a crossed design. The point estimate is the IQM over
+    runs of the row means (rliable's aggregate, with runs as the samples). Each bootstrap
+    replicate draws runs with replacement and one set of episode indices with replacement,
+    used for every drawn run (the episodes are shared, so an episode that is hard for one run
+    is hard for all: resampling them independently per run would average that common
+    variation away and give intervals about half as wide, covering 58 % at a nominal 95 %).
+    With one run it reduces to the episode bootstrap of the mean.
 
     Returns:
         ``{"estimate", "ci95": (low, high), "run_means": [...], "runs", "episodes"}``.
     """
-    s = np.asarray(scores, dtype=np.float64)
-    if s.ndim != 2 or s.shape[0] < 1 or s.shape[1] < 1:
-        raise ValueError(f"scores must be shaped (runs, episodes) with both >= 1, got {s.shape}")
-    if not np.isfinite(s).all():
-        raise ValueError("scores contain NaN or inf")
+    s = _check_runs(scores)
     n_boot, confidence = _check_boot(n_boot, confidence)
     runs, episodes = s.shape
     means = s.mean(axis=1)
@@ -450,8 +457,55 @@ def run_level_iqm(scores: Any, n_boot: int = 2000, confidence: float = 0.95,
     for start in range(0, n_boot, chunk):
         rows = min(chunk, n_boot - start)
         r = rng.integers(0, runs, size=(rows, runs))
-        e = rng.integers(0, episodes, size=(rows, runs, episodes))
-        boot_means = s[r[..., None], e].mean(axis=-1)
+        e = rng.integers(0, episodes, size=(rows, episodes))
+        boot_means = s[r[..., None], e[:, None, :]].mean(axis=-1)
         values[start:start + rows] = iqm(boot_means, axis=-1)
     return {"estimate": estimate, "ci95": _percentile_interval(values, confidence),
             "run_means": means.tolist(), "runs": runs, "episodes": episodes}
+
+
+def run_level_iqm_difference(a: Any, b: Any, n_boot: int = 2000, confidence: float = 0.95,
+                             seed: int | np.random.Generator = 0) -> dict[str, Any]:
+    """IQM over runs of variant A minus that of variant B: different runs, the same episodes.
+
+    ``a`` ``(runs_a, episodes)`` and ``b`` ``(runs_b, episodes)``. Runs are resampled within
+    each variant, episodes jointly (one set of indices for both, as :func:`run_level_iqm`).
+
+    Returns:
+        ``{"estimate", "ci95": (low, high)}``.
+    """
+    a, b = _check_runs(a, "a"), _check_runs(b, "b")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"a and b must score the same episodes; got {a.shape} and {b.shape}")
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    rng = np.random.default_rng(seed)
+    est = float(iqm(a.mean(axis=1)) - iqm(b.mean(axis=1)))
+    values = np.empty(n_boot)
+    episodes = a.shape[1]
+    for k in range(n_boot):
+        e = rng.integers(0, episodes, size=episodes)
+        ra = rng.integers(0, a.shape[0], size=a.shape[0])
+        rb = rng.integers(0, b.shape[0], size=b.shape[0])
+        values[k] = iqm(a[ra][:, e].mean(axis=1)) - iqm(b[rb][:, e].mean(axis=1))
+    return {"estimate": est, "ci95": _percentile_interval(values, confidence)}
+
+
+def holm(p_values: Any) -> np.ndarray:
+    """Holm's step-down adjustment of a family of p-values (same order), capped at 1.
+
+    The k-th smallest p is multiplied by (m − k + 1) and the sequence made non-decreasing:
+    rejecting where the adjusted p < α controls the family-wise error rate at α. NaN entries
+    (no test) stay NaN and do not count in m.
+    """
+    p = np.asarray(p_values, dtype=np.float64).reshape(-1)
+    if np.any((p < 0) | (p > 1)):
+        raise ValueError(f"p-values must lie in [0, 1]; got {p[(p < 0) | (p > 1)][:3]}")
+    out = np.full(p.shape, np.nan)
+    idx = np.flatnonzero(~np.isnan(p))
+    m = idx.size
+    if m == 0:
+        return out
+    order = idx[np.argsort(p[idx], kind="stable")]
+    adjusted = np.maximum.accumulate(p[order] * (m - np.arange(m)))
+    out[order] = np.minimum(adjusted, 1.0)
+    return out

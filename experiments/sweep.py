@@ -261,24 +261,6 @@ ALPHA = 0.05
 """A run is "significantly less successful than bare IBS" at McNemar p < ALPHA."""
 
 
-def _diff_iqm(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -> dict:
-    """IQM-over-runs of variant A minus variant B (different runs, the same episodes).
-
-    Runs are resampled within each variant, episodes jointly (they are the same episodes).
-    """
-    rng = np.random.default_rng(seed)
-    est = float(stats.iqm(a.mean(axis=1)) - stats.iqm(b.mean(axis=1)))
-    values = np.empty(n_boot)
-    episodes = a.shape[1]
-    for k in range(n_boot):
-        e = rng.integers(0, episodes, size=episodes)
-        ra = rng.integers(0, a.shape[0], size=a.shape[0])
-        rb = rng.integers(0, b.shape[0], size=b.shape[0])
-        values[k] = stats.iqm(a[ra][:, e].mean(axis=1)) - stats.iqm(b[rb][:, e].mean(axis=1))
-    lo, hi = np.quantile(values, [0.025, 0.975])
-    return {"estimate": est, "ci95": [float(lo), float(hi)]}
-
-
 def _harm_summary(variant: str, runs: list[tuple[str, dict]], refs: dict[str, dict]) -> dict:
     """Do-no-harm of a variant's runs: per run, and how many pass each check."""
     from experiments.harm import harm_verdict
@@ -353,7 +335,7 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
         for a, b in DIFFERENCES:
             if {a, b} <= set(scores):
                 records.append({"scenario": scen, "variant": f"{a} − {b}",
-                                "difference": _diff_iqm(scores[a], scores[b])})
+                                "difference": stats.run_level_iqm_difference(scores[a], scores[b])})
         del refs
     harm_refs = {c: {**harm_record(nominal[c]), **train_rolls.get(c, {})}
                  for c in cfg.references}

@@ -287,3 +287,63 @@ def test_run_level_iqm_point_estimate_and_reductions():
     assert hi - lo > 2 * (one["ci95"][1] - one["ci95"][0])
     with pytest.raises(ValueError, match="runs, episodes"):
         stats.run_level_iqm(np.zeros(3))
+
+
+def _crossed(rng, runs=5, episodes=64, mu=1.0):
+    """Synthetic crossed scores: run effect + episode effect shared by every run + noise.
+    Every effect is symmetric, so the population IQM over runs of run means is ``mu``."""
+    return (mu + rng.normal(0, 0.1, (runs, 1)) + rng.normal(0, 1.0, (1, episodes))
+            + rng.normal(0, 0.3, (runs, episodes)))
+
+
+def _independent_episodes_interval(s, rng, n_boot=400):
+    """The old resampling (episodes drawn independently inside each run), for contrast."""
+    runs, episodes = s.shape
+    r = rng.integers(0, runs, size=(n_boot, runs))
+    e = rng.integers(0, episodes, size=(n_boot, runs, episodes))
+    values = stats.iqm(s[r[..., None], e].mean(axis=-1), axis=-1)
+    return np.quantile(values, [0.025, 0.975])
+
+
+def test_run_level_iqm_interval_covers_on_crossed_data():
+    """Nominal 95 %: the crossed bootstrap covers the true value in ≥ 90 % of 300 synthetic
+    sweeps (measured 96 %); resampling episodes per run (the old interval) covers less on the
+    same data (measured 75 %)."""
+    rng = np.random.default_rng(7)
+    trials, crossed, independent = 300, 0, 0
+    for k in range(trials):
+        s = _crossed(rng)
+        lo, hi = stats.run_level_iqm(s, n_boot=400, seed=k)["ci95"]
+        crossed += lo <= 1.0 <= hi
+        lo, hi = _independent_episodes_interval(s, rng)
+        independent += lo <= 1.0 <= hi
+    assert crossed / trials >= 0.90, crossed / trials
+    assert independent / trials < 0.85, independent / trials
+
+
+def test_run_level_iqm_difference_covers_and_checks_its_input():
+    rng = np.random.default_rng(8)
+    hits = 0
+    for k in range(200):
+        shared = rng.normal(0, 1.0, (1, 48))           # the same episodes for both variants
+        a = 1.2 + shared + rng.normal(0, 0.1, (5, 1)) + rng.normal(0, 0.3, (5, 48))
+        b = 1.0 + shared + rng.normal(0, 0.1, (4, 1)) + rng.normal(0, 0.3, (4, 48))
+        res = stats.run_level_iqm_difference(a, b, n_boot=300, seed=k)
+        hits += res["ci95"][0] <= 0.2 <= res["ci95"][1]
+    assert hits / 200 >= 0.90
+    narrow = stats.run_level_iqm_difference(a, b, n_boot=300, confidence=0.5)
+    wide = stats.run_level_iqm_difference(a, b, n_boot=300, confidence=0.99)
+    assert wide["ci95"][1] - wide["ci95"][0] > narrow["ci95"][1] - narrow["ci95"][0]
+    with pytest.raises(ValueError, match="same episodes"):
+        stats.run_level_iqm_difference(a, b[:, :10])
+
+
+def test_holm_against_statsmodels_formula_by_hand():
+    p = [0.01, 0.04, 0.03, 0.005, np.nan]
+    # sorted 0.005, 0.01, 0.03, 0.04 (m = 4): ×4, ×3, ×2, ×1 → 0.02, 0.03, 0.06, 0.04 → running
+    # max 0.02, 0.03, 0.06, 0.06
+    np.testing.assert_allclose(stats.holm(p), [0.03, 0.06, 0.06, 0.02, np.nan])
+    assert stats.holm([0.5, 0.9])[1] == 1.0        # capped
+    assert np.isnan(stats.holm([np.nan])).all()
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        stats.holm([1.5])
