@@ -192,6 +192,13 @@ class PPOCompensator:
         cfg_path = p.with_suffix(".json")
         if not cfg_path.exists():
             raise CheckpointError(f"{str(cfg_path)!r} (the config of {p.name}) not found")
+        with open(p, "rb") as f:
+            magic = f.read(4)
+        if magic != b"PK\x03\x04":  # torch.save writes a zip archive
+            raise CheckpointError(
+                f"{str(p)!r} is not a weights-only policy: not a torch file (torch.save "
+                "writes a zip archive; the policy's .json lies beside it); it was not loaded"
+            )
         try:
             config = json.loads(cfg_path.read_text())
             if config.get("format") != WEIGHTS_FORMAT:
@@ -224,6 +231,12 @@ class PPOCompensator:
         from stable_baselines3.common.vec_env import VecNormalize
 
         stats = vecnormalize_path(p)
+        algorithm = sb3_algorithm(p)
+        if algorithm not in ("ppo", None):
+            raise CheckpointError(
+                f"{str(p)!r} is an SB3 {algorithm.upper()} model; this loader reads PPO "
+                "checkpoints (SB3 .zip) and weights-only policies (.pt + .json)"
+            )
         try:
             model = PPO.load(p, device="cpu")
         except Exception as exc:
@@ -261,6 +274,29 @@ class PPOCompensator:
                                action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE),
                                action_filter_tau=meta.get("action_filter_tau", 0.0))
         return cls(policy_layers(model), config)
+
+
+def sb3_algorithm(zip_path: Path) -> str | None:
+    """The SB3 algorithm (``"ppo"``, ``"sac"``, …) a model zip was saved by.
+
+    Read from the zip's ``data`` JSON without unpickling anything; None if it does not say.
+    """
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(zip_path) as z:
+            data = json.loads(z.read("data"))
+        module = str(data["policy_class"]["__module__"])
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile):
+        return None
+    parts = module.split(".")
+    if parts[0] == "sb3_contrib":
+        return "recurrentppo" if "recurrent" in module else parts[1]
+    if parts[0] != "stable_baselines3" or len(parts) < 3:
+        return None
+    if parts[1] == "common":  # PPO and A2C share the actor-critic policy: PPO clips
+        return "ppo" if "clip_range" in data else "a2c"
+    return parts[1]
 
 
 def vecnormalize_path(zip_path: Path) -> Path:

@@ -134,6 +134,9 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
 
     out = check_run_dir(out)
     checkpoints = list_checkpoints(out) if out.exists() else []
+    if resume and not checkpoints:
+        raise ValueError(f"--resume: no checkpoint in {str(out)!r} (a run folder holds "
+                         "rl_model_<steps>_steps.zip); to start a new run, leave out --resume")
     changed: dict[str, Any] = {}
     if resume and checkpoints:
         cfg, changed = resumed_config(out, overrides)
@@ -163,8 +166,6 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
         remaining = cfg.total_timesteps - model.num_timesteps
         reset = False
     else:
-        if resume:
-            print(f"no checkpoint in {out}; starting a new run", file=sys.stderr)
         env = make_env(cfg)
         model = make_model(cfg, env, tb)
         remaining = cfg.total_timesteps

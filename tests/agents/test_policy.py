@@ -169,6 +169,27 @@ def test_random_bytes_weights_message_is_one_clear_line(tiny_run, tmp_path):
     assert "weights_only" not in msg  # never advise unpickling a bad file
 
 
+def test_a_text_file_named_pt_says_it_is_no_torch_file(tiny_run, tmp_path):
+    pt = _copy_pt(tiny_run, tmp_path)
+    pt.write_text("hello, I am a text file\n" * 10)
+    msg = _expect_checkpoint_error(pt, "not a torch file")
+    assert "KeyError" not in msg
+
+
+def test_an_sb3_zip_of_another_algorithm_is_named(tmp_path):
+    from stable_baselines3 import SAC
+
+    from agents.policy import sb3_algorithm
+
+    model = SAC("MlpPolicy", "Pendulum-v1", learning_starts=4, buffer_size=64, batch_size=4,
+                policy_kwargs={"net_arch": [8]})
+    model.learn(8)
+    path = tmp_path / "sac.zip"
+    model.save(path)
+    assert sb3_algorithm(path) == "sac"
+    _expect_checkpoint_error(path, "is an SB3 SAC model; this loader reads PPO")
+
+
 def test_truncated_weights(tiny_run, tmp_path):
     pt = _copy_pt(tiny_run, tmp_path)
     data = pt.read_bytes()

@@ -199,12 +199,14 @@ def test_resume_continues_steps_and_schedule(tiny_run, tmp_path):
     assert json.loads((run / "policy.json").read_text())["meta"]["steps"] == 2048
 
 
-def test_resume_without_checkpoints_starts_a_new_run(tmp_path, capsys):
-    cfg = TrainConfig(**{**TINY_TRAIN, "total_timesteps": 256, "n_steps": 64,
-                         "batch_size": 64, "checkpoint_every": 256})
-    train(cfg, tmp_path, resume=True)
-    assert "no checkpoint" in capsys.readouterr().err
-    assert [s for s, _ in list_checkpoints(tmp_path)] == [256]
+@pytest.mark.parametrize("folder", ["empty", "missing"])
+def test_resume_with_nothing_to_resume_is_an_error(tmp_path, folder):
+    out = tmp_path / "run"
+    if folder == "empty":
+        out.mkdir()
+    with pytest.raises(ValueError, match="--resume: no checkpoint in .*leave out --resume"):
+        train(TrainConfig(**TINY_TRAIN), out, resume=True)
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_resume_past_the_target_trains_no_more(tiny_run, tmp_path):
