@@ -118,6 +118,7 @@ class QuadFIBSEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.task.obs_dim,), np.float32)
         self._rows = np.zeros(1, dtype=np.int64)
+        self._started = False
         self._renderer = None
         self._trail: list[np.ndarray] = []
 
@@ -128,6 +129,7 @@ class QuadFIBSEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.task.reset_rows(self._rows, [self.task.sample(self.np_random)])
+        self._started = True
         if self.render_mode is not None:
             # The trail is recorded from the simulation, whether or not render() is called.
             self._trail = [self.task.loop.state[0, [X, Y, Z]].copy()]
@@ -136,6 +138,8 @@ class QuadFIBSEnv(gym.Env):
         return self._obs(), self.task.info_row(0)
 
     def step(self, action):
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before step(): no episode is running")
         self.task.step(action, single=True)
         if self.render_mode is not None:
             self._trail.append(self.task.loop.state[0, [X, Y, Z]].copy())

@@ -154,7 +154,7 @@ def ibs_row(
     """One IBS evaluation for one vehicle; updates the integrators ``integ (6,)`` in place.
 
     Args:
-        x: plant state ``(16,)`` (see :mod:`quad_env.dynamics`).
+        x: plant state ``(20,)`` (see :mod:`quad_env.dynamics`).
         t: time [s].
         ref_coeffs: reference ``(4, REF_SIZE)``.
         nominal: nominal design-model vector ``(NOMINAL_SIZE,)``.

@@ -43,7 +43,7 @@ ALTITUDE_RANGE_FT = (10.0, 1000.0)
 KEY_LIMIT = 2**52
 """Keys are drawn below this, so that a float64 disturbance slot holds them exactly."""
 
-# Discretised coefficients per row (TurbulenceCoef layout).
+# Discretised coefficients per row: the slots of a row of :func:`discretise`'s output.
 K_ON = 0
 """1.0 if the row has turbulence, else 0.0 (the step is then skipped)."""
 K_DIR = 1

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
+from gymnasium import error, spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -81,6 +81,7 @@ class QuadFIBSVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
         self._all = np.arange(self.num_envs)
 
     @property
@@ -107,6 +108,7 @@ class QuadFIBSVectorEnv(VectorEnv):
             self._seeded = True
         self._reset_rows(self._all)
         self._needs_reset[:] = False
+        self._started = True
         return self._obs(self._all), self._info(self._all)
 
     def _reset_rows(self, rows: np.ndarray) -> None:
@@ -118,6 +120,8 @@ class QuadFIBSVectorEnv(VectorEnv):
         return self.task.noisy_obs(rows, rngs).astype(np.float32)
 
     def step(self, actions):
+        if not self._started:
+            raise error.ResetNeeded("call reset() before step(): no episode is running")
         task = self.task
         a = task.check_action(actions)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._needs_reset.any():

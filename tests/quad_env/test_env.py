@@ -507,3 +507,13 @@ def test_the_trail_comes_from_the_simulation_not_from_render_calls():
     fresh = QuadFIBSEnv(scenario="train", render_mode="rgb_array")
     fresh.reset(seed=3)
     assert not np.array_equal(fresh.render(), frames[0])  # the trail is in the picture
+
+
+def test_step_before_reset_raises_like_gymnasium():
+    import gymnasium as gym
+
+    env = QuadFIBSEnv()
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        env.step(np.zeros(4, dtype=np.float32))
+    env.reset(seed=0)
+    env.step(np.zeros(4, dtype=np.float32))

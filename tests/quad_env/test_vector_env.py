@@ -347,3 +347,13 @@ def test_vector_non_finite_action():
     a[1, 0] = np.inf
     with pytest.raises(ValueError, match="NaN or infinite"):
         vec.step(a)
+
+
+def test_vector_step_before_reset_raises():
+    import gymnasium as gym
+
+    from quad_env.vector_env import QuadFIBSVectorEnv
+
+    venv = QuadFIBSVectorEnv(2)
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):
+        venv.step(np.zeros((2, 4), dtype=np.float32))
