@@ -129,7 +129,9 @@ def paired_record(a: Rollout, b: Rollout, n_boot: int = 2000) -> dict:
 def paired_records(rolls: Mapping[tuple[str, str], Rollout], n_boot: int = 2000) -> list[dict]:
     """Each pair once per scenario: every compensator against each one listed before it.
 
-    For zero, fuzzy, ppo: fuzzy − zero, ppo − zero, ppo − fuzzy.
+    For zero, fuzzy, ppo: fuzzy − zero, ppo − zero, ppo − fuzzy. Each record also carries
+    ``mcnemar_p_holm``: its McNemar p adjusted by Holm's method over every pair and scenario
+    of this comparison (the family a reader scans), beside the raw ``mcnemar_p``.
     """
     out = []
     names = list(dict.fromkeys(c for _, c in rolls))
@@ -137,6 +139,9 @@ def paired_records(rolls: Mapping[tuple[str, str], Rollout], n_boot: int = 2000)
         for i, a in enumerate(names):
             for b in names[:i]:
                 out.append(paired_record(rolls[(scen, a)], rolls[(scen, b)], n_boot))
+    raw = [math.nan if r["mcnemar_p"] is None else r["mcnemar_p"] for r in out]
+    for rec, adjusted in zip(out, stats.holm(raw), strict=True):
+        rec["mcnemar_p_holm"] = None if math.isnan(adjusted) else float(adjusted)
     return out
 
 

@@ -20,7 +20,7 @@ SUMMARY_KEYS = ("compensator", "scenario", "episodes", "successes", "success_rat
 PAIRED_KEYS = ("pairs", "score_3d_diff_mean", "score_3d_diff_mean_ci95", "score_3d_diff_iqm",
                "score_3d_diff_iqm_ci95", "probability_of_improvement",
                "probability_of_improvement_ci95", "success_rate_diff", "mcnemar_p",
-               "both_completed", "rmse_3d_both_completed_diff_mean")
+               "mcnemar_p_holm", "both_completed", "rmse_3d_both_completed_diff_mean")
 
 
 def _strict_json(path: pathlib.Path):
@@ -209,6 +209,7 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
         for key in PAIRED_KEYS:
             assert key in p, key
         assert p["mcnemar_p"] == 1.0  # hover: every compensator completes every episode
+        assert p["mcnemar_p_holm"] == 1.0
     report = (out / "report.md").read_text()
     assert report.startswith("# quadfibs compare")
     assert "## What it found" in report and "**hover** (2 episodes)" in report
