@@ -1,6 +1,7 @@
-"""Compensators that need no training: the zero compensator and the paper's fuzzy compensator."""
+"""Compensators that need no training: zero, the paper's fuzzy compensator, a DOB."""
 
 from baselines.compensator import Compensator, resolve_action_scale
+from baselines.dob import DEFAULT_DOB_GAINS, DisturbanceObserver, DOBGains, NominalModel
 from baselines.fuzzy import (
     PAPER_FUZZY_GAINS,
     RETUNED_FUZZY_GAINS,
@@ -11,8 +12,12 @@ from baselines.zero import ZeroCompensator
 
 __all__ = [
     "Compensator",
+    "DEFAULT_DOB_GAINS",
+    "DOBGains",
+    "DisturbanceObserver",
     "FuzzyCompensator",
     "FuzzyGains",
+    "NominalModel",
     "PAPER_FUZZY_GAINS",
     "RETUNED_FUZZY_GAINS",
     "ZeroCompensator",

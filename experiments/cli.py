@@ -1,4 +1,4 @@
-"""The ``quadfibs`` command: ``paper | evaluate | compare | train | bench | sweep``.
+"""The ``quadfibs`` command: ``paper | evaluate | compare | train | bench | sweep | tune``.
 
 Each subcommand is a function callable in-process via :func:`main` (tests drive it that way).
 Bad arguments print one clear line to stderr and exit with status 2.
@@ -94,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     commands.add_bench(sub)
     commands.add_sweep(sub)
-    commands.add_tune_fuzzy(sub)
+    commands.add_tune(sub)
     return parser
 
 

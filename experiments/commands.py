@@ -74,9 +74,11 @@ def cmd_paper(args) -> int:
 
 
 def add_evaluate(sub) -> None:
+    from experiments.compensators import CHOICES
+
     p = sub.add_parser("evaluate", help="evaluate one compensator on one scenario")
     p.add_argument("--compensator", default="fuzzy",
-                   help="zero | fuzzy | fuzzy-paper | fuzzy-tuned | ppo | ppo:PATH")
+                   help=" | ".join(CHOICES))
     p.add_argument("--scenario", default="paper-wind", help="scenario name")
     p.add_argument("--episodes", type=_positive_int, default=256, help="episodes (seeds)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
@@ -115,7 +117,8 @@ def add_compare(sub) -> None:
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
     p.add_argument("--compensators", nargs="+", default=["zero", "fuzzy", "fuzzy-tuned", "ppo"],
                    help="contenders in order, each paired against those before it "
-                        "(zero | fuzzy | fuzzy-paper | fuzzy-tuned | ppo; ppo is --policy)")
+                        "(zero | fuzzy | fuzzy-paper | fuzzy-tuned | dob | dob-tuned | ppo; "
+                        "ppo is --policy)")
     p.add_argument("--sweep", type=Path, default=None,
                    help="a scored sweep folder: its runs-level section joins report.md")
     p.set_defaults(func=cmd_compare)
@@ -150,30 +153,43 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def add_tune_fuzzy(sub) -> None:
-    p = sub.add_parser("tune-fuzzy", help="tune the fuzzy compensator's 12 gains (Optuna CMA-ES) "
-                       "on validation seeds")
+def _tune_arguments(p) -> None:
     p.add_argument("--budget-s", type=float, default=600.0, help="wall-time budget [s]")
     p.add_argument("--max-trials", type=_positive_int, default=None, help="trial limit")
     p.add_argument("--episodes", type=_positive_int, default=64,
                    help="validation episodes per trial")
-    p.add_argument("--out", type=Path, default=Path("results/fuzzy-tuned/fuzzy_tuned.json"),
-                   help="result file (copy it to baselines/tuned/ to ship it)")
-    p.set_defaults(func=cmd_tune_fuzzy)
+    p.add_argument("--out", type=Path, default=None,
+                   help="result file (default results/NAME-tuned/NAME_tuned.json; copy it "
+                        "and its .trials.csv to baselines/tuned/ to ship it)")
+    p.set_defaults(func=cmd_tune)
 
 
-def cmd_tune_fuzzy(args) -> int:
+def add_tune(sub) -> None:
+    from experiments.tune import TUNABLES
+
+    p = sub.add_parser("tune", help="tune a hand-designed contender's gains (Optuna CMA-ES) "
+                       "on validation seeds of train")
+    p.add_argument("--compensator", required=True, choices=list(TUNABLES),
+                   help="fuzzy: the 12 FLC gains; dob: the observer's τ and k for xy, z, ψ")
+    _tune_arguments(p)
+    alias = sub.add_parser("tune-fuzzy", help="the same as `tune --compensator fuzzy`")
+    _tune_arguments(alias)
+    alias.set_defaults(compensator="fuzzy")
+
+
+def cmd_tune(args) -> int:
     from experiments.report import make_console
-    from experiments.tune_fuzzy import TuneConfig, tune
+    from experiments.tune import TuneConfig, tune
 
     if not (args.budget_s > 0):
         raise ValueError(f"--budget-s {args.budget_s} is invalid; valid: > 0 s")
     console = make_console()
-    result = tune(TuneConfig(budget_s=args.budget_s, max_trials=args.max_trials,
-                             episodes=args.episodes, out=args.out), console)
-    console.print(f"{result['study']['trials']} trials in {result['study']['wall_s']:.0f} s: "
-                  f"{result['default_score_3d_mean']:.4f} m (default gains) → "
-                  f"{result['best_score_3d_mean']:.4f} m; wrote {args.out}")
+    cfg = TuneConfig(compensator=args.compensator, budget_s=args.budget_s,
+                     max_trials=args.max_trials, episodes=args.episodes, out=args.out)
+    result = tune(cfg, console)
+    console.print(f"{args.compensator}: {result['study']['trials']} trials in "
+                  f"{result['study']['wall_s']:.0f} s: {result['default_score_3d_mean']:.4f} m "
+                  f"(default gains) → {result['best_score_3d_mean']:.4f} m; wrote {cfg.out_path}")
     return 0
 
 
