@@ -101,6 +101,8 @@ def cmd_evaluate(args) -> int:
 
 
 def add_compare(sub) -> None:
+    from experiments.compensators import DEFAULT_CONTENDERS
+
     p = sub.add_parser("compare", help="every compensator × a scenario suite × seeds")
     p.add_argument("--policy", default=None,
                    help="PPO checkpoint (default: the shipped policy)")
@@ -115,7 +117,7 @@ def add_compare(sub) -> None:
                    help="output directory (default results/compare, with --checkpoints "
                         "results/learning-curve)")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
-    p.add_argument("--compensators", nargs="+", default=["zero", "fuzzy", "fuzzy-tuned", "ppo"],
+    p.add_argument("--compensators", nargs="+", default=list(DEFAULT_CONTENDERS),
                    help="contenders in order, each paired against those before it "
                         "(zero | fuzzy | fuzzy-paper | fuzzy-tuned | dob | dob-tuned | ppo; "
                         "ppo is --policy)")

@@ -16,9 +16,10 @@ import numpy as np  # noqa: E402
 
 from agents.io import atomic_path  # noqa: E402
 
-COLOURS = {"zero": "C0", "fuzzy": "C1", "ppo": "C2", "fuzzy-tuned": "C4"}
+COLOURS = {"zero": "C0", "fuzzy": "C1", "ppo": "C2", "fuzzy-tuned": "C4", "dob": "C3",
+           "dob-tuned": "C5"}
 LABELS = {"zero": "IBS", "fuzzy": "FIBS (fuzzy)", "ppo": "IBS + PPO residual",
-          "fuzzy-tuned": "FIBS, tuned gains"}
+          "fuzzy-tuned": "FIBS, tuned gains", "dob": "IBS + DOB", "dob-tuned": "IBS + DOB, tuned"}
 
 # (figure number, axis index, what): the paper's Figs 6–11.
 PAPER_FIGURES = (
@@ -45,7 +46,9 @@ def _label(name: str) -> str:
 
 
 def _colour(name: str, i: int) -> str:
-    return COLOURS.get(name, f"C{i + 3}")
+    # Other contenders take the colours no named one uses, in order.
+    spare = [f"C{k}" for k in range(10) if f"C{k}" not in COLOURS.values()]
+    return COLOURS.get(name, spare[i % len(spare)])
 
 
 def paper_figures(rollouts: Mapping[str, object], out: Path, scenario: str) -> list[Path]:
@@ -153,15 +156,19 @@ def robustness_map(winds: np.ndarray, masses: np.ndarray, score: Mapping[str, np
                    success: Mapping[str, np.ndarray], out: Path) -> Path:
     """Heat maps of the mean failure-aware score [m] over wind × payload, success rate in text."""
     names = list(score)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 4.0), squeeze=False,
-                             gridspec_kw={"wspace": 0.35})
+    cols = min(len(names), 3)
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.0 * rows), squeeze=False,
+                             gridspec_kw={"wspace": 0.35, "hspace": 0.4})
+    for ax in axes.flat[len(names):]:
+        ax.set_visible(False)
     vmax = max(float(np.nanmax(v)) for v in score.values())
     vmin = max(min(float(np.nanmin(v)) for v in score.values()), 1e-3)
     norm = matplotlib.colors.LogNorm(vmin=vmin, vmax=vmax)
     cmap = plt.get_cmap("viridis")
     dm = (masses[-1] - masses[0]) / max(len(masses) - 1, 1)
     dw = (winds[-1] - winds[0]) / max(len(winds) - 1, 1)
-    for ax, name in zip(axes[0], names, strict=True):
+    for ax, name in zip(axes.flat, names, strict=False):
         im = ax.imshow(score[name], origin="lower", aspect="auto", norm=norm, cmap=cmap,
                        extent=(masses[0] - dm / 2, masses[-1] + dm / 2,
                                winds[0] - dw / 2, winds[-1] + dw / 2))
@@ -176,7 +183,7 @@ def robustness_map(winds: np.ndarray, masses: np.ndarray, score: Mapping[str, np
                 ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"
                 ax.text(m, w, f"{score[name][i, j]:.2f} m\n{100 * success[name][i, j]:.0f} %",
                         ha="center", va="center", fontsize=7, color=ink)
-    fig.colorbar(im, ax=axes[0].tolist(), label="failure-aware 3-D RMSE, mean [m]")
+    fig.colorbar(im, ax=axes.ravel().tolist(), label="failure-aware 3-D RMSE, mean [m]")
     return save(fig, out / "robustness_map.png")
 
 

@@ -128,7 +128,8 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
         winner = NAMES.get(best["compensator"], best["compensator"])
         text += f": lowest failure-aware score {winner}"
         text += f" ({num(best['score_3d_mean'])} m mean)"
-        for key in (("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero")):
+        for key in (("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero"), ("dob", "zero"),
+                    ("dob", "fuzzy-tuned"), ("ppo", "dob")):
             p = pairs.get(key)
             if p is None:
                 continue

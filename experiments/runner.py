@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
-from experiments.compensators import make_compensator, shipped_policy
+from experiments.compensators import DEFAULT_CONTENDERS, make_compensator, shipped_policy
 from experiments.harm import harm_records
 from experiments.records import (
     T_SKIP,
@@ -161,11 +161,11 @@ def robustness_scenarios() -> list[Scenario]:
 
 @dataclass(frozen=True)
 class CompareConfig:
-    """``quadfibs compare``: zero vs fuzzy vs a PPO policy on a scenario suite."""
+    """``quadfibs compare``: every contender (zero, fuzzy, DOB, PPO, …) on a scenario suite."""
 
     policy: str | None = None
     """PPO policy (weights-only .pt or SB3 zip); None: the shipped one."""
-    compensators: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned", "ppo")
+    compensators: tuple[str, ...] = DEFAULT_CONTENDERS
     """Contenders, in order (each is paired against those before it); ``ppo`` is ``policy``."""
     scenarios: tuple[str, ...] = DEFAULT_SUITE
     """The suite."""

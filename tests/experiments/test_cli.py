@@ -11,6 +11,7 @@ import pytest
 
 from agents import io as qio
 from experiments.cli import EXIT_USAGE, main
+from experiments.compensators import DEFAULT_CONTENDERS
 from quad_env.scenarios import PAPER_SCENARIOS
 
 SUBCOMMANDS = ("paper", "evaluate", "compare", "train", "bench")
@@ -192,8 +193,8 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
                "--policy", str(tiny_run / "policy.pt"), "--out", str(out)])
     assert rc == 0
     records = _strict_json(out / "summary.json")
-    assert {(r["scenario"], r["compensator"]) for r in records} == {
-        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "fuzzy-tuned"), ("hover", "ppo")}
+    assert [r["compensator"] for r in records] == list(DEFAULT_CONTENDERS)
+    assert DEFAULT_CONTENDERS == ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo")
     for r in records:
         assert r["episodes"] == 2
         for key in SUMMARY_KEYS:
@@ -202,9 +203,9 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
         assert lo <= r["score_3d_mean"] <= hi
         assert r["unreliable"] is True and r["common_unreliable"] is True  # 2 < 10 episodes
     paired = _strict_json(out / "paired.json")
-    assert {(p["compensator"], p["against"]) for p in paired} == {
-        ("fuzzy", "zero"), ("fuzzy-tuned", "zero"), ("fuzzy-tuned", "fuzzy"), ("ppo", "zero"),
-        ("ppo", "fuzzy"), ("ppo", "fuzzy-tuned")}  # each pair once, against those before it
+    assert sorted((p["compensator"], p["against"]) for p in paired) == sorted(
+        (a, b) for i, a in enumerate(DEFAULT_CONTENDERS)
+        for b in DEFAULT_CONTENDERS[:i])  # each pair once, against those before it
     for p in paired:
         for key in PAIRED_KEYS:
             assert key in p, key
@@ -219,7 +220,7 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
     assert (out / "figures" / "performance_profiles.png").stat().st_size > 1000
     assert not (out / "robustness_map.json").exists()
     episodes = (out / "episodes.csv").read_text().splitlines()
-    assert len(episodes) == 1 + 4 * 2
+    assert len(episodes) == 1 + len(DEFAULT_CONTENDERS) * 2
     # Paired design: evaluation seeds start at 1 000 000.
     assert {line.split(",")[2] for line in episodes[1:]} == {"1000000", "1000001"}
     _no_temp_files(out)
@@ -562,9 +563,8 @@ def test_commands_are_typed_functions_callable_in_process(tiny_run, tmp_path, mo
     assert ev.record["episodes"] == 2 and ev.rollout.seeds.tolist() == [1_000_000, 1_000_001]
     cmp = compare(CompareConfig(policy=str(tiny_run / "policy.pt"), scenarios=("hover",),
                                 episodes=2, out=None, robustness_map=False))
-    assert {(r["scenario"], r["compensator"]) for r in cmp.records} == {
-        ("hover", "zero"), ("hover", "fuzzy"), ("hover", "fuzzy-tuned"), ("hover", "ppo")}
-    assert len(cmp.paired) == 6 and cmp.figures == []
+    assert [r["compensator"] for r in cmp.records] == list(DEFAULT_CONTENDERS)
+    assert len(cmp.paired) == 15 and cmp.figures == []
     lc = learning_curve(LearningCurveConfig(runs=(tiny_run,), scenario="hover", episodes=1,
                                             out=None))
     assert [r["steps"] for r in lc.records] == [512, 1024] and lc.figure is None
