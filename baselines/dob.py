@@ -23,8 +23,9 @@ Because F_k is the command the rotors were actually given, a rotor at its limit 
 the estimate up: the estimate stays the force the plant meets, and the clipped slot leaves
 the rest to the IBS's integrators. The observer needs nothing the learned residual cannot
 have: the ``extended`` observation (``quad_env.task``) is offered to every contender. The
-kernel is plain arithmetic and ``sqrt`` (correctly rounded), so it gives the same actions bit
-for bit on every machine.
+kernel is plain arithmetic and ``sqrt`` (correctly rounded; α is computed once with the C
+library's ``expm1``), no numpy ufunc whose SIMD path depends on the CPU: the same actions bit
+for bit on every x86-64 machine.
 """
 
 from __future__ import annotations
