@@ -29,7 +29,7 @@ from experiments.report import (
     report_markdown,
 )
 from quad_env.metrics import METRIC_NAMES
-from quad_env.rollout import Rollout, rollout
+from quad_env.rollout import Rollout, rollout, rollout_many
 from quad_env.scenarios import (
     AIR_SCENARIOS,
     BEYOND_SCENARIOS,
@@ -68,12 +68,13 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
         for scen in scenarios:
             scen = get_scenario(scen)
             run_seeds = list(seeds)[:1] if scen.deterministic else list(seeds)
-            for cname, comp in comps.items():
-                task = progress.add_task(f"{cname:>6} × {scen.name}", total=len(run_seeds))
-                out[(scen.name, cname)] = rollout(
-                    comp, scen, run_seeds, name=cname, record=record and scen.deterministic,
-                    progress=lambda k, task=task: progress.advance(task, k))
-                progress.update(task, completed=len(run_seeds))
+            total = len(run_seeds) * len(comps)
+            task = progress.add_task(f"{len(comps)} contenders × {scen.name}", total=total)
+            # Every contender on the same episodes in one batch (each equals its own rollout).
+            rolls = rollout_many(comps, scen, run_seeds, record=record and scen.deterministic,
+                                 progress=lambda k, task=task: progress.advance(task, k))
+            progress.update(task, completed=total)
+            out.update({(scen.name, c): r for c, r in rolls.items()})
     return out
 
 

@@ -66,7 +66,8 @@ def _apply_unary(code: int, a) -> np.ndarray:
 def _apply_binary(code: int, a, b) -> np.ndarray:
     x, y = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
     out = np.empty(x.size)
-    _binary(code, np.ascontiguousarray(x.reshape(-1)), np.ascontiguousarray(y.reshape(-1)), out)
+    # Copies: a broadcast view handed to numba would be flagged read-only by a future numpy.
+    _binary(code, np.array(x, copy=True).reshape(-1), np.array(y, copy=True).reshape(-1), out)
     return out.reshape(x.shape)
 
 

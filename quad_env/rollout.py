@@ -7,8 +7,10 @@ so every compensator meets the same episodes (common random numbers) and a singl
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -19,6 +21,7 @@ from quad_env.scenarios import Scenario, get_scenario
 from quad_env.seeds import check_evaluation_seeds
 from quad_env.task import (
     DEFAULT_ACTION_SCALE,
+    OBSERVATION_MODES,
     T_NONFINITE,
     TERMINATION_REASONS,
     TrackingTask,
@@ -102,6 +105,16 @@ class Rollout:
         return m
 
 
+def _check_scale(compensator, action_scale) -> None:
+    own = getattr(compensator, "action_scale", None)
+    if own is not None and not np.allclose(np.asarray(own, dtype=np.float64), action_scale):
+        raise ValueError(
+            f"compensator {getattr(compensator, 'name', type(compensator).__name__)!r} was built "
+            f"for action scale {np.asarray(own).tolist()}, the env uses {list(action_scale)}; "
+            "build it for the env's scale or pass action_scale to match"
+        )
+
+
 def rollout(
     compensator: Callable[[np.ndarray], np.ndarray],
     scenario: str | Scenario,
@@ -123,78 +136,132 @@ def rollout(
     ``progress`` is
     called after every control step with the (fractional) number of episodes it completed.
     """
+    if observation is None:
+        observation = getattr(compensator, "observation", "full")
+    label = name or getattr(compensator, "name", type(compensator).__name__)
+    return rollout_many({label: (compensator, observation)}, scenario, seeds,
+                        action_scale=action_scale, record=record, batch_size=batch_size,
+                        progress=progress, **task_kwargs)[label]
+
+
+def rollout_many(
+    compensators: dict[str, Any],
+    scenario: str | Scenario,
+    seeds: Sequence[int],
+    *,
+    action_scale=None,
+    record: bool = False,
+    batch_size: int = 2048,
+    progress: Callable[[int], None] | None = None,
+    **task_kwargs,
+) -> dict[str, Rollout]:
+    """Several compensators on the same episodes, flown side by side in one batch.
+
+    ``compensators`` maps a name to a compensator, or to ``(compensator, observation)``.
+    Every contender's rows are the episodes ``seeds`` drawn once; the closed loop runs them
+    in one batch (rows are independent, so each :class:`Rollout` equals what :func:`rollout`
+    returns for that compensator alone, bit for bit) and each compensator sees the first
+    ``obs_dim`` entries of its mode (``errors`` ⊂ ``full`` ⊂ ``extended``). ``progress`` is
+    called after every control step with the (fractional) number of episodes completed,
+    counted over all contenders. At most ``batch_size`` rows (episodes × contenders) fly at
+    once.
+    """
     scen = get_scenario(scenario)
     seeds = np.asarray(list(seeds), dtype=np.int64)
     if seeds.size < 1:
         raise ValueError("need at least one seed (episodes >= 1)")
     check_evaluation_seeds(seeds)
-    if observation is None:
-        observation = getattr(compensator, "observation", "full")
     if action_scale is None:
         action_scale = DEFAULT_ACTION_SCALE
-    own = getattr(compensator, "action_scale", None)
-    if own is not None and not np.allclose(np.asarray(own, dtype=np.float64), action_scale):
-        raise ValueError(
-            f"compensator {getattr(compensator, 'name', type(compensator).__name__)!r} was built "
-            f"for action scale {np.asarray(own).tolist()}, the env uses {list(action_scale)}; "
-            "build it for the env's scale or pass action_scale to match"
-        )
-    parts = []
-    for start in range(0, seeds.size, batch_size):
-        chunk = seeds[start:start + batch_size]
-        parts.append(_rollout_batch(compensator, scen, chunk, observation, action_scale, record,
-                                    task_kwargs, progress))
-    cat = {k: np.concatenate([p[k] for p in parts]) if parts[0][k] is not None else None
-           for k in parts[0] if k != "dt"}
-    return Rollout(
-        scenario=scen.name,
-        compensator=name or getattr(compensator, "name", type(compensator).__name__),
-        seeds=seeds,
-        dt=parts[0]["dt"],
-        error_limit=scen.max_error,
-        deterministic=scen.deterministic,
-        action_scale=np.asarray(action_scale, dtype=np.float64),
-        **cat,
-    )
+    comps: dict[str, tuple[Any, str]] = {}
+    for label, entry in compensators.items():
+        comp, mode = entry if isinstance(entry, tuple) else (
+            entry, getattr(entry, "observation", "full"))
+        if mode not in OBSERVATION_MODES:
+            raise ValueError(f"unknown observation mode {mode!r} of compensator {label!r}; "
+                             f"valid: {', '.join(OBSERVATION_MODES)}")
+        _check_scale(comp, action_scale)
+        comps[label] = (comp, mode)
+    parts: dict[str, list] = {c: [] for c in comps}
+    per_chunk = max(1, batch_size // len(comps))
+    for start in range(0, seeds.size, per_chunk):
+        chunk = seeds[start:start + per_chunk]
+        for label, part in _rollout_batch(comps, scen, chunk, action_scale, record, task_kwargs,
+                                          progress).items():
+            parts[label].append(part)
+    out = {}
+    for label, chunks in parts.items():
+        cat = {k: np.concatenate([p[k] for p in chunks]) if chunks[0][k] is not None else None
+               for k in chunks[0] if k != "dt"}
+        out[label] = Rollout(
+            scenario=scen.name, compensator=label, seeds=seeds, dt=chunks[0]["dt"],
+            error_limit=scen.max_error, deterministic=scen.deterministic,
+            action_scale=np.asarray(action_scale, dtype=np.float64), **cat)
+    return out
 
 
-def _rollout_batch(compensator, scen, seeds, observation, action_scale, record, task_kwargs,
-                   progress):
-    n = seeds.size
-    task = TrackingTask(n, scen, observation, action_scale, **task_kwargs)
-    rngs = [seeding.np_random(int(s))[0] for s in seeds]
-    task.reset_rows(np.arange(n), [task.sample(rng) for rng in rngs])
-    rows = np.arange(n)
+def _rollout_batch(comps, scen, seeds, action_scale, record, task_kwargs, progress):
+    n, k_comps = seeds.size, len(comps)
+    widest = max((mode for _, mode in comps.values()), key=OBSERVATION_MODES.get)
+    task = TrackingTask(n * k_comps, scen, widest, action_scale, **task_kwargs)
+    rngs, specs = [], []
+    for s in seeds:
+        rng = seeding.np_random(int(s))[0]
+        specs.append(task.sample(rng))
+        rngs.append(rng)
+    # Each contender's copy of an episode continues the generator that drew it (the
+    # observation noise), exactly as a rollout of that contender alone would.
+    rngs = [copy.deepcopy(r) for _ in comps for r in rngs]
+    task.reset_rows(np.arange(n * k_comps), specs * k_comps)
+    rows = np.arange(n * k_comps)
     steps = task.max_episode_steps
-    errors = np.zeros((n, steps, 4))
-    valid = np.zeros((n, steps), dtype=bool)
-    comp = np.zeros((n, steps, 4))
-    sat = np.zeros((n, steps))
-    position = np.zeros((n, steps, 3)) if record else None
-    reference = np.zeros((n, steps, 3)) if record else None
-    alive = np.ones(n, dtype=bool)
-    code = np.zeros(n, dtype=np.int64)
-    if hasattr(compensator, "reset"):
-        compensator.reset()
+    slices = [slice(i * n, (i + 1) * n) for i in range(k_comps)]
+    dims = [OBSERVATION_MODES[mode] for _, mode in comps.values()]
+    out = {}
+    for label in comps:
+        out[label] = dict(
+            errors=np.zeros((n, steps, 4)), valid=np.zeros((n, steps), dtype=bool),
+            compensation=np.zeros((n, steps, 4)), saturation=np.zeros((n, steps)),
+            code=np.zeros(n, dtype=np.int64),
+            position=np.zeros((n, steps, 3)) if record else None,
+            reference=np.zeros((n, steps, 3)) if record else None, dt=task.dt)
+    alive = np.ones(n * k_comps, dtype=bool)
+    running = [True] * k_comps
+    for comp, _ in comps.values():
+        if hasattr(comp, "reset"):
+            comp.reset()
+    action = np.zeros((n * k_comps, 4), dtype=np.float32)
     for k in range(steps):
         obs = task.noisy_obs(rows, rngs).astype(np.float32)
-        action = compensator(obs)
+        for (comp, _), sl, dim, on in zip(comps.values(), slices, dims, running, strict=True):
+            # A contender whose episodes all ended stops being asked, as it would alone.
+            action[sl] = comp(obs[sl, :dim]) if on else 0.0
         task.step(action)
-        errors[:, k] = task.error[:, :4]
         # A non-finite state is never a sample: its error would poison every metric.
-        valid[:, k] = alive & (task.code != T_NONFINITE)
-        comp[:, k] = task.prev_action * task.action_scale
-        sat[:, k] = task.loop.saturation
-        if record:
-            s = task.loop.state
-            position[:, k] = s[:, [X, Y, Z]]
-            reference[:, k] = position[:, k] - task.error[:, :3]
+        valid = alive & (task.code != T_NONFINITE)
+        comp_now = task.prev_action * task.action_scale
         ended = alive & task.terminated
-        code[ended] = task.code[ended]
+        for i, (label, sl) in enumerate(zip(comps, slices, strict=True)):
+            if not running[i]:
+                continue
+            o = out[label]
+            o["errors"][:, k] = task.error[sl, :4]
+            o["valid"][:, k] = valid[sl]
+            o["compensation"][:, k] = comp_now[sl]
+            o["saturation"][:, k] = task.loop.saturation[sl]
+            if record:
+                s = task.loop.state[sl]
+                o["position"][:, k] = s[:, [X, Y, Z]]
+                o["reference"][:, k] = o["position"][:, k] - task.error[sl, :3]
+            o["code"][ended[sl]] = task.code[sl][ended[sl]]
         alive &= ~task.terminated
-        if progress is not None:
-            progress(n / steps if alive.any() else n * (steps - k) / steps)
-        if not alive.any():
+        for i, sl in enumerate(slices):
+            if running[i] and not alive[sl].any():
+                running[i] = False
+                if progress is not None:
+                    progress(n * (steps - k) / steps)   # the rest of its episodes at once
+            elif running[i] and progress is not None:
+                progress(n / steps)
+        if not any(running):
             break
-    return dict(errors=errors, valid=valid, compensation=comp, saturation=sat, code=code,
-                position=position, reference=reference, dt=task.dt)
+    return out

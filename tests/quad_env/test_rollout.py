@@ -151,3 +151,44 @@ def test_observation_comes_from_the_compensator_and_the_scale_from_the_env():
     Probe.action_scale = None  # a compensator without a scale of its own takes the env's
     roll = rollout(Probe(), TINY, [0])
     np.testing.assert_allclose(roll.compensation[0, 0], 0.5 * np.array(DEFAULT_ACTION_SCALE))
+
+
+def test_contenders_side_by_side_equal_each_rollout_alone():
+    """rollout_many flies every contender in one batch; each result is bit for bit what a
+    rollout of that contender alone gives — with observation noise, a contender that fails
+    within a second (the paper's fuzzy gains) and modes of three widths. Split into smaller
+    batches, every valid sample is still the same (an ended episode's later, invalid samples
+    last as long as its batch)."""
+    from baselines import PAPER_FUZZY_GAINS
+    from baselines.dob import DisturbanceObserver, NominalModel
+    from quad_env.params import DEFAULT_PARAMS
+    from quad_env.rollout import rollout_many
+    from quad_env.simulator import Rates
+
+    scen = Scenario("noisy-storm", duration=3.0, trajectories=("circle", "figure8"),
+                    wind_magnitude=(1.0, 3.0), gust_std=(0.5, 1.0), sensor_noise=0.005)
+    comps = {"zero": ZeroCompensator(),
+             "fuzzy": FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE),
+             "fuzzy-paper": FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE,
+                                             gains=PAPER_FUZZY_GAINS),
+             "dob": DisturbanceObserver(action_scale=DEFAULT_ACTION_SCALE, model=NominalModel.of(
+                 DEFAULT_PARAMS.vehicle, Rates().control_dt))}
+    comps["errors-fuzzy"] = (FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE), "errors")
+    seeds = list(range(1_000_000, 1_000_005))
+    done = []
+    together = rollout_many(comps, scen, seeds, progress=done.append)
+    chunked = rollout_many(comps, scen, seeds, batch_size=12)
+    assert sum(done) == pytest.approx(len(seeds) * len(comps))
+    assert together["fuzzy-paper"].failed.all() and together["zero"].completed.all()
+    for name, entry in comps.items():
+        comp, mode = entry if isinstance(entry, tuple) else (entry, None)
+        alone = rollout(comp, scen, seeds, name=name, observation=mode)
+        both = together[name]
+        for field in ("errors", "valid", "compensation", "saturation", "code"):
+            np.testing.assert_array_equal(getattr(both, field), getattr(alone, field),
+                                          err_msg=f"{name}: {field}")
+        assert both.compensator == name
+        small = chunked[name]
+        np.testing.assert_array_equal(small.valid, alone.valid)
+        np.testing.assert_array_equal(small.errors[small.valid], alone.errors[alone.valid])
+        np.testing.assert_array_equal(small.score(), alone.score())
