@@ -75,12 +75,21 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
     }
     previous = out / "manifest.json"
     if extra is None and previous.exists():
-        # Later saves of a resumed run keep what it was resumed with.
-        kept = json.loads(previous.read_text()).get("resume_overrides")
-        extra = {"resume_overrides": kept} if kept else None
+        # Later saves of a resumed run keep what it was resumed with, and where.
+        old = json.loads(previous.read_text())
+        extra = {k: old[k] for k in ("resume_overrides", "resumed_at_steps") if old.get(k)}
     if extra:
         manifest.update(extra)
     atomic_write_json(out / "manifest.json", manifest)
+
+
+def previous_resumes(out: Path) -> list[int]:
+    """The steps at which the run in ``out`` was resumed before (its manifest), oldest first."""
+    try:
+        return [int(s) for s in json.loads((out / "manifest.json").read_text())
+                .get("resumed_at_steps", [])]
+    except (OSError, ValueError, TypeError):
+        return []
 
 
 def check_run_dir(out: str | Path) -> Path:

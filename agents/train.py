@@ -15,7 +15,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from agents.checkpoints import check_run_dir, list_checkpoints, save_checkpoint, write_manifest
+from agents.checkpoints import (
+    check_run_dir,
+    list_checkpoints,
+    previous_resumes,
+    save_checkpoint,
+    write_manifest,
+)
 from agents.config import RESUME_OVERRIDABLE, TrainConfig, load_toml, resumed_config
 from agents.io import atomic_write_json
 from agents.validation import (
@@ -176,8 +182,11 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     else:
         references = reference_scores(cfg)
         atomic_write_json(refs_path, references)
-    extra = {"resume_overrides": changed} if changed else None
-    write_manifest(out, cfg, extra)
+    extra: dict[str, Any] = {"resume_overrides": changed} if changed else {}
+    if resume and checkpoints:
+        # Every resume point stays on record (a sweep's driver reports the same number).
+        extra["resumed_at_steps"] = [*previous_resumes(out), int(checkpoints[-1][0])]
+    write_manifest(out, cfg, extra or None)
     callback = _make_callback(cfg, out, references)
     if remaining > 0:
         try:

@@ -150,14 +150,14 @@ def _run_trial(trial: Trial, check: dict[str, str] | None = None) -> dict[str, A
     """One trial in a worker: train (or resume) and report; never raises."""
     import os
 
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    from agents.train import train
-
-    t0 = time.perf_counter()
     if check is not None:
         problem = node_mismatch(trial.folder.parents[1], check)
         if problem:
             return {"trial": trial.name, "status": "failed", "seconds": 0.0, "error": problem}
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    from agents.train import train
+
+    t0 = time.perf_counter()
     try:
         ckpts = list_checkpoints(trial.folder) if trial.folder.is_dir() else []
         resume = status(trial) == "partial"

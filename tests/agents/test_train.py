@@ -194,9 +194,13 @@ def test_resume_continues_steps_and_schedule(tiny_run, tmp_path):
     manifest = json.loads((run / "manifest.json").read_text())
     assert manifest["config"]["total_timesteps"] == 2048
     assert manifest["resume_overrides"] == {"total_timesteps": 2048}
+    assert manifest["resumed_at_steps"] == [1024]
     for name, digest in manifest["files"].items():
         assert sha256(run / name) == digest, name
     assert json.loads((run / "policy.json").read_text())["meta"]["steps"] == 2048
+    # A second resume adds its point to the record.
+    train(TrainConfig(**TINY_TRAIN), run, resume=True, overrides={"total_timesteps": 2560})
+    assert json.loads((run / "manifest.json").read_text())["resumed_at_steps"] == [1024, 2048]
 
 
 @pytest.mark.parametrize("folder", ["empty", "missing"])

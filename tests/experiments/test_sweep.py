@@ -167,6 +167,8 @@ def test_a_node_without_the_shared_folder_or_with_other_code_refuses(tmp_path, m
     monkeypatch.setattr(sw, "code_digest", lambda: "0" * 64)
     assert "runs other QuadFIBS code" in sw.node_mismatch(out, check)
     trial = sw.SweepConfig(out=other, seeds=(0,), variants=("full",)).trials()[0]
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
     res = sw._run_trial(trial, check)
+    assert "NUMBA_NUM_THREADS" not in __import__("os").environ   # refused before any setup
     assert res["status"] == "failed" and "does not see" in res["error"]
     assert not trial.folder.exists()          # refused before any training
