@@ -80,8 +80,19 @@ def cmd_train(args) -> int:
     return 0
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse that prints the error first, in one line, then where the usage is.
+
+    Not 3–8 lines of usage before the line that matters. Subcommand parsers inherit it.
+    """
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n"
+                              f"(usage: {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="quadfibs",
         description="QuadFIBS: IBS quadrotor control with zero, fuzzy and PPO compensators.",
     )

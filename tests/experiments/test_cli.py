@@ -85,6 +85,17 @@ def test_no_subcommand_is_a_usage_error():
     assert info.value.code == EXIT_USAGE
 
 
+@pytest.mark.parametrize("argv", [["evaluate", "--episodes", "many"], ["compare", "--bogus"],
+                                  ["pixels"]])
+def test_argparse_errors_come_first_in_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == EXIT_USAGE
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[0].startswith("quadfibs") and ": error: " in lines[0], lines
+    assert len(lines) == 2 and lines[1].endswith("--help)"), lines
+
+
 # --------------------------------------------------------------------------- evaluate
 
 
