@@ -341,7 +341,8 @@ def learning_curve(cfg: LearningCurveConfig, console: Console | None = None
     for folder in cfg.runs:
         ckpts = list_checkpoints(folder)
         if not ckpts:
-            raise ValueError(f"no checkpoints ({{prefix}}_{{steps}}_steps.zip) in {str(folder)!r}")
+            raise ValueError(f"no checkpoints in {str(folder)!r} (a training run folder holds "
+                             "rl_model_<steps>_steps.zip files; see quadfibs train)")
         curve = {}
         with _progress(console) as progress:
             task = progress.add_task(f"checkpoints of {folder}", total=len(ckpts))

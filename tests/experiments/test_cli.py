@@ -303,7 +303,8 @@ def test_compare_checkpoints_of_an_empty_folder(tmp_path, capsys):
     rc = main(["compare", "--checkpoints", str(tmp_path), "--scenarios", "hover",
                "--episodes", "1", "--out", str(tmp_path / "o")])
     assert rc == EXIT_USAGE
-    _one_line_error(capsys, "compare", "no checkpoints")
+    err = _one_line_error(capsys, "compare", "no checkpoints", "rl_model_<steps>_steps.zip")
+    assert "{" not in err  # no unfilled template
 
 
 def test_compare_unknown_scenario(tiny_run, tmp_path, capsys):
