@@ -55,6 +55,12 @@ def check_writable_place(target: Path, start: Path) -> None:
         parent = parent.parent
     if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"--out {str(target)!r}: cannot write in {str(parent)!r}")
+    # Permissions are not the whole story (root under /proc, a read-only mount): try it.
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".quadfibs-probe.", dir=parent))
+    except OSError as exc:
+        raise ValueError(f"--out {str(target)!r}: cannot create a folder in {str(parent)!r} "
+                         f"({exc.strerror or type(exc).__name__})") from None
 
 
 def check_output_dir(path: str | Path) -> Path:

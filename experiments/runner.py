@@ -39,7 +39,7 @@ from quad_env.scenarios import (
     Scenario,
     get_scenario,
 )
-from quad_env.seeds import TEST_SEED
+from quad_env.seeds import TEST_SEED, check_evaluation_seeds
 
 DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS, *AIR_SCENARIOS,
                  *BEYOND_SCENARIOS)
@@ -63,6 +63,7 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
 
     A scenario without randomness is one episode whatever the seed: it runs once.
     """
+    check_evaluation_seeds(seeds)  # before any progress bar is drawn
     out = {}
     with _progress(console) as progress:
         for scen in scenarios:

@@ -649,3 +649,33 @@ def test_compare_takes_a_list_of_contenders_each_paired_with_those_before(tiny_r
         ("ppo", "fuzzy"), ("ppo", "fuzzy-paper")]
     assert {r["compensator"] for r in _strict_json(out / "summary.json")} == {
         "zero", "fuzzy", "fuzzy-paper", "ppo"}
+
+
+@pytest.mark.skipif(not pathlib.Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_an_out_under_proc_fails_at_the_start_without_an_errno_or_temp_name(capsys):
+    """Permissions say yes there (as root); only trying tells — before any episode runs."""
+    assert main(["evaluate", "--scenario", "hover", "--episodes", "1",
+                 "--out", "/proc/self/quadfibs-out"]) == EXIT_USAGE
+    err = _one_line_error(capsys, "evaluate", "--out '/proc/self/quadfibs-out': cannot")
+    assert ".partial" not in err and "Errno" not in err
+
+
+def test_a_place_that_refuses_a_new_folder_fails_at_the_start(tmp_path, capsys, monkeypatch):
+    """A read-only mount passes the permission check; the probe folder does not."""
+    import errno
+    import tempfile
+
+    def refuse(*a, **k):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    assert main(["evaluate", "--scenario", "hover", "--episodes", "1",
+                 "--out", str(tmp_path / "out")]) == EXIT_USAGE
+    _one_line_error(capsys, "evaluate", "cannot create a folder in", "(Read-only file system)")
+
+
+def test_negative_seeds_are_refused_before_any_progress(capsys):
+    assert main(["evaluate", "--scenario", "hover", "--episodes", "2", "--seed", "-5"]) \
+        == EXIT_USAGE
+    captured = capsys.readouterr()
+    assert "episode seeds [-5" in captured.err and captured.out == ""
