@@ -139,9 +139,8 @@ def paired_records(rolls: Mapping[tuple[str, str], Rollout], n_boot: int = 2000)
         for i, a in enumerate(names):
             for b in names[:i]:
                 out.append(paired_record(rolls[(scen, a)], rolls[(scen, b)], n_boot))
-    raw = [math.nan if r["mcnemar_p"] is None else r["mcnemar_p"] for r in out]
-    for rec, adjusted in zip(out, stats.holm(raw), strict=True):
-        rec["mcnemar_p_holm"] = None if math.isnan(adjusted) else float(adjusted)
+    for rec, adjusted in zip(out, stats.holm([r["mcnemar_p"] for r in out]), strict=True):
+        rec["mcnemar_p_holm"] = float(adjusted)
     return out
 
 

@@ -106,13 +106,12 @@ def code_digest() -> str:
     """SHA-256 of the QuadFIBS sources this process runs (all four packages)."""
     import hashlib
 
-    h = hashlib.sha256()
+    from quad_env.jit import sources_digest
+
     root = Path(__file__).resolve().parent.parent
-    for package in ("quad_env", "baselines", "agents", "experiments"):
-        for path in sorted((root / package).glob("*.py")):
-            h.update(f"{package}/{path.name}".encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()
+    packages = ("quad_env", "baselines", "agents", "experiments")
+    return hashlib.sha256(" ".join(sources_digest(root / p) for p in packages).encode()
+                          ).hexdigest()
 
 
 def write_node_check(out: Path) -> dict[str, str]:

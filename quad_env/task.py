@@ -27,6 +27,7 @@ from quad_env.dynamics import (
     X,
     Y,
     Z,
+    rotation_row,
     wrap_angle,
 )
 from quad_env.ibs import PAPER_GAINS, IBSGains
@@ -177,16 +178,12 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
             for j in range(4):
                 o[O_PREV_ACTION + j] = prev_action[r, j]
         if o.shape[0] > OBS_FULL:
-            phi, theta, psi = x[PHI], x[THETA], x[PSI]
-            cf, sf = math.cos(phi), math.sin(phi)
-            ct, st = math.cos(theta), math.sin(theta)
-            cp, sp = math.cos(psi), math.sin(psi)
-            thrust = u_applied[r, 0]
-            o[O_PSI] = psi
-            # Third column of R = Rz(ψ)·Ry(θ)·Rx(φ) (quad_env.dynamics.rotation_row).
-            o[O_ROTOR_FORCE] = thrust * (cf * st * cp + sf * sp)
-            o[O_ROTOR_FORCE + 1] = thrust * (cf * st * sp - sf * cp)
-            o[O_ROTOR_FORCE + 2] = thrust * (cf * ct)
+            rot = np.empty((3, 3))
+            rotation_row(x[PHI], x[THETA], x[PSI], rot)
+            o[O_PSI] = x[PSI]
+            # The body z axis (third column of R) carries the applied thrust U1.
+            for j in range(3):
+                o[O_ROTOR_FORCE + j] = u_applied[r, 0] * rot[j, 2]
         pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
         a2 = 0.0
         da2 = 0.0
