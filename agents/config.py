@@ -22,7 +22,11 @@ class TrainConfig:
     scenario: str = "train"
     """Training scenario (see quad_env.scenarios.SCENARIOS)."""
     observation: str = "full"
-    """Observation mode: full (24 entries) or errors (the fuzzy compensator's 8)."""
+    """Observation mode: errors (the fuzzy compensator's 8), full (24) or extended (28: full +
+    ψ + the world-frame rotor force, what the disturbance observer reads)."""
+    history: int = 1
+    """Observations the policy sees at once: the last ``history`` control steps' observations,
+    oldest first (SB3's VecFrameStack; zeros before the episode's first). 1: memoryless."""
     total_timesteps: int = 3_000_000
     """Environment steps to train for."""
     n_envs: int = 32
@@ -59,7 +63,7 @@ class TrainConfig:
     checkpoint_every: int = 250_000
     """Steps between checkpoints (and evaluations)."""
     eval_episodes: int = 16
-    """Held-out episodes per evaluation."""
+    """Validation episodes per evaluation (at least 256 let selection see 1 % failure rates)."""
     eval_seed: int = VALIDATION_SEED
     """First validation seed (training sub-envs draw from their own stream, quad_env.seeds)."""
     torch_threads: int = 1
@@ -73,7 +77,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         positive = ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs",
-                    "checkpoint_every", "eval_episodes", "torch_threads")
+                    "checkpoint_every", "eval_episodes", "torch_threads", "history")
         for name in positive:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:

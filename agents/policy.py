@@ -95,10 +95,12 @@ class PPOCompensator:
     """Deterministic PPO policy as a :class:`~baselines.compensator.Compensator`.
 
     Build it with :meth:`load`. Attributes: ``observation`` (mode the policy was trained
-    with), ``action_scale`` ``(4,)``, ``obs_dim``, ``config`` (the JSON config),
-    ``action_filter_tau`` [s] (0: none). A policy trained behind an action filter
-    (:mod:`agents.action_filter`) keeps its filter state between calls: call :meth:`reset` at
-    the start of every batch of episodes.
+    with), ``action_scale`` ``(4,)``, ``obs_dim`` (entries per call), ``history`` (calls the
+    network sees at once: it stacks the last ``history`` observations, oldest first, zeros
+    before an episode's first, as SB3's VecFrameStack does), ``config`` (the JSON config),
+    ``action_filter_tau`` [s] (0: none). A policy with history or trained behind an action
+    filter (:mod:`agents.action_filter`) keeps state per row between calls: call :meth:`reset`
+    at the start of every batch of episodes.
     """
 
     name = "ppo"
@@ -114,7 +116,13 @@ class PPOCompensator:
         self.layers = [(np.ascontiguousarray(w, dtype=np.float64),
                          np.ascontiguousarray(b, dtype=np.float64)) for w, b in layers]
         self.config = config
-        self.obs_dim = int(config["obs_dim"])
+        self.input_dim = int(config["obs_dim"])
+        self.history = config.get("history", 1)
+        if not (isinstance(self.history, int) and self.history >= 1
+                and self.input_dim % self.history == 0):
+            raise CheckpointError(f"policy config: history {self.history!r} is invalid; valid: "
+                                  f"an integer >= 1 dividing obs_dim ({self.input_dim})")
+        self.obs_dim = self.input_dim // self.history
         self.observation = str(config["observation"])
         self.action_scale = np.asarray(config["action_scale"], dtype=np.float64)
         self._mean = np.asarray(config["obs_mean"], dtype=np.float64)
@@ -129,17 +137,35 @@ class PPOCompensator:
         self.action_filter_tau = float(filt.get("tau", 0.0))
         self._alpha = float(alpha)
         self._filtered: np.ndarray | None = None
-        if self._mean.shape != (self.obs_dim,) or self._std.shape != (self.obs_dim,):
+        self._stack: np.ndarray | None = None
+        if self._mean.shape != (self.input_dim,) or self._std.shape != (self.input_dim,):
             raise CheckpointError("observation statistics do not match obs_dim in the config")
-        if layers[0][0].shape[1] != self.obs_dim or layers[-1][0].shape[0] != 4:
+        if layers[0][0].shape[1] != self.input_dim or layers[-1][0].shape[0] != 4:
             raise CheckpointError(
                 f"network shape {[w.shape for w, _ in layers]} does not map obs_dim "
-                f"{self.obs_dim} to 4 actions"
+                f"{self.input_dim} to 4 actions"
             )
 
     def reset(self) -> None:
-        """Start new episodes: the action filter (if any) back at rest."""
+        """Start new episodes: the action filter (if any) at rest, the history empty."""
         self._filtered = None
+        self._stack = None
+
+    def _stacked(self, arr: np.ndarray) -> np.ndarray:
+        """``arr`` appended to each row's history: ``(n, history × obs_dim)``, oldest first."""
+        if self.history == 1:
+            return arr
+        if self._stack is None:
+            self._stack = np.zeros((arr.shape[0], self.input_dim))
+        elif self._stack.shape[0] != arr.shape[0]:
+            raise ValueError(
+                f"policy with history {self.history} got {arr.shape[0]} observation row(s) "
+                f"after {self._stack.shape[0]}; call reset() before a new batch"
+            )
+        d = self.obs_dim
+        self._stack[:, :-d] = self._stack[:, d:].copy()
+        self._stack[:, -d:] = arr
+        return self._stack
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         arr, single = check_obs(obs, min_dim=1)
@@ -148,7 +174,7 @@ class PPOCompensator:
                 f"policy expects {self.obs_dim} observation entries (observation="
                 f"{self.observation!r}); got {arr.shape[1]}"
             )
-        h = np.clip((arr - self._mean) / self._std, -self._clip, self._clip)
+        h = np.clip((self._stacked(arr) - self._mean) / self._std, -self._clip, self._clip)
         action = np.clip(forward(self.layers, self._act, h), -1.0, 1.0)
         if self._alpha < 1.0:
             if self._filtered is None:
@@ -262,17 +288,21 @@ class PPOCompensator:
         inferred = {v: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
         meta = _read_run_meta(p.parent)
         observation = meta.get("observation", inferred)
-        if observation not in OBSERVATION_MODES or OBSERVATION_MODES[observation] != obs_dim:
+        history = meta.get("history", 1)
+        if (observation not in OBSERVATION_MODES
+                or OBSERVATION_MODES[observation] * history != obs_dim):
             raise CheckpointError(
                 f"checkpoint {str(p)!r} takes {obs_dim} observation entries, which fits no "
-                f"observation mode ({OBSERVATION_MODES}) or disagrees with its manifest"
+                f"observation mode ({OBSERVATION_MODES}) with its history ({history}) or "
+                "disagrees with its manifest"
             )
         from quad_env.task import DEFAULT_ACTION_SCALE
 
         # A zip without a manifest was trained at the env's default scale (its one source).
         config = export_config(model, norm, observation=observation,
                                action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE),
-                               action_filter_tau=meta.get("action_filter_tau", 0.0))
+                               action_filter_tau=meta.get("action_filter_tau", 0.0),
+                               history=history)
         return cls(policy_layers(model), config)
 
 
@@ -343,11 +373,11 @@ def _torch_layers(model):
 
 
 def export_config(model, norm, observation: str, action_scale, action_filter_tau: float = 0.0,
-                  control_dt: float | None = None) -> dict[str, Any]:
+                  control_dt: float | None = None, history: int = 1) -> dict[str, Any]:
     """JSON-able config of ``model`` (+ VecNormalize ``norm``) for the weights-only form.
 
     ``action_filter_tau`` [s]: the filter the policy was trained behind, at control period
-    ``control_dt`` [s] (default: the env's).
+    ``control_dt`` [s] (default: the env's). ``history``: observations stacked at the input.
     """
     obs_dim = int(model.observation_space.shape[0])
     if control_dt is None:
@@ -364,6 +394,7 @@ def export_config(model, norm, observation: str, action_scale, action_filter_tau
     return {
         "format": WEIGHTS_FORMAT,
         "obs_dim": obs_dim,
+        "history": int(history),
         "observation": observation,
         "action_scale": [float(v) for v in action_scale],
         "action_filter": {"tau": float(action_filter_tau),
@@ -378,7 +409,7 @@ def export_config(model, norm, observation: str, action_scale, action_filter_tau
 
 
 def save_weights(model, norm, path: str | Path, observation: str, action_scale,
-                 extra: dict | None = None, action_filter_tau: float = 0.0
+                 extra: dict | None = None, action_filter_tau: float = 0.0, history: int = 1
                  ) -> tuple[Path, Path]:
     """Write ``path`` (.pt tensors) and its ``.json`` config atomically; returns both paths."""
     import torch
@@ -386,7 +417,8 @@ def save_weights(model, norm, path: str | Path, observation: str, action_scale,
     from agents.io import atomic_write_bytes, atomic_write_text
 
     p = Path(path).with_suffix(".pt")
-    config = export_config(model, norm, observation, action_scale, action_filter_tau)
+    config = export_config(model, norm, observation, action_scale, action_filter_tau,
+                           history=history)
     if extra:
         config["meta"] = extra
     state = {}

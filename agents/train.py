@@ -46,8 +46,8 @@ def linear_schedule(initial: float):
 
 
 def make_env(cfg: TrainConfig):
-    """The training env: native batched QuadFIBS behind the SB3 adapter and VecNormalize."""
-    from stable_baselines3.common.vec_env import VecNormalize
+    """The training env: batched QuadFIBS, SB3 adapter, history (if > 1), VecNormalize."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     from agents.vec_env import QuadFIBSSB3VecEnv
     from quad_env.task import RewardConfig
@@ -55,6 +55,9 @@ def make_env(cfg: TrainConfig):
     venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation,
                              reward=RewardConfig(action_rate_weight=cfg.action_rate_weight),
                              action_filter_tau=cfg.action_filter_tau)
+    if cfg.history > 1:
+        # Stacked before normalising: the statistics (and the exported policy) see the stack.
+        venv = VecFrameStack(venv, n_stack=cfg.history)
     return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
                         gamma=cfg.gamma)
 
@@ -210,7 +213,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     policy, _ = save_weights(model, norm, out / "policy.pt", cfg.observation,
                              norm.venv.action_scale.tolist(),
                              extra={"steps": int(model.num_timesteps), "config": cfg.to_dict()},
-                             action_filter_tau=cfg.action_filter_tau)
+                             action_filter_tau=cfg.action_filter_tau, history=cfg.history)
     export_selected(out, cfg)
     write_manifest(out, cfg)
     env.close()

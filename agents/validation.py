@@ -19,7 +19,7 @@ def _compensator_from(model, norm, cfg: TrainConfig):
     from agents.policy import PPOCompensator, export_config, policy_layers
 
     config = export_config(model, norm, cfg.observation, norm.venv.action_scale.tolist(),
-                           cfg.action_filter_tau, norm.venv.dt)
+                           cfg.action_filter_tau, norm.venv.dt, history=cfg.history)
     return PPOCompensator(policy_layers(model), config)
 
 
@@ -81,16 +81,23 @@ SELECTED = "selected_policy.pt"
 """The checkpoint chosen on validation seeds, exported weights-only (what gets shipped)."""
 
 
-def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
-    """The checkpoint with the lowest mean failure-aware score on the validation seeds.
+SELECTION_RULE = ("among the checkpoints whose validation success is not below bare IBS's on "
+                  "the same episodes, the lowest mean failure-aware score (ties: the later)")
+"""The rule that picks a run's checkpoint, fixed before any test scoring."""
 
-    Read from ``eval.csv`` (validation seeds only, never test seeds); ties go to the later
-    checkpoint. Returns its step count and its eval row.
+
+def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
+    """The checkpoint :data:`SELECTION_RULE` picks from ``eval.csv`` (validation seeds only).
+
+    When no checkpoint reaches bare IBS's success, the lowest score among all of them (its
+    row's ``success_rate`` shows it). Returns its step count and its eval row.
     """
     rows = read_eval_rows(Path(out) / "eval.csv")
     if not rows:
         raise ValueError(f"{out}/eval.csv has no evaluation rows")
-    best = min(reversed(rows), key=lambda r: float(r["score_3d"]))
+    eligible = [r for r in rows if not float(r["success_rate"])
+                < float(r.get("zero_success_rate", "nan"))] or rows
+    best = min(reversed(eligible), key=lambda r: float(r["score_3d"]))
     return int(best["steps"]), best
 
 
@@ -108,13 +115,16 @@ def export_selected(out: str | Path, cfg: TrainConfig) -> Path:
     from agents.train import make_env  # the training env's layout, to load the statistics
 
     norm = VecNormalize.load(str(vecnormalize_path(zip_path)), make_env(cfg).venv)
-    reason = (f"lowest mean failure-aware score on the {cfg.eval_episodes} validation episodes "
+    ibs = float(row.get("zero_success_rate", "nan"))
+    reason = (f"{SELECTION_RULE}, on the {cfg.eval_episodes} validation episodes "
               f"(seeds {cfg.eval_seed}…) of {cfg.scenario}: {float(row['score_3d']):.4f} m, "
-              f"success {float(row['success_rate']):.3f}")
+              f"success {float(row['success_rate']):.3f} (bare IBS {ibs:.3f})"
+              + ("" if not float(row["success_rate"]) < ibs else
+                 "; no checkpoint reached bare IBS's success"))
     path, _ = save_weights(model, norm, out / SELECTED, cfg.observation,
                            norm.venv.action_scale.tolist(),
                            extra={"steps": steps, "config": cfg.to_dict(), "selected_by": reason,
                                   "trained_steps": int(list_checkpoints(out)[-1][0])},
-                           action_filter_tau=cfg.action_filter_tau)
+                           action_filter_tau=cfg.action_filter_tau, history=cfg.history)
     norm.venv.close()
     return path

@@ -36,14 +36,15 @@ from quad_env.scenarios import (
     EVAL_SCENARIOS,
     PAPER_SCENARIOS,
     TRAIN_SCENARIO,
+    TRAIN_SCENARIOS,
     Scenario,
     get_scenario,
 )
 from quad_env.seeds import TEST_SEED, check_evaluation_seeds
 
-DEFAULT_SUITE = (*PAPER_SCENARIOS, TRAIN_SCENARIO, *EVAL_SCENARIOS, *AIR_SCENARIOS,
+DEFAULT_SUITE = (*PAPER_SCENARIOS, *TRAIN_SCENARIOS, *EVAL_SCENARIOS, *AIR_SCENARIOS,
                  *BEYOND_SCENARIOS)
-"""The compare suite: the paper's runs, the training distribution (held-out seeds), the
+"""The compare suite: the paper's runs, the training distributions (held-out seeds), the
 evaluation families the policy never trained on, and the beyond-authority family (apart)."""
 __all__ = ["DEFAULT_SUITE", "CompareConfig", "EvaluateConfig", "LearningCurveConfig", "compare",
            "evaluate", "learning_curve"]

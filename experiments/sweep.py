@@ -30,10 +30,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "full": {"observation": "full"},
     "errors": {"observation": "errors"},
     "full-smooth": {"observation": "full", "action_rate_weight": 10.0},
+    "air-ext": {"scenario": "train-air", "observation": "extended", "action_rate_weight": 10.0},
+    "air-ext-stack4": {"scenario": "train-air", "observation": "extended", "history": 4,
+                       "action_rate_weight": 10.0},
 }
 """Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs;
 ``full-smooth``: the full observation with an action-rate penalty w_Δ = 10, the do-no-harm
-variant)."""
+variant; ``air-ext``: trained in moving air (``train-air``) on the disturbance observer's
+inputs (the extended observation) with that penalty, memoryless; ``air-ext-stack4``: the same
+with the last four observations, from which a disturbance can be estimated)."""
 
 
 @dataclass(frozen=True)
@@ -243,18 +248,18 @@ class AggregateConfig:
 
     sweep: Path = Path("runs/sweep")
     """Sweep folder (with ``sweep.json``)."""
-    scenarios: tuple[str, ...] = ("train", "eval-storm", "eval-heavy", "eval-mismatch",
-                                  "air-breeze", "air-turbulent")
+    scenarios: tuple[str, ...] = ("train", "train-air", "eval-storm", "eval-heavy",
+                                  "eval-mismatch", "air-breeze", "air-turbulent")
     """Randomised scenarios to score on."""
     episodes: int = 256
     """Test episodes per scenario, the same for every run and for the references."""
     seed: int = TEST_SEED
     """First test seed."""
-    references: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned")
+    references: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned")
     """Fixed compensators every variant is paired with (zero: the bare IBS)."""
 
 
-DIFFERENCES = (("full", "errors"), ("full-smooth", "full"))
+DIFFERENCES = (("full", "errors"), ("full-smooth", "full"), ("air-ext-stack4", "air-ext"))
 """Variant pairs whose difference the aggregate reports (A − B, same episodes)."""
 ALPHA = 0.05
 """A run is "significantly less successful than bare IBS" at McNemar p < ALPHA."""
@@ -355,16 +360,23 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
     return result
 
 
-def select_shipped(trials: list[dict], variant: str = "full") -> dict[str, Any]:
-    """The run to ship: the ``variant`` run with the lowest validation score.
+SHIPPING_RULE = ("among every run of the sweep (all variants) whose selected checkpoint's "
+                 "validation success is not below bare IBS's, the lowest validation score")
+"""The rule that picks the run to ship, and with it the variant; fixed before test scoring."""
+
+
+def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
+                   ) -> dict[str, Any]:
+    """The run to ship by :data:`SHIPPING_RULE` (among ``variants``; None: all of them).
 
     Each run's score at its own selected checkpoint, on validation seeds only (never test).
+    Runs validated on different episodes are not comparable, so they raise.
     """
     from agents.validation import read_eval_rows
 
-    best = None
+    candidates = []
     for t in trials:
-        if t["trial"].split("/")[0] != variant:
+        if variants is not None and t["trial"].split("/")[0] not in variants:
             continue
         meta = json.loads((Path(t["folder"]) / "selected_policy.json").read_text())["meta"]
         steps = int(meta["steps"])
@@ -374,16 +386,27 @@ def select_shipped(trials: list[dict], variant: str = "full") -> dict[str, Any]:
             raise ValueError(f"{t['folder']}/eval.csv has no row for its selected checkpoint "
                              f"({steps:,} steps): the run folder is incomplete")
         row = rows[-1]  # a resumed run may have evaluated a step twice: the latest counts
-        score = float(row["score_3d"])
-        if best is None or score < best["validation_score_3d"]:
-            best = {"trial": t["trial"], "folder": t["folder"], "steps": steps,
-                    "validation_score_3d": score,
-                    "validation_success_rate": float(row["success_rate"]),
-                    "selected_by": meta.get("selected_by", "")}
-    if best is None:
+        cfg = meta["config"]
+        candidates.append({
+            "trial": t["trial"], "folder": t["folder"], "steps": steps,
+            "validation_score_3d": float(row["score_3d"]),
+            "validation_success_rate": float(row["success_rate"]),
+            "ibs_validation_success_rate": float(row.get("zero_success_rate", "nan")),
+            "selected_by": meta.get("selected_by", ""),
+            "validation": (cfg["scenario"], cfg["eval_seed"], cfg["eval_episodes"])})
+    if not candidates:
         return {}
-    best["why"] = (f"lowest validation score among the {variant} runs at their selected "
-                   "checkpoints (validation seeds only; test seeds never choose)")
+    sets = {c["validation"] for c in candidates}
+    if len(sets) > 1:
+        raise ValueError(f"the runs were validated on different episodes {sorted(sets)}: "
+                         "their scores are not comparable; choose among one set of variants")
+    eligible = [c for c in candidates
+                if not c["validation_success_rate"] < c["ibs_validation_success_rate"]]
+    best = min(eligible or candidates, key=lambda c: c["validation_score_3d"])
+    best = {k: v for k, v in best.items() if k != "validation"}
+    best["why"] = SHIPPING_RULE + ("" if eligible else
+                                   "; no run reached bare IBS's success: the lowest score")
+    best["candidates"] = len(candidates)
     return best
 
 

@@ -445,6 +445,19 @@ TRAIN = Scenario(
 )
 """The training distribution (every draw inside the IBS's authority)."""
 
+TRAIN_AIR = dataclasses.replace(
+    TRAIN,
+    name="train-air",
+    air_speed=(0.0, 1.5),
+    turbulence_wind6=(0.0, 10.0),
+    version=0,
+)
+"""``train`` with moving air: the same force wind, gusts, payloads and coefficient errors, plus
+a mean airspeed of 0–1.5 m/s (through the rotors and body drag) and Dryden turbulence up to
+W20 = 10 m/s (between light and moderate), in the same wind window. Held out from it:
+``air-breeze`` on the mean airspeed (2–8 m/s), ``air-turbulent`` on the turbulence's
+intensity (12–16 m/s), the ``eval-*`` families on the axes they name against ``train``."""
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -454,6 +467,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("paper-mass", mass_scale=(1.3, 1.3), inertia_scale=(1.15, 1.15),
                  mass_time=(20.0, 20.0), **_PAPER),
         TRAIN,
+        TRAIN_AIR,
         Scenario("hover", duration=10.0, trajectories=("hover",), version=1),
         # Held-out families: each lies outside `train` on the axis named in `held_out`.
         Scenario("eval-storm", duration=20.0, trajectories=("circle", "figure8"),
@@ -467,7 +481,8 @@ SCENARIOS: dict[str, Scenario] = {
                  torque_scale=(1.18, 1.25), motor_time_constant=(0.0075, 0.009),
                  held_out="thrust_scale, torque_scale, motor_time_constant", version=1),
         # Airspeed wind (through the rotors and body drag) with Dryden turbulence: `train` has
-        # none, so both are held out; `air-turbulent` also on the turbulence's intensity.
+        # none; against `train-air`, `air-breeze` is held out on the mean airspeed and
+        # `air-turbulent` on the turbulence's intensity.
         Scenario("air-breeze", duration=20.0, trajectories=("circle", "figure8"),
                  air_speed=(2.0, 8.0), turbulence_wind6=(4.0, 10.0),
                  held_out="air_speed", version=0),
@@ -480,16 +495,19 @@ SCENARIOS: dict[str, Scenario] = {
                  held_out="authority", version=0),
     )
 }
-"""The named scenarios: ``paper-*`` (the paper's runs), ``train`` (the default, randomised),
+"""The named scenarios: ``paper-*`` (the paper's runs), ``train`` and ``train-air`` (the
+training distributions, randomised),
 ``hover``, the held-out ``eval-*`` families and ``beyond-authority``."""
 
 PAPER_SCENARIOS = ("paper-nominal", "paper-wind", "paper-mass")
 EVAL_SCENARIOS = ("eval-storm", "eval-heavy", "eval-mismatch")
 AIR_SCENARIOS = ("air-breeze", "air-turbulent")
-"""Families with airspeed wind (quad_env.turbulence), held out from ``train``."""
+"""Held-out families with airspeed wind (quad_env.turbulence), outside ``train-air``'s."""
 BEYOND_SCENARIOS = ("beyond-authority",)
 """Families drawn outside the IBS's authority: every compensator is expected to fail them."""
 TRAIN_SCENARIO = "train"
+TRAIN_SCENARIOS = ("train", "train-air")
+"""The training distributions (``train``: force wind only; ``train-air``: with moving air)."""
 
 
 def get_scenario(name: str | Scenario) -> Scenario:

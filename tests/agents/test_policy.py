@@ -14,6 +14,7 @@ from agents.policy import CheckpointError, PPOCompensator, save_weights, vecnorm
 from agents.train import TrainConfig, make_env, make_model
 from baselines.compensator import Compensator
 from quad_env import Scenario
+from tests.conftest import TINY_TRAIN
 
 TINY = Scenario("tiny", duration=1.0, trajectories=("hover",))
 
@@ -336,3 +337,65 @@ def test_zip_without_manifest_infers_the_observation_mode(errors_zip):
     comp = PPOCompensator.load(errors_zip)
     assert comp.obs_dim == 8
     assert comp.observation == "errors"
+
+
+@pytest.fixture(scope="module")
+def stacked_run(tmp_path_factory) -> Path:
+    """A tiny run with an observation history of 3 on the extended observation."""
+    from agents.train import train
+
+    out = tmp_path_factory.mktemp("stacked_run")
+    train(TrainConfig(**{**TINY_TRAIN, "observation": "extended", "history": 3}), out)
+    return out
+
+
+def test_a_policy_with_history_acts_as_sb3_does_behind_vecframestack(stacked_run):
+    """Fed one observation per step, the compensator stacks as VecFrameStack does (zeros
+    before the first, oldest first) and acts as SB3's predict on the stacked, normalised rows."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg = TrainConfig(**{**TINY_TRAIN, "observation": "extended", "history": 3})
+    zip_path = _last_zip(stacked_run)
+    model = PPO.load(zip_path, device="cpu")
+    norm = VecNormalize.load(str(vecnormalize_path(zip_path)), make_env(cfg).venv)
+    norm.training = False
+    comp = PPOCompensator.load(stacked_run / "policy.pt")
+    assert (comp.obs_dim, comp.history, comp.input_dim) == (28, 3, 84)
+    stacked = norm.venv.reset()
+    assert stacked.shape == (cfg.n_envs, 84) and not stacked[:, :56].any()
+    comp.reset()
+    for step in range(12):
+        expected, _ = model.predict(norm.normalize_obs(stacked), deterministic=True)
+        action = comp(stacked[:, -28:])
+        np.testing.assert_allclose(action, expected, atol=1e-5, err_msg=f"step {step}")
+        stacked, _, dones, _ = norm.venv.step(action)
+        assert not dones.any()
+    assert np.abs(action).max() > 0  # trained, and the history reaches the network
+    comp.reset()  # a new batch: history empty again, so the first action repeats
+    first = comp(norm.venv.reset()[:, -28:])
+    comp.reset()
+    np.testing.assert_array_equal(comp(norm.venv.reset()[:, -28:]), first)
+    norm.venv.close()
+
+
+def test_a_policy_with_history_refuses_a_new_batch_without_reset(stacked_run):
+    comp = PPOCompensator.load(stacked_run / "policy.pt")
+    comp(np.zeros((4, 28)))
+    with pytest.raises(ValueError, match="call reset"):
+        comp(np.zeros((3, 28)))
+    with pytest.raises(CheckpointError, match="expects 28 observation entries"):
+        comp.reset() or comp(np.zeros((4, 84)))
+
+
+def test_a_zip_with_history_loads_its_history_from_the_manifest(stacked_run):
+    comp = PPOCompensator.load(_last_zip(stacked_run))
+    assert (comp.obs_dim, comp.history, comp.observation) == (28, 3, "extended")
+
+
+def test_a_config_whose_history_does_not_divide_the_input_is_refused(stacked_run, tmp_path):
+    pt = _copy_pt(stacked_run, tmp_path)
+    config = json.loads(pt.with_suffix(".json").read_text())
+    config["history"] = 5
+    pt.with_suffix(".json").write_text(json.dumps(config))
+    _expect_checkpoint_error(pt, "history 5 is invalid", "dividing obs_dim (84)")

@@ -6,12 +6,18 @@ import pytest
 from baselines import ZeroCompensator
 from quad_env import references
 from quad_env.rollout import rollout
-from quad_env.scenarios import BEYOND_SCENARIOS, EVAL_SCENARIOS, TRAIN_SCENARIO, get_scenario
+from quad_env.scenarios import (
+    BEYOND_SCENARIOS,
+    EVAL_SCENARIOS,
+    TRAIN_SCENARIO,
+    TRAIN_SCENARIOS,
+    get_scenario,
+)
 
 SEEDS = range(3_000_000, 3_000_064)  # apart from the test and validation streams
 
 
-@pytest.mark.parametrize("name", (TRAIN_SCENARIO, *EVAL_SCENARIOS))
+@pytest.mark.parametrize("name", (*TRAIN_SCENARIOS, *EVAL_SCENARIOS))
 def test_bare_ibs_completes_at_least_95_percent(name):
     roll = rollout(ZeroCompensator(), name, SEEDS)
     assert roll.completed.mean() >= 0.95, roll.reasons

@@ -123,7 +123,8 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
                                            "step_excursion_not_above_bare_ibs",
                                            "smoothness_not_above_fuzzy"}
     shipped = result["shipped_candidate"]
-    assert shipped["trial"].startswith("full/") and "validation" in shipped["why"]
+    assert shipped["trial"].split("/")[0] in ("full", "errors") and shipped["candidates"] == 4
+    assert "validation success is not below bare IBS's" in shipped["why"]
     on_disk = json.loads((out / "aggregate.json").read_text())
     assert on_disk["records"][0]["scenario"] == "hover"
     section = (out / "sweep.md").read_text()
@@ -144,6 +145,46 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
                  "--policy", str(out / "full/seed-0/selected_policy.pt"), "--sweep", str(out),
                  "--out", str(cmp)]) == 0
     assert "## Training runs (sweep)" in (cmp / "report.md").read_text()
+
+
+def _fake_run(folder, rows, selected, scenario="train"):
+    """A run folder holding only what the selection rules read: eval.csv and the selection."""
+    folder.mkdir(parents=True)
+    lines = ["steps,score_3d,success_rate,zero_score_3d,fuzzy_score_3d,zero_success_rate,"
+             "fuzzy_success_rate"]
+    lines += [f"{st},{sc},{ok},1.0,0.8,{ibs},1.0" for st, sc, ok, ibs in rows]
+    (folder / "eval.csv").write_text("\n".join(lines) + "\n")
+    meta = {"steps": selected, "selected_by": "rule",
+            "config": {"scenario": scenario, "eval_seed": 2_000_000, "eval_episodes": 256}}
+    (folder / "selected_policy.json").write_text(json.dumps({"meta": meta}))
+    return {"trial": f"{folder.parent.name}/{folder.name}", "folder": str(folder),
+            "status": "done"}
+
+
+def test_a_checkpoint_less_successful_than_bare_ibs_is_not_selected(tmp_path):
+    from agents.validation import select_checkpoint
+
+    run = tmp_path / "v" / "seed-0"
+    _fake_run(run, [(1, 0.5, 0.98, 1.0), (2, 0.7, 1.0, 1.0), (3, 0.6, 1.0, 1.0),
+                    (4, 0.6, 1.0, 1.0)], 4)
+    assert select_checkpoint(run)[0] == 4  # 0.5 fails 2 %; of the rest the lowest, the later
+    other = tmp_path / "w" / "seed-0"
+    _fake_run(other, [(1, 0.5, 0.9, 1.0), (2, 0.4, 0.95, 1.0)], 2)
+    assert select_checkpoint(other)[0] == 2  # none as successful as IBS: the lowest score
+
+
+def test_the_shipped_run_is_chosen_across_variants_by_the_stated_rule(tmp_path):
+    from experiments.sweep import SHIPPING_RULE, select_shipped
+
+    trials = [_fake_run(tmp_path / "a" / "seed-0", [(1, 0.40, 0.99, 1.0)], 1),
+              _fake_run(tmp_path / "b" / "seed-0", [(1, 0.55, 1.0, 1.0)], 1),
+              _fake_run(tmp_path / "b" / "seed-1", [(1, 0.50, 1.0, 0.99)], 1)]
+    best = select_shipped(trials)
+    assert best["trial"] == "b/seed-1" and best["why"] == SHIPPING_RULE
+    assert select_shipped(trials, variants=("a",))["why"].endswith("the lowest score")
+    trials.append(_fake_run(tmp_path / "c" / "seed-0", [(1, 0.3, 1.0, 1.0)], 1, "train-air"))
+    with pytest.raises(ValueError, match="validated on different episodes"):
+        select_shipped(trials)
 
 
 def test_a_relative_sweep_folder_is_made_absolute_on_the_driver(tmp_path, monkeypatch):

@@ -13,7 +13,7 @@ from quad_env.scenarios import (
     BEYOND_SCENARIOS,
     EVAL_SCENARIOS,
     SCENARIOS,
-    TRAIN_SCENARIO,
+    TRAIN_SCENARIOS,
     Scenario,
     get_scenario,
 )
@@ -82,7 +82,7 @@ def test_a_reference_below_the_floor_is_outside_authority():
     assert not req.inside(LIMIT)[0]
 
 
-RANDOMISED = (TRAIN_SCENARIO, *EVAL_SCENARIOS)
+RANDOMISED = (*TRAIN_SCENARIOS, *EVAL_SCENARIOS)
 
 
 @pytest.mark.parametrize("name", RANDOMISED)

@@ -18,10 +18,12 @@ from quad_env.params import (
     pack_plant,
 )
 from quad_env.scenarios import (
+    AIR_SCENARIOS,
     EVAL_SCENARIOS,
     PAPER_SCENARIOS,
     SCENARIOS,
     TRAIN_SCENARIO,
+    TRAIN_SCENARIOS,
     Scenario,
     get_scenario,
 )
@@ -32,6 +34,7 @@ from quad_env.simulator import (
     D_MASS_SCALE,
     D_MASS_TIME,
     D_TURB_KEY,
+    D_TURB_SIGMA,
     D_WIND,
     D_WIND_OFF,
     D_WIND_ON,
@@ -179,6 +182,10 @@ def _gust_std(spec) -> np.ndarray:
     return gust[:, 0, 0, 0] * math.sqrt(N_GUST_SINES / 2.0)
 
 
+def _air_speed(spec) -> np.ndarray:
+    return np.hypot(spec.dist[:, D_AIR], spec.dist[:, D_AIR + 1])
+
+
 HELD_OUT = {
     # family: (axis, value of a draw, held out above (True) or below (False) every train draw)
     "eval-storm": [("gust_std", _gust_std, True)],
@@ -187,29 +194,45 @@ HELD_OUT = {
                       ("torque_scale", lambda s: s.plant[:, P_TORQUE_SCALE], True),
                       ("motor_time_constant", lambda s: s.plant[:, P_TAU1:P_TAU1 + 4].min(1),
                        True)],
+    # σ_w = 0.1 W20 at every altitude (MIL-F-8785C low altitude), so it stands for W20.
+    "air-breeze": [("air_speed", _air_speed, True)],
+    "air-turbulent": [("turbulence_wind6", lambda s: s.dist[:, D_TURB_SIGMA + 2], True)],
 }
 
 
 @pytest.fixture(scope="module")
-def many_train_draws():
-    return get_scenario("train").sample(np.random.default_rng(1), 2000)
+def many_training_draws():
+    return {name: get_scenario(name).sample(np.random.default_rng(1), 2000)
+            for name in TRAIN_SCENARIOS}
 
 
-@pytest.mark.parametrize("name", EVAL_SCENARIOS)
-def test_evaluation_families_lie_outside_the_training_draws_on_their_axis(name,
-                                                                          many_train_draws):
-    """Draws against draws: 2000 of `train`, 200 of the family, on the axis it names."""
+@pytest.mark.parametrize("training", TRAIN_SCENARIOS)
+@pytest.mark.parametrize("name", (*EVAL_SCENARIOS, *AIR_SCENARIOS))
+def test_evaluation_families_lie_outside_the_training_draws_on_their_axis(name, training,
+                                                                          many_training_draws):
+    """Draws against draws: 2000 of each training family, 200 of the family, on its axis."""
     family = get_scenario(name)
     draws = family.sample(np.random.default_rng(2), 200)
+    train_draws = many_training_draws[training]
     for axis, value, above in HELD_OUT[name]:
         assert axis in family.held_out
-        train_v, eval_v = value(many_train_draws), value(draws)
+        train_v, eval_v = value(train_draws), value(draws)
         if axis == "motor_time_constant":
-            train_v = many_train_draws.plant[:, P_TAU1:P_TAU1 + 4].max(axis=1)
+            train_v = train_draws.plant[:, P_TAU1:P_TAU1 + 4].max(axis=1)
         if above:
             assert eval_v.min() > train_v.max(), axis
         else:
             assert eval_v.max() < train_v.min(), axis
+
+
+def test_train_air_meets_moving_air_and_train_does_not(many_training_draws):
+    """The training family with air draws airspeeds and turbulence over its whole range."""
+    air = many_training_draws["train-air"]
+    speed, sigma_w = _air_speed(air), air.dist[:, D_TURB_SIGMA + 2]
+    assert speed.max() > 0.9 * 1.5 and speed.min() < 0.1
+    assert sigma_w.max() > 0.9 * 0.1 * 10.0 and sigma_w.min() < 0.1
+    still = many_training_draws["train"]
+    assert not _air_speed(still).any() and not still.dist[:, D_TURB_SIGMA:D_TURB_SIGMA + 3].any()
 
 
 def test_randomised_episodes_start_on_the_reference(train_draws):
@@ -313,6 +336,7 @@ PINNED = {
     "paper-nominal": (0, 190.566371, 1694.786665, 178.367446, 3490.102073),
     "paper-wind": (0, 190.566371, 1694.786665, 419.110119, 3490.102073),
     "train": (3, 111.911697, 1694.870727, 339.136587, 3468.355394),
+    "train-air": (0, 107.162512, 1694.775334, 675.799616, 3466.337245),
 }
 
 
@@ -339,5 +363,5 @@ def test_termination_limits_are_the_documented_ones():
     """README, docs/evaluation.md: the limit L the failure-aware score holds failures at."""
     assert {n: s.max_error for n, s in SCENARIOS.items()} == {
         "paper-nominal": 15.0, "paper-wind": 15.0, "paper-mass": 15.0, "train": 15.0,
-        "hover": 5.0, "eval-storm": 10.0, "eval-heavy": 5.0, "eval-mismatch": 5.0,
-        "beyond-authority": 10.0, "air-breeze": 5.0, "air-turbulent": 5.0}
+        "train-air": 15.0, "hover": 5.0, "eval-storm": 10.0, "eval-heavy": 5.0,
+        "eval-mismatch": 5.0, "beyond-authority": 10.0, "air-breeze": 5.0, "air-turbulent": 5.0}
