@@ -30,6 +30,7 @@ from agents.validation import (
     export_selected,
     reference_scores,
     select_checkpoint,
+    validate_missing,
 )
 
 __all__ = ["RESUME_OVERRIDABLE", "TrainConfig", "list_checkpoints", "load_toml", "make_env",
@@ -190,6 +191,12 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
         # Every resume point stays on record (a sweep's driver reports the same number).
         extra["resumed_at_steps"] = [*previous_resumes(out), int(checkpoints[-1][0])]
     write_manifest(out, cfg, extra or None)
+    if resume and checkpoints:
+        late = validate_missing(out, cfg, references)
+        if late:
+            print(f"validated checkpoint(s) at {', '.join(f'{s:,}' for s in late)} steps, "
+                  "which had no eval.csv row (the run stopped before writing it)",
+                  file=sys.stderr)
     callback = _make_callback(cfg, out, references)
     if remaining > 0:
         try:

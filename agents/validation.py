@@ -65,16 +65,44 @@ def read_eval_rows(path: str | Path) -> list[dict[str, str]]:
 
 
 def append_eval_row(path: Path, row: dict[str, float], references: dict[str, float]) -> None:
+    """Add a checkpoint's validation row to ``eval.csv`` (rows kept in step order)."""
     rows = read_eval_rows(path)
     keys = ("zero_score_3d", "fuzzy_score_3d", "zero_success_rate", "fuzzy_success_rate")
     rows.append({"steps": row["steps"], "score_3d": row["score_3d"],
                  "success_rate": row["success_rate"],
                  **{k: references.get(k, float("nan")) for k in keys}})
+    rows.sort(key=lambda r: int(r["steps"]))  # stable: a step evaluated twice keeps its order
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(rows[0]))
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(path, text.getvalue())
+
+
+def validate_missing(out: Path, cfg: TrainConfig, references: dict[str, float]) -> list[int]:
+    """Validate every checkpoint in ``out`` that has no ``eval.csv`` row; returns their steps.
+
+    A run stopped between writing a checkpoint and its validation row (a kill, a lost node)
+    would otherwise leave that checkpoint out of selection for good.
+    """
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.policy import vecnormalize_path
+    from agents.train import make_env
+
+    done = {int(r["steps"]) for r in read_eval_rows(out / "eval.csv")}
+    missing = [(s, p) for s, p in list_checkpoints(out) if s not in done]
+    if not missing:
+        return []
+    base = make_env(cfg).venv
+    for steps, zip_path in missing:
+        norm = VecNormalize.load(str(vecnormalize_path(zip_path)), base)
+        row = evaluate_during_training(PPO.load(zip_path, device="cpu"), norm, cfg)
+        row["steps"] = steps
+        append_eval_row(out / "eval.csv", row, references)
+    base.close()
+    return [s for s, _ in missing]
 
 
 SELECTED = "selected_policy.pt"

@@ -167,7 +167,7 @@ def _run_trial(trial: Trial, check: dict[str, str] | None = None) -> dict[str, A
         resume = status(trial) == "partial"
         train(trial.config, trial.folder, resume=resume)
         res = {"trial": trial.name, "status": "done", "resumed": resume,
-               "seconds": time.perf_counter() - t0}
+               "seconds": time.perf_counter() - t0, "node": _node()}
         if resume:
             res["resumed_from_steps"] = int(ckpts[-1][0])
         return res
@@ -175,6 +175,18 @@ def _run_trial(trial: Trial, check: dict[str, str] | None = None) -> dict[str, A
         return {"trial": trial.name, "status": "failed", "seconds": time.perf_counter() - t0,
                 "error": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=5)}
+
+
+def _node() -> str:
+    """The Ray node this task runs on (its host name outside Ray)."""
+    import socket
+
+    try:
+        import ray
+
+        return f"{socket.gethostname()}/{ray.get_runtime_context().get_node_id()[:8]}"
+    except Exception:  # not inside a Ray task
+        return socket.gethostname()
 
 
 def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
@@ -222,14 +234,52 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
                             console.print(f"{res['trial']}: {res['status']} "
                                           f"({res['seconds'] / 60:.1f} min{resumed})"
                                           + (f" — {res['error']}" if "error" in res else ""))
+        except KeyboardInterrupt:
+            _interrupt(pending, results, console)
+            _write_manifest(cfg, trials, results, time.perf_counter() - t0)
+            raise
         finally:
             if started:
                 ray.shutdown()
-    ordered = [results[t.name] for t in trials]
+    return _write_manifest(cfg, trials, results, time.perf_counter() - t0)
+
+
+INTERRUPT_GRACE = 120.0
+"""Seconds the driver waits, after Ctrl-C, for running trials to write their checkpoint."""
+
+
+def _interrupt(pending: dict, results: dict[str, dict[str, Any]], console=None) -> None:
+    """Ctrl-C on the driver: every running trial checkpoints at its current step, then stops.
+
+    ``ray.cancel`` raises KeyboardInterrupt inside each task, which :func:`agents.train.train`
+    answers with a checkpoint; a rerun of the same command resumes every trial from there.
+    """
+    import ray
+
+    refs = list(pending)
+    for ref in refs:
+        ray.cancel(ref)
+    ray.wait(refs, num_returns=len(refs), timeout=INTERRUPT_GRACE)
+    for t in pending.values():
+        ckpts = list_checkpoints(t.folder) if t.folder.is_dir() else []
+        steps = int(ckpts[-1][0]) if ckpts else 0
+        results[t.name] = {"trial": t.name, "status": "interrupted", "seconds": 0.0,
+                           "checkpoint_steps": steps}
+        if console is not None:
+            console.print(f"{t.name}: interrupted, checkpoint at {steps:,} steps")
+    if console is not None:
+        console.print("interrupted: rerun the same command to resume every trial")
+
+
+def _write_manifest(cfg: SweepConfig, trials: list[Trial], results: dict[str, dict[str, Any]],
+                    seconds: float) -> list[dict[str, Any]]:
+    """``sweep.json``: the config and one result per trial (``not run`` if it never started)."""
+    ordered = [results.get(t.name, {"trial": t.name, "status": "not run", "seconds": 0.0})
+               for t in trials]
     atomic_write_json(Path(cfg.out) / "sweep.json", {
         "base": cfg.base.to_dict(), "seeds": list(cfg.seeds), "variants": list(cfg.variants),
         "variant_overrides": {v: VARIANTS[v] for v in cfg.variants},
-        "wall_seconds": time.perf_counter() - t0,
+        "wall_seconds": seconds,
         "trials": [{**r, "folder": str(t.folder)} for r, t in zip(ordered, trials, strict=True)],
     })
     return ordered

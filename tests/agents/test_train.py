@@ -276,6 +276,28 @@ def test_resume_after_an_interrupted_checkpoint(tiny_run, tmp_path, monkeypatch)
     assert [s for s, _ in list_checkpoints(run)][-1] == 2048
 
 
+def test_resume_validates_a_checkpoint_whose_row_was_never_written(tiny_run, tmp_path, capsys):
+    """Killed between a checkpoint and its eval.csv row: the resume validates it first, with
+    the row it would have had, and keeps the rows in step order."""
+    import csv
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    with open(run / "eval.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["steps"] for r in rows] == ["512", "1024"]
+    with open(run / "eval.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerow(rows[1])  # the 512-step row is lost
+    train(TrainConfig(**TINY_TRAIN), run, resume=True, overrides={"total_timesteps": 1536})
+    assert "validated checkpoint(s) at 512 steps" in capsys.readouterr().err
+    with open(run / "eval.csv", newline="") as f:
+        after = list(csv.DictReader(f))
+    assert [r["steps"] for r in after] == ["512", "1024", "1536"]
+    assert after[0] == rows[0]
+
+
 def test_resume_keeps_the_saved_budget_and_settings(tiny_run, tmp_path, capsys):
     """A default config passed on resume does not turn a 1,024-step run into 3 M steps."""
     run = tmp_path / "run"

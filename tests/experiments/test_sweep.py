@@ -213,3 +213,71 @@ def test_a_node_without_the_shared_folder_or_with_other_code_refuses(tmp_path, m
     assert "NUMBA_NUM_THREADS" not in __import__("os").environ   # refused before any setup
     assert res["status"] == "failed" and "does not see" in res["error"]
     assert not trial.folder.exists()          # refused before any training
+
+
+def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
+    """Ctrl-C: each running Ray task is cancelled (KeyboardInterrupt inside it) and writes a
+    checkpoint at its current step. The periodic checkpoint never comes in this run, so the
+    checkpoint on disk is the interrupt's; sweep.json says where each trial stopped."""
+    import _thread
+    import threading
+    import time
+
+    from agents.train import TrainConfig, list_checkpoints, load_toml
+    from experiments.report import make_console
+    from experiments.sweep import SweepConfig, status, sweep
+
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML.replace("total_timesteps = 256", "total_timesteps = 10_000_000")
+                      .replace("checkpoint_every = 128", "checkpoint_every = 5_000_000"))
+    cfg = SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0,),
+                      variants=("full",), out=tmp_path / "sweep", workers=1)
+    [trial] = cfg.trials()
+
+    def interrupt_once_training():
+        deadline = time.monotonic() + 240
+        while not (trial.folder / "references.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(3.0)  # inside model.learn by now
+        _thread.interrupt_main()
+
+    threading.Thread(target=interrupt_once_training, daemon=True).start()
+    with pytest.raises(KeyboardInterrupt):
+        sweep(cfg, make_console())
+    ckpts = list_checkpoints(trial.folder)
+    assert len(ckpts) == 1 and 0 < ckpts[0][0] < 5_000_000
+    recorded = json.loads((cfg.out / "sweep.json").read_text())["trials"][0]
+    assert recorded["status"] == "interrupted"
+    assert recorded["checkpoint_steps"] == ckpts[0][0]
+    assert status(trial) == "partial"
+    out = capsys.readouterr().out
+    assert f"checkpoint at {ckpts[0][0]:,} steps" in out and "rerun the same command" in out
+
+
+def test_a_two_node_cluster_runs_a_sweep_with_a_relative_folder(tmp_path, monkeypatch):
+    """Two Ray nodes (ray.cluster_utils.Cluster, one CPU each) on this machine: the trials
+    spread over both, the relative --out lands where the driver meant, and a rerun skips them."""
+    from ray.cluster_utils import Cluster
+
+    from agents.train import TrainConfig, load_toml
+    from experiments.sweep import SweepConfig, sweep
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
+    try:
+        monkeypatch.chdir(tmp_path)
+        config = tmp_path / "tiny.toml"
+        config.write_text(TOML)
+        cfg = SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0, 1),
+                          variants=("full",), out="rel/sweep", address=cluster.address)
+        results = sweep(cfg)
+        assert [r["status"] for r in results] == ["done", "done"]
+        assert len({r["node"] for r in results}) == 2, results
+        assert (tmp_path / "rel/sweep/full/seed-1/selected_policy.pt").exists()
+        again = sweep(cfg)
+        assert [r["status"] for r in again] == ["skipped (finished)"] * 2
+    finally:
+        import ray
+
+        ray.shutdown()
+        cluster.shutdown()
