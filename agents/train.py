@@ -93,6 +93,23 @@ def make_model(cfg: TrainConfig, env, tensorboard_log: str | None):
     return model
 
 
+def run_end(cfg: TrainConfig, start: int) -> int:
+    """The step count a run from ``start`` ends at: PPO trains in whole rollouts."""
+    rollout = cfg.n_steps * cfg.n_envs
+    return start + max(0, -(-(cfg.total_timesteps - start) // rollout)) * rollout
+
+
+def _progress_bar(end: int):
+    """SB3's progress bar, counting to the step the run really ends at, not the budget."""
+    from stable_baselines3.common import callbacks  # its tqdm, its warning filter
+
+    class Bar(callbacks.ProgressBarCallback):
+        def _on_training_start(self) -> None:
+            self.pbar = callbacks.tqdm(total=end - self.model.num_timesteps)
+
+    return Bar()
+
+
 def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float]):
     """The SB3 callback, built here so that importing this module needs no SB3."""
     from stable_baselines3.common.callbacks import BaseCallback
@@ -158,10 +175,6 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
         raise ValueError(f"--out {str(out)!r} already holds a training run "
                          f"({checkpoints[-1][0]:,} steps); continue it with --resume or "
                          "choose a new folder")
-    rollout = cfg.n_steps * cfg.n_envs
-    if cfg.total_timesteps % rollout:
-        print(f"PPO trains in whole rollouts of {rollout:,} steps: {cfg.total_timesteps:,} "
-              f"becomes {-(-cfg.total_timesteps // rollout) * rollout:,}", file=sys.stderr)
     torch.set_num_threads(cfg.torch_threads)
     out.mkdir(parents=True, exist_ok=True)
     tb = str(out / "tb")
@@ -191,6 +204,11 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
         # Every resume point stays on record (a sweep's driver reports the same number).
         extra["resumed_at_steps"] = [*previous_resumes(out), int(checkpoints[-1][0])]
     write_manifest(out, cfg, extra or None)
+    start = int(model.num_timesteps)
+    end = run_end(cfg, start)
+    if end != max(cfg.total_timesteps, start):
+        print(f"PPO trains in whole rollouts of {cfg.n_steps * cfg.n_envs:,} steps: this run "
+              f"ends at {end:,} steps (budget {cfg.total_timesteps:,})", file=sys.stderr)
     if resume and checkpoints:
         late = validate_missing(out, cfg, references)
         if late:
@@ -200,8 +218,9 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     callback = _make_callback(cfg, out, references)
     if remaining > 0:
         try:
-            model.learn(remaining, callback=callback, reset_num_timesteps=reset,
-                        progress_bar=cfg.progress, tb_log_name="PPO")
+            callbacks = [callback, _progress_bar(end)] if cfg.progress else [callback]
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=reset,
+                        progress_bar=False, tb_log_name="PPO")
         except KeyboardInterrupt:
             norm = model.get_vec_normalize_env()
             saved = list_checkpoints(out)

@@ -10,6 +10,7 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import json
 import sys
 import textwrap
 from collections.abc import Sequence
@@ -76,7 +77,12 @@ def cmd_train(args) -> int:
         policy = train(resumed_config(args.out)[0], args.out, resume=True, overrides=options)
     else:
         policy = train(TrainConfig.from_dict(options), args.out, resume=args.resume)
-    print(f"trained policy: {policy}")
+    from agents.validation import SELECTED
+
+    meta = json.loads((policy.parent / SELECTED).with_suffix(".json").read_text())["meta"]
+    print(f"trained policy: {policy} (last checkpoint, {meta['trained_steps']:,} steps); "
+          f"selected on validation: {policy.parent / SELECTED} ({meta['steps']:,} steps) — "
+          "the one to compare and ship")
     return 0
 
 

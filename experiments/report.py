@@ -44,6 +44,13 @@ def _pct(x: float | None) -> str:
     return f"{100 * x:.1f} %"
 
 
+def _pp(x: float | None) -> str:
+    """A difference of two rates in percentage points."""
+    if x is None or not math.isfinite(x):
+        return "–"
+    return f"{100 * x:+.1f} pp"
+
+
 SUMMARY_COLUMNS = ("scenario", "compensator", "n", "success", "success 95% CI",
                    "score mean [m]", "95% CI", "score IQM [m]", "IQM 95% CI",
                    "RMSE 3-D, common completed [m] (n)", "x", "y", "z")
@@ -68,7 +75,7 @@ def summary_rows(records: Sequence[dict]) -> list[list[str]]:
 
 PAIRED_COLUMNS = ("scenario", "compensator", "vs", "pairs", "Δ score mean [m]", "95% CI",
                   "Δ score IQM [m]", "95% CI ", "P(better), paired", "95% CI  ",
-                  "Δ success", "McNemar p", "Δ RMSE both completed [m] (n)")
+                  "Δ success [pp]", "McNemar p", "Δ RMSE both completed [m] (n)")
 
 
 def paired_rows(paired: Sequence[dict]) -> list[list[str]]:
@@ -82,7 +89,7 @@ def paired_rows(paired: Sequence[dict]) -> list[list[str]]:
                      interval(p["score_3d_diff_iqm_ci95"], 4, True, u),
                      num(p["probability_of_improvement"], 2),
                      interval(p["probability_of_improvement_ci95"], 2, unreliable=u),
-                     num(p["success_rate_diff"], 3, True), _p(p["mcnemar_p"]),
+                     _pp(p["success_rate_diff"]), _p(p["mcnemar_p"]),
                      f"{num(p['rmse_3d_both_completed_diff_mean'], 4, True)} "
                      f"({p['both_completed']}{DAGGER if p['both_completed_unreliable'] else ''})"])
     return rows
@@ -107,6 +114,110 @@ def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> lis
            "|" + "---|" * len(columns)]
     out += ["| " + " | ".join(row) + " |" for row in rows]
     return out
+
+
+def _learned(name: str) -> bool:
+    """A contender trained from data (a PPO or other SB3 policy), not hand-designed."""
+    return name.startswith(("ppo", "sb3"))
+
+
+def _difference(pairs: dict, a: str, b: str) -> dict | None:
+    """The paired record of ``a − b`` (the stored one, or its mirror with signs flipped)."""
+    if (a, b) in pairs:
+        p = pairs[(a, b)]
+        return {"d": p["score_3d_diff_mean"], "ci": tuple(p["score_3d_diff_mean_ci95"]),
+                "success": p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm")}
+    if (b, a) in pairs:
+        p = pairs[(b, a)]
+        lo, hi = p["score_3d_diff_mean_ci95"]
+        return {"d": -p["score_3d_diff_mean"],
+                "ci": (None if hi is None else -hi, None if lo is None else -lo),
+                "success": -p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm")}
+    return None
+
+
+def _verdict(diff: dict) -> str:
+    lo, hi = diff["ci"]
+    if lo is None or hi is None:
+        return "not distinguishable"
+    return "better" if hi < 0 else "worse" if lo > 0 else "not distinguishable"
+
+
+def _join(items: Sequence[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
+    """Three or four sentences that answer the benchmark's question for this run.
+
+    Over the randomised families inside the IBS's authority: who scores lowest where; each
+    learned contender against the best hand-designed one of each family (paired 95 %
+    intervals); where it succeeds less often than bare IBS (Holm-adjusted McNemar); what
+    tuning did. Generated from the numbers, so it says what this run measured.
+    """
+    families = [s for s in dict.fromkeys(r["scenario"] for r in records)
+                if s not in BEYOND_SCENARIOS
+                and not any(r.get("deterministic") or r["episodes"] < 2
+                            for r in records if r["scenario"] == s)]
+    if not families:
+        return []
+    by = {s: {r["compensator"]: r for r in records if r["scenario"] == s} for s in families}
+    pairs = {s: {(p["compensator"], p["against"]): p for p in paired if p["scenario"] == s}
+             for s in families}
+    n = next(iter(by[families[0]].values()))["episodes"]
+    wins: dict[str, list[str]] = {}
+    for s in families:
+        best = min(by[s].values(), key=lambda r: r["score_3d_mean"])["compensator"]
+        wins.setdefault(best, []).append(s)
+    ranked = sorted(wins.items(), key=lambda kv: -len(kv[1]))
+    out = [f"On the {len(families)} randomised families inside the IBS's authority ({n} "
+           "episodes each, the same for every contender), the lowest mean failure-aware "
+           "score goes to " + _join([f"{NAMES.get(c, c)} on {len(f)} ({', '.join(f)})"
+                                     for c, f in ranked]) + "."]
+    names = list(by[families[0]])
+    for learned in [c for c in names if _learned(c)]:
+        verdicts: dict[str, list[str]] = {}
+        for s in families:
+            hand = [r for c, r in by[s].items() if not _learned(c)]
+            if not hand:
+                continue
+            best = min(hand, key=lambda r: r["score_3d_mean"])["compensator"]
+            diff = _difference(pairs[s], learned, best)
+            if diff is None:
+                continue
+            lo, hi = diff["ci"]
+            verdicts.setdefault(_verdict(diff), []).append(
+                f"{s} (vs {NAMES.get(best, best)}: {num(diff['d'], 3, True)} m "
+                f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
+        if verdicts:
+            parts = [f"{word} on {_join(v)}" for word in ("better", "worse", "not distinguishable")
+                     if (v := verdicts.get(word))]
+            out.append(f"{NAMES.get(learned, learned)} against the best hand-designed contender "
+                       "of each family (Δ mean score, paired 95 % bootstrap): "
+                       + "; ".join(parts) + ".")
+        less = []
+        for s in families:
+            diff = _difference(pairs[s], learned, "zero")
+            if diff and diff["p_holm"] is not None and diff["p_holm"] < 0.05 \
+                    and diff["success"] < 0:
+                less.append(f"{s} ({100 * diff['success']:+.1f} pp)")
+        out.append(f"It succeeds significantly less often than bare IBS (Holm-adjusted exact "
+                   f"McNemar p < 0.05) on {_join(less) if less else 'no family'}.")
+    tuning = []
+    for c in names:
+        base = c.removesuffix("-tuned")
+        if c.endswith("-tuned") and base in names:
+            v: dict[str, list[str]] = {}
+            for s in families:
+                diff = _difference(pairs[s], c, base)
+                if diff is not None:
+                    v.setdefault(_verdict(diff), []).append(s)
+            tuning.append(f"{c} against {base} is " + ", ".join(
+                f"{word} on {len(v[word])}" for word in ("better", "worse", "not distinguishable")
+                if word in v))
+    if tuning:
+        out.append("Tuning on the training distribution: " + "; ".join(tuning) + ".")
+    return [" ".join(out)]
 
 
 def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
@@ -147,7 +258,7 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
                          f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
             if p["mcnemar_p"] is not None and p["mcnemar_p"] < 0.05:
                 more = "more" if p["success_rate_diff"] > 0 else "less"
-                text += (f", {a} succeeds {more} often (Δ {num(p['success_rate_diff'], 3, True)},"
+                text += (f", {a} succeeds {more} often (Δ {_pp(p['success_rate_diff'])},"
                          f" McNemar p = {_p(p['mcnemar_p'])})")
         text += f". Success: {succ}."
         if n < MIN_RELIABLE and n > 1:
@@ -202,7 +313,8 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
              f"scenarios run once); scores after the first {T_SKIP:g} s; {elapsed:.0f} s on "
              "this machine.", "",
              f"Versions: {package_versions()}; commit {git_commit()}.", "",
-             "## What it found", "", *conclusion(records, paired), "",
+             "## What it found", "", *headline(records, paired), "",
+             "Per family:", "", *conclusion(records, paired), "",
              "**Score**: the failure-aware 3-D RMSE — RMSE of the position error over the whole "
              "horizon, with every sample after a failure (crash, tilt, divergence) counted at "
              "the scenario's termination limit; lower is better, every episode counts. "

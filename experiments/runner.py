@@ -202,6 +202,9 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
 
     if cfg.out is not None:
         check_output_dir(cfg.out)
+    if cfg.sweep is not None and not (Path(cfg.sweep) / "sweep.md").exists():
+        raise ValueError(f"--sweep {str(cfg.sweep)!r} holds no scored sweep (no sweep.md): "
+                         "score it first (quadfibs sweep --aggregate-only --out DIR)")
     policy = cfg.policy or str(shipped_policy())
     comps = {c: make_compensator(f"ppo:{policy}" if c == "ppo" else c)
              for c in cfg.compensators}
@@ -243,11 +246,7 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         elapsed = time.perf_counter() - t0
         report = report_markdown(records, paired, figures, tmp, policy, seeds, elapsed, harm)
         if cfg.sweep is not None:
-            section = Path(cfg.sweep) / "sweep.md"
-            if not section.exists():
-                raise ValueError(f"{str(section)!r} not found: score the sweep first "
-                                 "(quadfibs sweep --aggregate-only --out DIR)")
-            report += "\n" + section.read_text()
+            report += "\n" + (Path(cfg.sweep) / "sweep.md").read_text()
         atomic_write_text(tmp / "report.md", report)
     figures = [(cfg.out / Path(f).relative_to(tmp), c) for f, c in figures]
     return CompareResult(records, paired, rolls, figures, elapsed, harm)

@@ -310,6 +310,30 @@ def test_resume_keeps_the_saved_budget_and_settings(tiny_run, tmp_path, capsys):
         train(TrainConfig(), run, resume=True, overrides={"n_envs": 8})
 
 
+def test_a_resumed_run_names_the_step_it_really_ends_at(tiny_run, tmp_path, capsys,
+                                                        monkeypatch):
+    """Resumed at 1,024 with a budget of 1,600: whole rollouts of 512 end it at 2,048, and the
+    message and the progress bar's total say so (not 1,600, nor 576 left)."""
+    import importlib
+
+    train_module = importlib.import_module("agents.train")
+    totals = []
+    real = train_module._progress_bar
+
+    def spy(end):
+        totals.append(end)
+        return real(end)
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    monkeypatch.setattr(train_module, "_progress_bar", spy)
+    train(TrainConfig(**TINY_TRAIN), run, resume=True,
+          overrides={"total_timesteps": 1600, "progress": True})
+    assert "this run ends at 2,048 steps (budget 1,600)" in capsys.readouterr().err
+    assert totals == [2048] and list_checkpoints(run)[-1][0] == 2048
+    assert train_module.run_end(TrainConfig(**TINY_TRAIN), 0) == 1024
+
+
 def test_budget_below_one_rollout_is_an_error():
     with pytest.raises(ValueError, match="below one rollout"):
         TrainConfig(**{**TINY_TRAIN, "total_timesteps": 1})

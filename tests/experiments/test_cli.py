@@ -354,7 +354,8 @@ def test_train_through_the_cli(tmp_path, capsys):
             "--checkpoint-every", "128", "--eval-episodes", "1", "--scenario", "hover",
             "--net-arch", "16", "16", "--no-progress"]
     assert main(args) == 0
-    assert "trained policy" in capsys.readouterr().out
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("trained policy") and str(out / "selected_policy.pt") in last
     cfg = json.loads((out / "manifest.json").read_text())["config"]
     assert (cfg["total_timesteps"], cfg["n_envs"], cfg["net_arch"]) == (256, 2, [16, 16])
     assert cfg["progress"] is False
@@ -679,3 +680,16 @@ def test_negative_seeds_are_refused_before_any_progress(capsys):
         == EXIT_USAGE
     captured = capsys.readouterr()
     assert "episode seeds [-5" in captured.err and captured.out == ""
+
+
+def test_a_sweep_folder_without_a_scored_sweep_is_refused_before_any_episode(tmp_path, capsys,
+                                                                            monkeypatch):
+    from experiments import runner
+
+    def no_simulation(*a, **k):
+        raise AssertionError("simulated before checking --sweep")
+
+    monkeypatch.setattr(runner, "run_suite", no_simulation)
+    assert main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
+                 "--sweep", str(tmp_path), "--out", str(tmp_path / "cmp")]) == EXIT_USAGE
+    _one_line_error(capsys, "compare", f"--sweep '{tmp_path}' holds no scored sweep")
