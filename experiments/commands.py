@@ -120,7 +120,9 @@ def add_compare(sub) -> None:
     p.add_argument("--compensators", nargs="+", default=list(DEFAULT_CONTENDERS),
                    help="contenders in order, each paired against those before it "
                         "(zero | fuzzy | fuzzy-paper | fuzzy-tuned | dob | dob-tuned | ppo; "
-                        "ppo is --policy)")
+                        "ppo is --policy; MODULE:ATTR: a compensator object, class or factory "
+                        "by import path; or a name an installed package lists under the "
+                        "entry-point group quadfibs.compensators)")
     p.add_argument("--sweep", type=Path, default=None,
                    help="a scored sweep folder: its runs-level section joins report.md")
     p.set_defaults(func=cmd_compare)

@@ -1,12 +1,28 @@
-"""Build compensators from their command-line names (:data:`CHOICES`)."""
+"""Build compensators from names, import paths or installed packages' entry points.
+
+A name is one of :data:`CHOICES`; an import path is ``module:attr`` (Gymnasium's convention);
+an installed package lists its contenders under the entry-point group :data:`ENTRY_POINTS`.
+Anything that satisfies :class:`baselines.compensator.Compensator` can contend: it is checked
+once, before any simulation, on two zero observations of its mode.
+"""
 
 from __future__ import annotations
 
+import importlib
+import inspect
+from importlib import metadata
 from pathlib import Path
+from typing import Any
 
-from quad_env.task import DEFAULT_ACTION_SCALE
+import numpy as np
 
-CHOICES = ("zero", "fuzzy", "fuzzy-paper", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo:PATH")
+from baselines.compensator import ACTION_DIM, Compensator
+from quad_env.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
+
+CHOICES = ("zero", "fuzzy", "fuzzy-paper", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo:PATH",
+           "MODULE:ATTR")
+ENTRY_POINTS = "quadfibs.compensators"
+"""Entry-point group under which an installed package lists its contenders by name."""
 DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo")
 """``quadfibs compare``'s contenders, in order: each is paired with every one before it."""
 
@@ -65,4 +81,110 @@ def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
         if spec != "ppo" and not raw.strip():
             raise ValueError("ppo:PATH needs a path, e.g. ppo:runs/ppo/policy.pt")
         return PPOCompensator.load(shipped_policy() if spec == "ppo" else Path(raw))
-    raise ValueError(f"unknown compensator {spec!r}; valid: {', '.join(CHOICES)}")
+    plugins = installed()
+    if spec in plugins:
+        return checked(_build(_load(plugins[spec], spec), spec, action_scale), spec)
+    if ":" in spec:
+        return checked(_build(_import(spec), spec, action_scale), spec)
+    extra = f"; installed: {', '.join(sorted(plugins))}" if plugins else ""
+    raise ValueError(f"unknown compensator {spec!r}; valid: {', '.join(CHOICES)}{extra}")
+
+
+class ContenderError(TypeError, ValueError):
+    """A contender that cannot be built or does not fit the Compensator contract."""
+
+
+def installed() -> dict[str, metadata.EntryPoint]:
+    """Contenders installed packages list under :data:`ENTRY_POINTS`, by name."""
+    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINTS)}
+
+
+def _load(ep: metadata.EntryPoint, spec: str) -> Any:
+    try:
+        return ep.load()
+    except Exception as exc:
+        raise ContenderError(f"contender {spec!r} (entry point {ep.value}) cannot be loaded "
+                             f"({type(exc).__name__}: {exc})") from None
+
+
+def _import(spec: str) -> Any:
+    """The object an import path ``module:attr`` (``attr`` may be dotted) names."""
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise ContenderError(f"contender {spec!r}: an import path is MODULE:ATTR, e.g. "
+                             "mypkg.controllers:MyCompensator")
+    try:
+        obj = importlib.import_module(module_name)
+    except Exception as exc:
+        raise ContenderError(f"contender {spec!r}: cannot import module {module_name!r} "
+                             f"({type(exc).__name__}: {exc})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ContenderError(f"contender {spec!r}: {module_name!r} has no attribute "
+                                 f"{attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def _build(obj: Any, spec: str, action_scale) -> Any:
+    """``obj`` if it is a compensator, else what calling it (a class, a factory) returns.
+
+    It gets ``action_scale`` (ΔFx, ΔFy, ΔFz in N, ΔMψ in N·m) if it takes one.
+    """
+    if not isinstance(obj, type) and isinstance(obj, Compensator):
+        return obj
+    if not callable(obj):
+        return obj  # checked() names what it is
+    try:
+        takes_scale = "action_scale" in inspect.signature(obj).parameters
+    except (TypeError, ValueError):
+        takes_scale = False
+    try:
+        return obj(action_scale=np.asarray(action_scale)) if takes_scale else obj()
+    except Exception as exc:
+        raise ContenderError(f"contender {spec!r}: calling {getattr(obj, '__name__', obj)}() "
+                             f"failed ({type(exc).__name__}: {exc})") from None
+
+
+def checked(comp: Any, label: str) -> Any:
+    """``comp`` if it fits the Compensator contract on two zero observations of its mode.
+
+    Raises:
+        ContenderError: naming what does not fit (before any simulation).
+    """
+    what = f"contender {label!r} ({type(comp).__name__})"
+    if isinstance(comp, type) or not isinstance(comp, Compensator):
+        raise ContenderError(f"{what} is not a Compensator: it needs reset() and "
+                             "__call__(obs of shape (n, obs_dim)) -> actions of shape (n, 4) "
+                             "in [-1, 1] (baselines.compensator.Compensator)")
+    mode = getattr(comp, "observation", "full")
+    if mode not in OBSERVATION_MODES:
+        raise ContenderError(f"{what}: observation mode {mode!r}; valid: "
+                             f"{', '.join(OBSERVATION_MODES)}")
+    try:
+        comp.reset()
+        action = np.asarray(comp(np.zeros((2, OBSERVATION_MODES[mode]))), dtype=np.float64)
+        comp.reset()
+    except Exception as exc:
+        raise ContenderError(f"{what}: on two zero observations of mode {mode!r} it raised "
+                             f"{type(exc).__name__}: {exc}") from None
+    if action.shape != (2, ACTION_DIM):
+        raise ContenderError(f"{what}: for 2 observations it returned shape {action.shape}; "
+                             "needs (2, 4)")
+    if not np.all(np.isfinite(action)) or np.abs(action).max() > 1.0:
+        raise ContenderError(f"{what}: its actions must be finite and in [-1, 1]; got "
+                             f"{action.tolist()}")
+    return comp
+
+
+def contender(entry: Any, policy: str | None = None) -> tuple[str, Any]:
+    """``(label, compensator)`` for a name, an import path or a compensator object.
+
+    ``ppo`` is ``policy`` when given; an object is labelled by its ``name`` attribute, else
+    by its class name.
+    """
+    if isinstance(entry, str):
+        spec = f"ppo:{policy}" if entry == "ppo" and policy else entry
+        return entry, make_compensator(spec)
+    label = str(getattr(entry, "name", "") or type(entry).__name__)
+    return label, checked(entry, label)

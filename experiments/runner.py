@@ -17,7 +17,12 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
-from experiments.compensators import DEFAULT_CONTENDERS, make_compensator, shipped_policy
+from experiments.compensators import (
+    DEFAULT_CONTENDERS,
+    contender,
+    make_compensator,
+    shipped_policy,
+)
 from experiments.harm import harm_records
 from experiments.records import (
     T_SKIP,
@@ -206,8 +211,10 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         raise ValueError(f"--sweep {str(cfg.sweep)!r} holds no scored sweep (no sweep.md): "
                          "score it first (quadfibs sweep --aggregate-only --out DIR)")
     policy = cfg.policy or str(shipped_policy())
-    comps = {c: make_compensator(f"ppo:{policy}" if c == "ppo" else c)
-             for c in cfg.compensators}
+    comps = dict(contender(c, policy) for c in cfg.compensators)
+    if len(comps) != len(cfg.compensators):
+        raise ValueError(f"contenders {list(cfg.compensators)} repeat a name; each needs "
+                         "its own (an object's label is its `name` attribute)")
     suite = [get_scenario(s) for s in cfg.scenarios]
     seeds = _seeds(cfg.seed, cfg.episodes)
     t0 = time.perf_counter()

@@ -693,3 +693,64 @@ def test_a_sweep_folder_without_a_scored_sweep_is_refused_before_any_episode(tmp
     assert main(["compare", "--scenarios", "hover", "--episodes", "2", "--no-map",
                  "--sweep", str(tmp_path), "--out", str(tmp_path / "cmp")]) == EXIT_USAGE
     _one_line_error(capsys, "compare", f"--sweep '{tmp_path}' holds no scored sweep")
+
+
+def test_compare_takes_a_contender_by_import_path(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--compensators", "zero", "tests.experiments.contenders:HalfFuzzy",
+                 "tests.experiments.contenders:make_still", "--scenarios", "hover",
+                 "--episodes", "2", "--no-map", "--out", str(out)]) == 0
+    summary = {r["compensator"]: r for r in _strict_json(out / "summary.json")}
+    assert set(summary) == {"zero", "tests.experiments.contenders:HalfFuzzy",
+                            "tests.experiments.contenders:make_still"}
+    # The factory's zero action is bare IBS, episode for episode.
+    assert summary["tests.experiments.contenders:make_still"]["score_3d_mean"] == \
+        summary["zero"]["score_3d_mean"]
+    assert summary["tests.experiments.contenders:HalfFuzzy"]["score_3d_mean"] != \
+        summary["zero"]["score_3d_mean"]
+
+
+@pytest.mark.parametrize("spec,fragment", [
+    ("tests.experiments.nowhere:Thing", "cannot import module 'tests.experiments.nowhere'"),
+    ("tests.experiments.contenders:Missing", "has no attribute 'Missing'"),
+    ("tests.experiments.contenders:NoReset", "is not a Compensator: it needs reset()"),
+    ("tests.experiments.contenders:ThreeActions", "returned shape (2, 3); needs (2, 4)"),
+    ("tests.experiments.contenders:", "an import path is MODULE:ATTR"),
+])
+def test_a_bad_contender_is_one_line_before_any_episode(spec, fragment, capsys, monkeypatch,
+                                                        tmp_path):
+    from experiments import runner
+
+    monkeypatch.setattr(runner, "run_suite", lambda *a, **k: pytest.fail("simulated"))
+    assert main(["compare", "--compensators", "zero", spec, "--scenarios", "hover",
+                 "--episodes", "2", "--no-map", "--out", str(tmp_path / "c")]) == EXIT_USAGE
+    _one_line_error(capsys, "compare", fragment)
+
+
+def test_an_installed_entry_point_is_a_contender_by_name(monkeypatch):
+    from importlib import metadata
+
+    from experiments import compensators
+
+    ep = metadata.EntryPoint(name="half", value="tests.experiments.contenders:HalfFuzzy",
+                             group=compensators.ENTRY_POINTS)
+    monkeypatch.setattr(metadata, "entry_points",
+                        lambda group=None: [ep] if group == compensators.ENTRY_POINTS else [])
+    comp = compensators.make_compensator("half")
+    assert type(comp).__name__ == "HalfFuzzy" and comp.observation == "errors"
+    with pytest.raises(ValueError, match="installed: half"):
+        compensators.make_compensator("nothing-like-it")
+
+
+def test_compare_config_takes_compensator_objects(tmp_path):
+    from experiments.runner import CompareConfig, compare
+    from quad_env.task import DEFAULT_ACTION_SCALE
+    from tests.experiments.contenders import HalfFuzzy, NoReset
+
+    result = compare(CompareConfig(compensators=("zero", HalfFuzzy(DEFAULT_ACTION_SCALE)),
+                                   scenarios=("hover",), episodes=2, out=None,
+                                   robustness_map=False))
+    assert {r["compensator"] for r in result.records} == {"zero", "half-fuzzy"}
+    with pytest.raises(TypeError, match="'NoReset' .* is not a Compensator"):
+        compare(CompareConfig(compensators=("zero", NoReset()), scenarios=("hover",),
+                              episodes=2, out=None, robustness_map=False))
