@@ -106,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     from experiments import commands
 
     commands.add_paper(sub)
+    commands.add_scenarios(sub)
     commands.add_evaluate(sub)
     commands.add_compare(sub)
     _add_train(sub)

@@ -73,6 +73,27 @@ def cmd_paper(args) -> int:
     return 0
 
 
+def add_scenarios(sub) -> None:
+    p = sub.add_parser("scenarios", help="list every scenario family: version, what it draws, "
+                       "its held-out axis")
+    p.add_argument("--scenario-file", type=Path, nargs="*", default=[],
+                   help="also show the families these TOML files define")
+    p.set_defaults(func=cmd_scenarios)
+
+
+def cmd_scenarios(args) -> int:
+    from experiments.report import make_console, rich_table
+    from experiments.scenario_file import listing, load_scenario_file
+    from quad_env.scenarios import SCENARIOS
+
+    families = dict(SCENARIOS)
+    families.update({s.name: s for s in map(load_scenario_file, args.scenario_file)})
+    make_console().print(rich_table(
+        "scenario families (quad_env.scenarios; ranges drawn uniformly per episode)",
+        ("scenario", "version", "duration", "draws", "held out on"), listing(families)))
+    return 0
+
+
 def add_evaluate(sub) -> None:
     from experiments.compensators import CHOICES
 
@@ -80,6 +101,9 @@ def add_evaluate(sub) -> None:
     p.add_argument("--compensator", default="fuzzy",
                    help=" | ".join(CHOICES))
     p.add_argument("--scenario", default="paper-wind", help="scenario name")
+    p.add_argument("--scenario-file", type=Path, default=None,
+                   help="a scenario of your own from a TOML file (Scenario's field names; "
+                        "replaces --scenario)")
     p.add_argument("--episodes", type=_positive_int, default=256, help="episodes (seeds)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
@@ -92,7 +116,10 @@ def cmd_evaluate(args) -> int:
     from experiments.runner import EvaluateConfig, evaluate
 
     console = make_console()
-    result = evaluate(EvaluateConfig(compensator=args.compensator, scenario=args.scenario,
+    from experiments.scenario_file import load_scenario_file
+
+    scenario = load_scenario_file(args.scenario_file) if args.scenario_file else args.scenario
+    result = evaluate(EvaluateConfig(compensator=args.compensator, scenario=scenario,
                                      episodes=args.episodes, seed=args.seed, out=args.out),
                       console)
     print_evaluate(result, console)
@@ -109,6 +136,9 @@ def add_compare(sub) -> None:
     p.add_argument("--checkpoints", type=Path, nargs="+", default=None,
                    help="training run folder(s): evaluate every checkpoint (learning curve)")
     p.add_argument("--scenarios", nargs="+", default=None, help="scenario suite")
+    p.add_argument("--scenario-file", type=Path, nargs="+", default=[],
+                   help="scenarios of your own from TOML files (Scenario's field names), "
+                        "added to the suite (alone unless --scenarios is given)")
     p.add_argument("--episodes", type=_positive_int, default=256,
                    help="episodes per randomised scenario (deterministic ones run once)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
@@ -131,7 +161,6 @@ def add_compare(sub) -> None:
 def cmd_compare(args) -> int:
     from experiments.report import make_console, print_compare, print_learning_curve
     from experiments.runner import (
-        DEFAULT_SUITE,
         CompareConfig,
         LearningCurveConfig,
         compare,
@@ -149,12 +178,22 @@ def cmd_compare(args) -> int:
         return 0
     out = args.out or Path("results/compare")
     result = compare(CompareConfig(policy=args.policy, compensators=tuple(args.compensators),
-                                   scenarios=tuple(args.scenarios or DEFAULT_SUITE),
+                                   scenarios=_suite(args),
                                    episodes=args.episodes, seed=args.seed, out=out,
                                    robustness_map=not args.no_map, sweep=args.sweep), console)
     print_compare(result, console)
     console.print(f"wrote {out}/summary.json, paired.json, episodes.csv, report.md, figures/")
     return 0
+
+
+def _suite(args) -> tuple:
+    """The compare suite: --scenarios (default: the shipped one) plus --scenario-file's."""
+    from experiments.runner import DEFAULT_SUITE
+    from experiments.scenario_file import load_scenario_file
+
+    files = tuple(load_scenario_file(f) for f in args.scenario_file)
+    named = tuple(args.scenarios or (() if files else DEFAULT_SUITE))
+    return named + files
 
 
 def _tune_arguments(p) -> None:

@@ -102,8 +102,8 @@ def _p(p: float) -> str:
 def rich_table(title: str, columns: Sequence[str], rows: Sequence[Sequence[str]]) -> Table:
     table = Table(title=title)
     for col in columns:
-        table.add_column(col, justify="left" if col in ("scenario", "compensator", "vs")
-                         else "right")
+        table.add_column(col, justify="left" if col in ("scenario", "compensator", "vs",
+                                                        "draws", "held out on") else "right")
     for row in rows:
         table.add_row(*row)
     return table
