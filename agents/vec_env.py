@@ -95,8 +95,9 @@ class QuadFIBSSB3VecEnv(VecEnv):
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             infos[i]["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i]),
                                    "t": round(time.time() - self._t0, 6)}
-            if "termination_reason" in info["final_info"][i]:
-                infos[i]["termination_reason"] = info["final_info"][i]["termination_reason"]
+            final = info["final_info"]  # Gymnasium's layout: batched arrays with masks
+            if "termination_reason" in final and final["_termination_reason"][i]:
+                infos[i]["termination_reason"] = final["termination_reason"][i]
             self._returns[i] = 0.0
             self._lengths[i] = 0
         return obs, reward.astype(np.float32), done, infos

@@ -43,9 +43,13 @@ class QuadFIBSVectorEnv(VectorEnv):
 
     ``autoreset_mode`` is ``"next_step"`` (default, Gymnasium's) or ``"same_step"`` (finished
     sub-envs reset within the step; their last observation and info go to
-    ``info["final_obs"]`` / ``info["final_info"]`` with the masks ``info["_final_obs"]``).
-    Unlike Gymnasium's ``SyncVectorEnv`` (a dict of batched arrays), ``final_info`` here is an
-    object array holding one single-env info dict per finished sub-env (None elsewhere).
+    ``info["final_obs"]`` / ``info["final_info"]`` with the masks ``info["_final_obs"]``),
+    laid out exactly as Gymnasium's ``SyncVectorEnv`` lays them out: ``final_obs`` an object
+    array (None where a sub-env did not finish), ``final_info`` a dict of batched arrays with
+    their ``_``-masks, so code written for ``SyncVectorEnv`` reads it unchanged.
+
+    For Stable-Baselines3, which takes its own ``VecEnv`` type, wrap the same batch with
+    :class:`agents.vec_env.QuadFIBSSB3VecEnv` (README, "The SB3 route").
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -148,13 +152,11 @@ class QuadFIBSVectorEnv(VectorEnv):
             self._needs_reset = done
         elif done.any():
             finished = np.flatnonzero(done)
-            info["final_obs"] = np.array([None] * self.num_envs, dtype=object)
-            info["final_info"] = np.array([None] * self.num_envs, dtype=object)
-            for i in finished:
-                info["final_obs"][i] = obs[i].copy()
-                info["final_info"][i] = task.info_row(i)
-            info["_final_obs"] = done.copy()
-            info["_final_info"] = done.copy()
+            final: dict = {}
+            for i in finished:  # Gymnasium's own batching of per-env infos, masks included
+                final = self._add_info(final, {"final_obs": obs[i].copy(),
+                                               "final_info": task.info_row(i)}, int(i))
+            info.update(final)
             self._reset_rows(finished)
             obs[finished] = self._obs(finished)
             # The top-level info of a reset sub-env is its reset info (as SyncVectorEnv).
@@ -162,7 +164,7 @@ class QuadFIBSVectorEnv(VectorEnv):
             for key, value in fresh.items():
                 info[key][finished] = value
             if "termination_reason" in info:
-                info["termination_reason"][finished] = ""
+                info["termination_reason"][finished] = None
                 info["_termination_reason"][finished] = False
                 if not info["_termination_reason"].any():
                     del info["termination_reason"], info["_termination_reason"]
@@ -171,8 +173,13 @@ class QuadFIBSVectorEnv(VectorEnv):
     def _info(self, rows: np.ndarray, terminated: np.ndarray | None = None) -> dict:
         task = self.task
         info = task.info(rows)
+        n = np.size(rows)
+        # SyncVectorEnv's layout: every key with its `_` mask, None where a sub-env has none.
+        info.update({f"_{k}": np.ones(n, dtype=np.bool_) for k in list(info)})
         if terminated is not None and terminated.any():
-            reasons = np.array([TERMINATION_REASONS[c] for c in task.code[rows]], dtype=object)
+            reasons = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(terminated):
+                reasons[i] = TERMINATION_REASONS[task.code[rows][i]]
             info["termination_reason"] = reasons
             info["_termination_reason"] = terminated.copy()
         return info

@@ -168,7 +168,9 @@ def test_same_step_equals_single_envs(scenario):
             assert vrew[i] == r and vterm[i] == te and vtrunc[i] == tr
             if te or tr:
                 np.testing.assert_array_equal(vinfo["final_obs"][i], obs)
-                final = vinfo["final_info"][i]
+                batch = vinfo["final_info"]
+                final = {k: batch[k][i] for k in batch if not k.startswith("_")
+                         and batch[f"_{k}"][i]}
                 assert final.keys() == info.keys()
                 for k in info:
                     np.testing.assert_array_equal(final[k], info[k], err_msg=k)
@@ -181,7 +183,9 @@ def test_same_step_equals_single_envs(scenario):
                 np.testing.assert_array_equal(vobs[i], obs)
             else:
                 if done.any():
-                    assert vinfo["final_obs"][i] is None and vinfo["final_info"][i] is None
+                    assert vinfo["final_obs"][i] is None and not vinfo["_final_info"][i]
+                    assert not any(vinfo["final_info"][k][i] for k in vinfo["final_info"]
+                                   if k.startswith("_"))
                 np.testing.assert_array_equal(vobs[i], obs)
                 _assert_info_row(vinfo, i, info)
     if scenario == "tight":
@@ -212,22 +216,35 @@ def test_native_equals_gymnasium_sync_vector_env(mode):
         np.testing.assert_array_equal(rn, rs)
         np.testing.assert_array_equal(tn, ts)
         np.testing.assert_array_equal(un, us)
+        # The same layout key by key, every step (CleanRL-style code reads either unchanged).
+        _assert_same_info(inn, ins)
         if mode is AutoresetMode.SAME_STEP and (tn | un).any():
             done = np.flatnonzero(tn | un)
             n_done += done.size
-            np.testing.assert_array_equal(inn["_final_obs"], ins["_final_obs"])
-            for i in done:
-                np.testing.assert_array_equal(inn["final_obs"][i], ins["final_obs"][i])
-                # Native: an object array of per-env dicts; Gymnasium: a dict of batches.
-                ours, theirs = inn["final_info"][i], ins["final_info"]
-                for k in ours:
-                    assert theirs[f"_{k}"][i], k
-                    np.testing.assert_array_equal(ours[k], theirs[k][i], err_msg=k)
-                masks = {k[1:] for k in theirs if k.startswith("_") and theirs[k][i]}
-                assert masks == set(ours)
+            assert {k for k in inn if "final" in k} == {"final_obs", "_final_obs",
+                                                        "final_info", "_final_info"}
     sync.close()
     if mode is AutoresetMode.SAME_STEP:
         assert n_done >= n
+
+
+def _assert_same_info(ours: dict, theirs: dict, path: str = "info") -> None:
+    """Two vector-env info dicts equal key by key: the same keys, masks, dtypes and values."""
+    assert ours.keys() == theirs.keys(), (path, sorted(ours), sorted(theirs))
+    for k, v in ours.items():
+        if isinstance(v, dict):
+            _assert_same_info(v, theirs[k], f"{path}[{k!r}]")
+            continue
+        w = theirs[k]
+        assert isinstance(w, np.ndarray) and v.shape == w.shape and v.dtype == w.dtype, \
+            (path, k, v, w)
+        if v.dtype == object:
+            for a, b in zip(v, w, strict=True):
+                assert (a is None) == (b is None), (path, k)
+                if a is not None:
+                    np.testing.assert_array_equal(a, b, err_msg=f"{path}[{k!r}]")
+        else:
+            np.testing.assert_array_equal(v, w, err_msg=f"{path}[{k!r}]")
 
 
 def test_same_step_top_level_info_is_the_reset_info():
