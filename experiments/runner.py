@@ -228,19 +228,23 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
     with atomic_dir(cfg.out) as tmp:
         for scen in [s.name for s in suite if s.name in PAPER_SCENARIOS]:
             recorded = {c: rolls[(scen, c)] for c in comps}
-            figures += [(f, f"{scen}: the paper's Fig. {f.stem[3:5]} with every "
-                         "compensator (one deterministic episode).")
+            figures += [(f, plots.paper_caption(int(f.stem[3:5]), recorded, scen))
                         for f in plots.paper_figures(recorded, tmp / "figures" / scen, scen)]
         figures.append((plots.bar_chart(records, tmp / "figures"),
                         "Mean failure-aware 3-D RMSE over all episodes [m] with 95 % bootstrap "
                         f"intervals, per scenario and compensator ({len(seeds)} episodes per "
                         "randomised scenario); hatched bars rest on fewer than 10 episodes "
-                        "(the deterministic paper runs: one each)."))
+                        "(the deterministic paper runs: one each) and their intervals are "
+                        "unreliable. Contenders by their CLI names (zero: the bare IBS)."
+                        + (" The beyond-authority family, where every contender is expected "
+                           "to fail, has its own panel and scale."
+                           if any(s.name in BEYOND_SCENARIOS for s in suite) else "")))
         figures.append((plots.performance_profiles(rolls, tmp / "figures"),
                         f"Performance profiles of the randomised scenarios ({len(seeds)} "
                         "episodes each): the share of episodes that succeed with a 3-D RMSE "
-                        "≤ τ, against τ, with pointwise 95 % Wilson bands. Higher is better; "
-                        "the right end of a curve is the success rate."))
+                        "≤ τ, against τ [m], with pointwise 95 % Wilson bands. Higher and "
+                        "further left is better; the right end of a curve is the success rate. "
+                        "A curve flat at 0 means no episode succeeded."))
         air = [s.name for s in suite if s.name in AIR_SCENARIOS]
         if air:
             figures.append(_gust_figure({c: rolls[(air[-1], c)] for c in comps}, tmp))
@@ -279,11 +283,12 @@ def _gust_figure(rolls: dict[str, Rollout], out: Path) -> tuple[Path, str]:
     air = air_velocity(spec.dist, task.dt, first.errors.shape[1])[0]
     path = plots.gust_response(first.time - task.dt, air, rolls, episode, out / "figures",
                                first.scenario)
-    return path, (f"{first.scenario}, test seed {seed}: the air velocity the vehicle meets "
-                  "(mean wind + Dryden turbulence, held over each control period) and the "
-                  "position error of each compensator; a dotted line marks where an episode "
-                  "ended early. The episode is the first of the test set on which a "
-                  "compensator failed (else the first).")
+    return path, (f"{first.scenario}, test seed {seed}: top, the air velocity the vehicle "
+                  "meets [m/s, world frame] (mean wind + Dryden turbulence, held over each "
+                  "control period); below, each compensator's position error e = q − q_d [m] "
+                  "per axis against time [s]. An × and a dotted line mark where an episode "
+                  "ended early (the legend names why and when). The episode is the first of "
+                  "the test set on which a compensator failed (else the first).")
 
 
 def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,
