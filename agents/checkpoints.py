@@ -17,8 +17,22 @@ from agents.io import (
     package_versions,
     sha256,
 )
+from quad_env.params import DEFAULT_PARAMS, describe
+from quad_env.task import DEFAULT_ACTION_SCALE  # the training env's scale
+
+SELECTED = "selected_policy.pt"
+"""The checkpoint chosen on validation seeds, exported weights-only (what gets shipped)."""
 
 _CKPT = re.compile(r"^(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip$")
+
+
+def vecnormalize_path(zip_path: Path) -> Path:
+    """``prefix_vecnormalize_{steps}_steps.pkl`` beside ``prefix_{steps}_steps.zip``."""
+    stem = zip_path.stem
+    if stem.endswith("_steps"):
+        prefix, steps, _ = stem.rsplit("_", 2)
+        return zip_path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl")
+    return zip_path.with_name(f"{stem}_vecnormalize.pkl")
 
 
 def list_checkpoints(folder: str | Path) -> list[tuple[int, Path]]:
@@ -26,8 +40,6 @@ def list_checkpoints(folder: str | Path) -> list[tuple[int, Path]]:
 
     A zip without its VecNormalize statistics beside it is incomplete and skipped.
     """
-    from agents.policy import vecnormalize_path
-
     out = []
     for p in Path(folder).glob("*_steps.zip"):
         m = _CKPT.match(p.name)
@@ -38,8 +50,6 @@ def list_checkpoints(folder: str | Path) -> list[tuple[int, Path]]:
 
 def save_checkpoint(model, norm, out: Path, cfg: TrainConfig, steps: int) -> Path:
     """``{prefix}_{steps}_steps.zip`` + its VecNormalize stats, atomically; updates the manifest."""
-    from agents.policy import vecnormalize_path
-
     zip_path = out / f"{cfg.prefix}_{steps}_steps.zip"
     pkl_path = vecnormalize_path(zip_path)
     buf = io.BytesIO()
@@ -61,9 +71,6 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
         if p.is_file() and p.suffix in (".zip", ".pkl", ".pt", ".json")
         and p.name != "manifest.json"
     }
-    from quad_env.params import DEFAULT_PARAMS, describe
-    from quad_env.task import DEFAULT_ACTION_SCALE  # the training env's scale
-
     manifest = {
         "config": {**cfg.to_dict(), "action_scale": list(DEFAULT_ACTION_SCALE)},
         "nominal_params": describe(DEFAULT_PARAMS),

@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.seeds import VALIDATION_SEED
+from agents.action_filter import filter_alpha
+from quad_env.scenarios import get_scenario
+from quad_env.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE, VALIDATION_SEED
 from quad_env.task import OBSERVATION_MODES
 
 
@@ -86,8 +88,6 @@ class TrainConfig:
                 and np.isfinite(self.action_rate_weight) and self.action_rate_weight >= 0):
             raise ValueError(f"TrainConfig.action_rate_weight = {self.action_rate_weight!r} is "
                              "invalid; valid: finite >= 0")
-        from agents.action_filter import filter_alpha
-
         filter_alpha(self.action_filter_tau, 1.0)  # a bad time constant names itself
         for name in ("learning_rate", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
             value = getattr(self, name)
@@ -108,8 +108,6 @@ class TrainConfig:
                 f"TrainConfig.total_timesteps = {self.total_timesteps:,} is below one rollout "
                 f"(n_steps × n_envs = {rollout:,}); valid: >= {rollout:,}"
             )
-        from quad_env.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE
-
         if (self.eval_seed < TEST_SEED + STREAM_SIZE and self.eval_seed + self.eval_episodes
                 > TEST_SEED) or not 0 <= self.eval_seed < TRAIN_SEED_BASE:
             raise ValueError(
@@ -117,8 +115,6 @@ class TrainConfig:
                 f"episodes; valid: outside [{TEST_SEED}, {TEST_SEED + STREAM_SIZE}) and below "
                 "2**40 (default: the validation stream)"
             )
-        from quad_env.scenarios import get_scenario
-
         get_scenario(self.scenario)  # an unknown name lists the valid ones
 
     def to_dict(self) -> dict[str, Any]:

@@ -12,21 +12,30 @@ Two checkpoint forms load here:
 
 Both run the same deterministic forward pass: normalise and clip the observation with the
 training statistics, the tanh MLP, the mean action head, clip to [-1, 1].
+
+torch and SB3 are imported where a file is read or written, so that loading this module (and
+the ``quadfibs`` CLI) stays light.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.action_filter import filter_alpha, filter_step
+from agents.checkpoints import vecnormalize_path
+from agents.io import atomic_write_bytes, atomic_write_text
 from baselines.compensator import check_obs
 from quad_env.jit import kernel
+from quad_env.simulator import Rates
+from quad_env.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
 
 WEIGHTS_FORMAT = "quadfibs-ppo-weights/1"
 
@@ -282,8 +291,6 @@ class PPOCompensator:
                 raise CheckpointError(
                     f"normalisation {str(stats)!r} unreadable ({_first_line(exc)})"
                 ) from None
-        from quad_env.task import OBSERVATION_MODES
-
         obs_dim = int(model.observation_space.shape[0])
         inferred = {v: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
         meta = _read_run_meta(p.parent)
@@ -296,8 +303,6 @@ class PPOCompensator:
                 f"observation mode ({OBSERVATION_MODES}) with its history ({history}) or "
                 "disagrees with its manifest"
             )
-        from quad_env.task import DEFAULT_ACTION_SCALE
-
         # A zip without a manifest was trained at the env's default scale (its one source).
         config = export_config(model, norm, observation=observation,
                                action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE),
@@ -311,8 +316,6 @@ def sb3_algorithm(zip_path: Path) -> str | None:
 
     Read from the zip's ``data`` JSON without unpickling anything; None if it does not say.
     """
-    import zipfile
-
     try:
         with zipfile.ZipFile(zip_path) as z:
             data = json.loads(z.read("data"))
@@ -327,15 +330,6 @@ def sb3_algorithm(zip_path: Path) -> str | None:
     if parts[1] == "common":  # PPO and A2C share the actor-critic policy: PPO clips
         return "ppo" if "clip_range" in data else "a2c"
     return parts[1]
-
-
-def vecnormalize_path(zip_path: Path) -> Path:
-    """``prefix_vecnormalize_{steps}_steps.pkl`` beside ``prefix_{steps}_steps.zip``."""
-    stem = zip_path.stem
-    if stem.endswith("_steps"):
-        prefix, steps, _ = stem.rsplit("_", 2)
-        return zip_path.with_name(f"{prefix}_vecnormalize_{steps}_steps.pkl")
-    return zip_path.with_name(f"{stem}_vecnormalize.pkl")
 
 
 def _read_run_meta(folder: Path) -> dict:
@@ -381,8 +375,6 @@ def export_config(model, norm, observation: str, action_scale, action_filter_tau
     """
     obs_dim = int(model.observation_space.shape[0])
     if control_dt is None:
-        from quad_env.simulator import Rates
-
         control_dt = Rates().control_dt
     if norm is not None and norm.norm_obs:
         mean, var = norm.obs_rms.mean, norm.obs_rms.var
@@ -414,7 +406,6 @@ def save_weights(model, norm, path: str | Path, observation: str, action_scale,
     """Write ``path`` (.pt tensors) and its ``.json`` config atomically; returns both paths."""
     import torch
 
-    from agents.io import atomic_write_bytes, atomic_write_text
 
     p = Path(path).with_suffix(".pt")
     config = export_config(model, norm, observation, action_scale, action_filter_tau,
@@ -425,8 +416,6 @@ def save_weights(model, norm, path: str | Path, observation: str, action_scale,
     for name, (w, b) in zip(config["layers"], _torch_layers(model), strict=True):
         state[f"{name}.weight"] = w.detach().cpu().clone()
         state[f"{name}.bias"] = b.detach().cpu().clone()
-    import io
-
     buf = io.BytesIO()
     torch.save(state, buf)
     atomic_write_bytes(p, buf.getvalue())

@@ -15,15 +15,22 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common import callbacks  # also tqdm.rich, with SB3's warning filter
+from stable_baselines3.common.vec_env import VecNormalize
+
 from agents.checkpoints import (
     check_run_dir,
     list_checkpoints,
     previous_resumes,
     save_checkpoint,
+    vecnormalize_path,
     write_manifest,
 )
 from agents.config import RESUME_OVERRIDABLE, TrainConfig, load_toml, resumed_config
 from agents.io import atomic_write_json
+from agents.policy import save_weights
 from agents.validation import (
     append_eval_row,
     evaluate_during_training,
@@ -32,6 +39,7 @@ from agents.validation import (
     select_checkpoint,
     validate_missing,
 )
+from agents.vec_env import make_env
 
 __all__ = ["RESUME_OVERRIDABLE", "TrainConfig", "list_checkpoints", "load_toml", "make_env",
            "make_model", "resumed_config", "select_checkpoint", "train"]
@@ -46,28 +54,8 @@ def linear_schedule(initial: float):
     return schedule
 
 
-def make_env(cfg: TrainConfig):
-    """The training env: batched QuadFIBS, SB3 adapter, history (if > 1), VecNormalize."""
-    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
-
-    from agents.vec_env import QuadFIBSSB3VecEnv
-    from quad_env.task import RewardConfig
-
-    venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation,
-                             reward=RewardConfig(action_rate_weight=cfg.action_rate_weight),
-                             action_filter_tau=cfg.action_filter_tau)
-    if cfg.history > 1:
-        # Stacked before normalising: the statistics (and the exported policy) see the stack.
-        venv = VecFrameStack(venv, n_stack=cfg.history)
-    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
-                        gamma=cfg.gamma)
-
-
 def make_model(cfg: TrainConfig, env, tensorboard_log: str | None):
     """PPO with the residual-friendly start: zero action mean head, low initial log-std."""
-    import torch
-    from stable_baselines3 import PPO
-
     arch = list(cfg.net_arch)
     model = PPO(
         "MlpPolicy",
@@ -101,8 +89,6 @@ def run_end(cfg: TrainConfig, start: int) -> int:
 
 def _progress_bar(end: int):
     """SB3's progress bar, counting to the step the run really ends at, not the budget."""
-    from stable_baselines3.common import callbacks  # its tqdm, its warning filter
-
     class Bar(callbacks.ProgressBarCallback):
         def _on_training_start(self) -> None:
             self.pbar = callbacks.tqdm(total=end - self.model.num_timesteps)
@@ -111,10 +97,8 @@ def _progress_bar(end: int):
 
 
 def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float]):
-    """The SB3 callback, built here so that importing this module needs no SB3."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class CheckpointEvalCallback(BaseCallback):
+    """The SB3 callback that checkpoints and validates (a closure over the run's config)."""
+    class CheckpointEvalCallback(callbacks.BaseCallback):
         """Every ``checkpoint_every`` steps: checkpoint, manifest, held-out evaluation."""
 
         def __init__(self) -> None:
@@ -153,12 +137,6 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     in the manifest under ``resume_overrides``; ``cfg`` is used only when there is nothing to
     resume. A run interrupted by Ctrl-C writes a checkpoint at its current step first.
     """
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from agents.policy import save_weights
-
     out = check_run_dir(out)
     checkpoints = list_checkpoints(out) if out.exists() else []
     if resume and not checkpoints:
@@ -180,8 +158,6 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     tb = str(out / "tb")
     if resume and checkpoints:
         steps, zip_path = checkpoints[-1]
-        from agents.policy import vecnormalize_path
-
         base = make_env(cfg).venv
         env = VecNormalize.load(str(vecnormalize_path(zip_path)), base)
         model = PPO.load(zip_path, env=env, device="cpu", tensorboard_log=tb)

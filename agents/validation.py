@@ -10,14 +10,25 @@ import csv
 import io
 from pathlib import Path
 
-from agents.checkpoints import list_checkpoints
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from agents.checkpoints import SELECTED, list_checkpoints, vecnormalize_path
 from agents.config import TrainConfig
 from agents.io import atomic_write_text
+from agents.policy import PPOCompensator, export_config, policy_layers, save_weights
+from agents.vec_env import make_env
+from baselines import FuzzyCompensator, ZeroCompensator
+from quad_env.metrics import PAPER_T_SKIP
+from quad_env.rollout import rollout
+from quad_env.task import DEFAULT_ACTION_SCALE
+
+__all__ = ["SELECTED", "SELECTION_RULE", "append_eval_row", "evaluate_during_training",
+           "export_selected", "read_eval_rows", "reference_scores", "select_checkpoint",
+           "validate_missing"]
 
 
 def _compensator_from(model, norm, cfg: TrainConfig):
-    from agents.policy import PPOCompensator, export_config, policy_layers
-
     config = export_config(model, norm, cfg.observation, norm.venv.action_scale.tolist(),
                            cfg.action_filter_tau, norm.venv.dt, history=cfg.history)
     return PPOCompensator(policy_layers(model), config)
@@ -30,9 +41,6 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     and from the training streams (quad_env.seeds), so picking a checkpoint by ``eval.csv``
     selects on neither. ``score_3d``: mean failure-aware 3-D RMSE over all episodes.
     """
-    from quad_env.metrics import PAPER_T_SKIP
-    from quad_env.rollout import rollout
-
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
     return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
@@ -40,11 +48,6 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
 
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     """Zero and fuzzy compensators on the same validation seeds (the learning curve's lines)."""
-    from baselines import FuzzyCompensator, ZeroCompensator
-    from quad_env.metrics import PAPER_T_SKIP
-    from quad_env.rollout import rollout
-    from quad_env.task import DEFAULT_ACTION_SCALE
-
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     out = {}
     for name, comp in (("zero", ZeroCompensator()),
@@ -85,12 +88,6 @@ def validate_missing(out: Path, cfg: TrainConfig, references: dict[str, float]) 
     A run stopped between writing a checkpoint and its validation row (a kill, a lost node)
     would otherwise leave that checkpoint out of selection for good.
     """
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from agents.policy import vecnormalize_path
-    from agents.train import make_env
-
     done = {int(r["steps"]) for r in read_eval_rows(out / "eval.csv")}
     missing = [(s, p) for s, p in list_checkpoints(out) if s not in done]
     if not missing:
@@ -104,9 +101,6 @@ def validate_missing(out: Path, cfg: TrainConfig, references: dict[str, float]) 
     base.close()
     return [s for s, _ in missing]
 
-
-SELECTED = "selected_policy.pt"
-"""The checkpoint chosen on validation seeds, exported weights-only (what gets shipped)."""
 
 
 SELECTION_RULE = ("among the checkpoints whose validation success is not below bare IBS's on "
@@ -131,16 +125,10 @@ def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
 
 def export_selected(out: str | Path, cfg: TrainConfig) -> Path:
     """Export the validation-selected checkpoint as ``out/selected_policy.pt`` (+ .json)."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from agents.policy import save_weights, vecnormalize_path
-
     out = Path(out)
     steps, row = select_checkpoint(out)
     zip_path = out / f"{cfg.prefix}_{steps}_steps.zip"
     model = PPO.load(zip_path, device="cpu")
-    from agents.train import make_env  # the training env's layout, to load the statistics
 
     norm = VecNormalize.load(str(vecnormalize_path(zip_path)), make_env(cfg).venv)
     ibs = float(row.get("zero_success_rate", "nan"))

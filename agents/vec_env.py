@@ -13,10 +13,13 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from agents.action_filter import filter_alpha, filter_step
+from agents.config import TrainConfig
 from quad_env.seeds import training_seeds
+from quad_env.task import RewardConfig
 from quad_env.vector_env import QuadFIBSVectorEnv
 
 
@@ -122,3 +125,15 @@ class QuadFIBSSB3VecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._indices(indices)]
+
+
+def make_env(cfg: TrainConfig):
+    """The training env: batched QuadFIBS, SB3 adapter, history (if > 1), VecNormalize."""
+    venv = QuadFIBSSB3VecEnv(cfg.n_envs, scenario=cfg.scenario, observation=cfg.observation,
+                             reward=RewardConfig(action_rate_weight=cfg.action_rate_weight),
+                             action_filter_tau=cfg.action_filter_tau)
+    if cfg.history > 1:
+        # Stacked before normalising: the statistics (and the exported policy) see the stack.
+        venv = VecFrameStack(venv, n_stack=cfg.history)
+    return VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0,
+                        gamma=cfg.gamma)

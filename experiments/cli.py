@@ -37,7 +37,7 @@ def field_docs(cls) -> dict[str, str]:
 
 
 def _add_train(sub) -> None:
-    from agents.train import TrainConfig
+    from agents.config import TrainConfig  # not agents.train: building the parser loads no SB3
 
     p = sub.add_parser("train", help="train the PPO residual (checkpoints, TensorBoard, resume)",
                        description="Train a PPO residual in the compensation slot. Options come "
@@ -77,7 +77,7 @@ def cmd_train(args) -> int:
         policy = train(resumed_config(args.out)[0], args.out, resume=True, overrides=options)
     else:
         policy = train(TrainConfig.from_dict(options), args.out, resume=args.resume)
-    from agents.validation import SELECTED
+    from agents.checkpoints import SELECTED
 
     meta = json.loads((policy.parent / SELECTED).with_suffix(".json").read_text())["meta"]
     print(f"trained policy: {policy} (last checkpoint, {meta['trained_steps']:,} steps); "

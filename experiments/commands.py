@@ -265,7 +265,8 @@ def add_sweep(sub) -> None:
 def cmd_sweep(args) -> int:
     from agents.train import TrainConfig, load_toml
     from experiments.report import make_console
-    from experiments.sweep import AggregateConfig, SweepConfig, aggregate, sweep
+    from experiments.sweep import SweepConfig, sweep
+    from experiments.sweep_scores import AggregateConfig, aggregate
 
     console = make_console()
     cfg = SweepConfig(base=TrainConfig.from_dict(load_toml(args.config)), seeds=tuple(args.seeds),

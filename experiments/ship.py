@@ -1,6 +1,6 @@
 """Ship a sweep's chosen run: ``python -m experiments.ship runs/sweep [agents/shipped]``.
 
-Copies the run that :func:`experiments.sweep.select_shipped` chose on validation seeds — its
+Copies the run that :func:`experiments.sweep_scores.select_shipped` chose on validation seeds — its
 ``selected_policy.pt`` (+ .json) as ``policy.pt`` (+ .json) — and its manifest with a
 ``shipped`` entry saying which run, which checkpoint and why. Each file is written atomically.
 """

@@ -96,7 +96,7 @@ def test_sweep_resumes_an_interrupted_trial(tmp_path, monkeypatch):
 
 def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
     from experiments import stats
-    from experiments.sweep import AggregateConfig, aggregate
+    from experiments.sweep_scores import AggregateConfig, aggregate
 
     config = tmp_path / "tiny.toml"
     config.write_text(TOML)
@@ -174,7 +174,7 @@ def test_a_checkpoint_less_successful_than_bare_ibs_is_not_selected(tmp_path):
 
 
 def test_the_shipped_run_is_chosen_across_variants_by_the_stated_rule(tmp_path):
-    from experiments.sweep import SHIPPING_RULE, select_shipped
+    from experiments.sweep_scores import SHIPPING_RULE, select_shipped
 
     trials = [_fake_run(tmp_path / "a" / "seed-0", [(1, 0.40, 0.99, 1.0)], 1),
               _fake_run(tmp_path / "b" / "seed-0", [(1, 0.55, 1.0, 1.0)], 1),
