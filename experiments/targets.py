@@ -72,8 +72,9 @@ def beats_target(aggregate: dict, variant: str) -> dict[str, Any]:
 
 
 def harm_target(aggregate: dict, trial: str) -> dict[str, Any]:
-    """Target 3 on the sweep: the shipped run's paper-nominal x, y RMSE and step excursion
-    ≤ bare IBS's (its variant's other runs shown beside it).
+    """Target 3: the shipped run's paper-nominal x, y RMSE and step excursion ≤ bare IBS's.
+
+    Its variant's other runs are shown beside it.
     """
     variant, run = trial.split("/")
     entry = next(v for v in aggregate["harm"]["variants"] if v["variant"] == variant)
@@ -124,8 +125,9 @@ def targets_markdown(aggregate: dict, paired: list[dict]) -> str:
              f"{t3['zero']['rmse_y']:.4f} m, step excursion "
              f"{t3['zero']['step_excursion_xy']:.3f} m):", "",
              *markdown_table(["run", "x RMSE [m]", "y RMSE [m]", "step excursion [m]", "met"], [
-                 [r["run"] + (" (shipped)" if r["shipped"] else ""), f"{r['rmse_x']:.4f}", f"{r['rmse_y']:.4f}",
-                  f"{r['step_excursion_xy']:.3f}", "yes" if r["met"] else "no"]
+                 [r["run"] + (" (shipped)" if r["shipped"] else ""), f"{r['rmse_x']:.4f}",
+                  f"{r['rmse_y']:.4f}", f"{r['step_excursion_xy']:.3f}",
+                  "yes" if r["met"] else "no"]
                  for r in t3["rows"]]), ""]
     return "\n".join(lines)
 

@@ -24,8 +24,9 @@ def _aggregate(held_out_wins: int) -> dict:
     harm = {"references": [{"compensator": "zero", "rmse_x": 0.02, "rmse_y": 0.02,
                             "step_excursion_xy": 0.09}],
             "variants": [{"variant": "v", "runs": ["seed-0", "seed-1"],
-                          "per_run": [{"rmse_x": 0.01, "rmse_y": 0.01, "step_excursion_xy": 0.08},
-                                      {"rmse_x": 0.03, "rmse_y": 0.01, "step_excursion_xy": 0.08}]}]}
+                          "per_run": [
+                              {"rmse_x": 0.01, "rmse_y": 0.01, "step_excursion_xy": 0.08},
+                              {"rmse_x": 0.03, "rmse_y": 0.01, "step_excursion_xy": 0.08}]}]}
     return {"references": list(refs), "records": records, "harm": harm,
             "shipped_candidate": {"trial": "v/seed-0", "why": "rule"}}
 
