@@ -46,7 +46,7 @@ def _add_train(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/ppo"), help="output directory")
     p.add_argument("--resume", action="store_true",
                    help="continue from the last checkpoint in --out")
-    docs = field_docs(TrainConfig)
+    docs = {k: v.replace("%", "%%") for k, v in field_docs(TrainConfig).items()}  # argparse
     for f in dataclasses.fields(TrainConfig):
         if f.name in ("extra",):
             continue

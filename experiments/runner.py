@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
 from experiments.compensators import (
@@ -24,6 +23,7 @@ from experiments.compensators import (
     shipped_policy,
 )
 from experiments.harm import harm_records
+from experiments.progress import progress_display
 from experiments.records import (
     T_SKIP,
     compare_records,
@@ -55,13 +55,6 @@ __all__ = ["DEFAULT_SUITE", "CompareConfig", "EvaluateConfig", "LearningCurveCon
            "evaluate", "learning_curve"]
 
 
-def _progress(console: Console | None) -> Progress:
-    """A progress display on ``console``; none at all for ``console=None`` (library use)."""
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=False,
-                    disable=console is None)
-
-
 def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[int],
               console: Console | None, record: bool = False
               ) -> dict[tuple[str, str], Rollout]:
@@ -71,7 +64,7 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
     """
     check_evaluation_seeds(seeds)  # before any progress bar is drawn
     out = {}
-    with _progress(console) as progress:
+    with progress_display(console) as progress:
         for scen in scenarios:
             scen = get_scenario(scen)
             run_seeds = list(seeds)[:1] if scen.deterministic else list(seeds)
@@ -357,7 +350,7 @@ def learning_curve(cfg: LearningCurveConfig, console: Console | None = None
             raise ValueError(f"no checkpoints in {str(folder)!r} (a training run folder holds "
                              "rl_model_<steps>_steps.zip files; see quadfibs train)")
         curve = {}
-        with _progress(console) as progress:
+        with progress_display(console) as progress:
             task = progress.add_task(f"checkpoints of {folder}", total=len(ckpts))
             for steps, path in ckpts:
                 roll = rollout(PPOCompensator.load(path), scen, seeds, name="ppo")

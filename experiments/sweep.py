@@ -21,6 +21,7 @@ from typing import Any
 from agents.checkpoints import SELECTED, list_checkpoints
 from agents.config import TrainConfig
 from agents.io import atomic_write_json
+from experiments.progress import progress_display
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "full": {"observation": "full"},
@@ -189,7 +190,6 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
     """Run every unfinished trial of ``cfg`` on Ray; returns one result per trial."""
     import ray
 
-    from experiments.runner import _progress
 
     trials = cfg.trials()
     results: dict[str, dict[str, Any]] = {}
@@ -215,7 +215,7 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
         check = write_node_check(cfg.out)
         pending = {remote.remote(t, check): t for t in todo}
         try:
-            with _progress(console) as progress:
+            with progress_display(console) as progress:
                 bar = progress.add_task(f"sweep: {len(todo)} trial(s) to run", total=len(todo))
                 while pending:
                     ready, _ = ray.wait(list(pending), num_returns=1)

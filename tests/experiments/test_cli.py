@@ -754,3 +754,25 @@ def test_compare_config_takes_compensator_objects(tmp_path):
     with pytest.raises(TypeError, match="'NoReset' .* is not a Compensator"):
         compare(CompareConfig(compensators=("zero", NoReset()), scenarios=("hover",),
                               episodes=2, out=None, robustness_map=False))
+
+
+def test_progress_in_a_log_is_plain_lines_with_the_elapsed_time(tmp_path):
+    """Not a terminal (CI, | tee, nohup): one line at the start, every tenth and the end."""
+    import io
+
+    from rich.console import Console
+
+    from experiments.progress import LineProgress, progress_display
+
+    buf = io.StringIO()
+    console = Console(file=buf, force_terminal=False, width=120)
+    with progress_display(console) as progress:
+        assert isinstance(progress, LineProgress)
+        task = progress.add_task("2 contenders × hover", total=40)
+        for _ in range(40):
+            progress.advance(task, 1)
+        progress.update(task, completed=40)
+    lines = buf.getvalue().splitlines()
+    assert lines[0] == "2 contenders × hover: 0/40"
+    assert lines[-1].startswith("2 contenders × hover: 40/40 (") and lines[-1].endswith(" s)")
+    assert len(lines) == 11  # the start and each tenth, the end once

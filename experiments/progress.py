@@ -1,0 +1,60 @@
+"""Progress on long runs: a live bar in a terminal, plain lines in a log.
+
+Rich draws nothing until the end when its output is not a terminal (CI logs, ``| tee``,
+``nohup``), so there :class:`LineProgress` prints one line when a task starts, at every
+``step`` of its total and when it ends — with the elapsed time. Both take the subset of
+Rich's ``Progress`` API the commands use: ``add_task``, ``advance``, ``update``.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+
+class LineProgress:
+    """Rich's ``Progress`` API, written as one plain line per ``step`` of each task's total."""
+
+    def __init__(self, console: Console, step: float = 0.1) -> None:
+        self.console, self.step = console, step
+        self.tasks: dict[int, dict] = {}
+
+    def __enter__(self) -> LineProgress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    def add_task(self, description: str, total: float) -> int:
+        task = len(self.tasks)
+        self.tasks[task] = {"description": description, "total": float(total), "done": 0.0,
+                            "shown": 0.0, "t0": time.perf_counter()}
+        self.console.print(f"{description}: 0/{total:,.0f}")
+        return task
+
+    def advance(self, task: int, advance: float = 1.0) -> None:
+        self.update(task, completed=self.tasks[task]["done"] + advance)
+
+    def update(self, task: int, completed: float | None = None, **_) -> None:
+        t = self.tasks[task]
+        if completed is None:
+            return
+        t["done"] = min(float(completed), t["total"])
+        finished = t["done"] >= t["total"]
+        if finished and t["shown"] >= t["total"]:
+            return
+        if finished or t["done"] - t["shown"] >= self.step * t["total"]:
+            t["shown"] = t["done"]
+            self.console.print(f"{t['description']}: {t['done']:,.0f}/{t['total']:,.0f} "
+                               f"({time.perf_counter() - t['t0']:.0f} s)")
+
+
+def progress_display(console: Console | None) -> Progress | LineProgress:
+    """A live bar in a terminal, plain lines otherwise, nothing for ``console=None``."""
+    if console is not None and not console.is_terminal:
+        return LineProgress(console)
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), console=console, transient=False,
+                    disable=console is None)
