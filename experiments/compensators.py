@@ -8,8 +8,11 @@ once, before any simulation, on two zero observations of its mode.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import inspect
+import os
+import sys
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -114,7 +117,10 @@ def _import(spec: str) -> Any:
         raise ContenderError(f"contender {spec!r}: an import path is MODULE:ATTR, e.g. "
                              "mypkg.controllers:MyCompensator")
     try:
-        obj = importlib.import_module(module_name)
+        # As uvicorn and friends do: a module in the current directory imports too (a
+        # console script's sys.path starts at its own bin/, not at the user's folder).
+        with _cwd_on_path():
+            obj = importlib.import_module(module_name)
     except Exception as exc:
         raise ContenderError(f"contender {spec!r}: cannot import module {module_name!r} "
                              f"({type(exc).__name__}: {exc})") from None
@@ -124,6 +130,19 @@ def _import(spec: str) -> Any:
                                  f"{attr!r}")
         obj = getattr(obj, part)
     return obj
+
+
+@contextlib.contextmanager
+def _cwd_on_path():
+    cwd = os.getcwd()
+    added = cwd not in sys.path
+    if added:
+        sys.path.insert(0, cwd)
+    try:
+        yield
+    finally:
+        if added and cwd in sys.path:
+            sys.path.remove(cwd)
 
 
 def _build(obj: Any, spec: str, action_scale) -> Any:
