@@ -23,7 +23,7 @@ from baselines.compensator import ACTION_DIM, Compensator
 from quad_env.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
 
 CHOICES = ("zero", "fuzzy", "fuzzy-paper", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo:PATH",
-           "MODULE:ATTR")
+           "sb3:PATH", "MODULE:ATTR")
 ENTRY_POINTS = "quadfibs.compensators"
 """Entry-point group under which an installed package lists its contenders by name."""
 DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo")
@@ -84,6 +84,12 @@ def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
         if spec != "ppo" and not raw.strip():
             raise ValueError("ppo:PATH needs a path, e.g. ppo:runs/ppo/policy.pt")
         return PPOCompensator.load(shipped_policy() if spec == "ppo" else Path(raw))
+    if spec.startswith("sb3:"):
+        from agents.sb3_policy import load_sb3
+
+        if not spec[4:].strip():
+            raise ValueError("sb3:PATH needs a path, e.g. sb3:runs/sac/model.zip")
+        return checked(load_sb3(spec[4:]), spec)
     plugins = installed()
     if spec in plugins:
         return checked(_build(_load(plugins[spec], spec), spec, action_scale), spec)
