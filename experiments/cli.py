@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.add_scenarios(sub)
     commands.add_evaluate(sub)
     commands.add_compare(sub)
+    commands.add_render(sub)
     commands.add_train(sub)
     commands.add_bench(sub)
     commands.add_sweep(sub)

@@ -99,6 +99,32 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def add_render(sub) -> None:
+    p = sub.add_parser("render", help="a video of one episode, every contender side by side")
+    p.add_argument("--compensators", nargs="+", default=["zero", "fuzzy", "dob", "ppo"],
+                   help="contenders, as for compare (names, ppo:PATH, sb3:PATH, MODULE:ATTR)")
+    p.add_argument("--policy", default=None, help="PPO checkpoint for ppo (default: shipped)")
+    p.add_argument("--scenario", default="air-turbulent", help="scenario name")
+    p.add_argument("--scenario-file", type=Path, default=None,
+                   help="a scenario of your own from a TOML file (replaces --scenario)")
+    p.add_argument("--seed", type=int, default=TEST_SEED, help="the episode's seed")
+    p.add_argument("--fps", type=float, default=10.0, help="frames per simulated second")
+    p.add_argument("--out", type=Path, default=Path("episode.gif"), help=".gif or .mp4")
+    p.set_defaults(func=cmd_render)
+
+
+def cmd_render(args) -> int:
+    from experiments.render import render
+    from experiments.scenario_file import load_scenario_file
+    from quad_env.seeds import check_evaluation_seeds
+
+    check_evaluation_seeds([args.seed])
+    scenario = load_scenario_file(args.scenario_file) if args.scenario_file else args.scenario
+    path = render(args.compensators, scenario, args.seed, args.out, args.fps, args.policy)
+    print(f"wrote {path}")
+    return 0
+
+
 def add_evaluate(sub) -> None:
     from experiments.compensators import CHOICES
 
