@@ -3,7 +3,9 @@
 Each handler only turns arguments into the typed config of an in-process function
 (:func:`experiments.runner.evaluate`, ``compare``, ``learning_curve``,
 :func:`experiments.paper.run_paper`, :func:`experiments.bench.run_bench`), calls it and
-prints its result; tests and notebooks call those functions directly.
+prints its result; tests and notebooks call those functions directly. Handlers import their
+modules when they run, so that building the parser (``quadfibs --help``, a bad argument)
+loads neither torch, SB3, Ray nor matplotlib.
 """
 
 from __future__ import annotations

@@ -19,7 +19,14 @@ from typing import Any
 
 import numpy as np
 
+import agents
+from agents.policy import PPOCompensator
+from agents.sb3_policy import load_sb3
+from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from baselines.compensator import ACTION_DIM, Compensator
+from baselines.dob import DisturbanceObserver, NominalModel
+from quad_env.params import DEFAULT_PARAMS
+from quad_env.simulator import Rates
 from quad_env.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
 
 CHOICES = ("zero", "fuzzy", "fuzzy-paper", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo:PATH",
@@ -32,17 +39,11 @@ DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo")
 
 def shipped_policy() -> Path:
     """The PPO residual shipped with the package (weights-only), ``agents/shipped/policy.pt``."""
-    import agents
-
     return Path(agents.__file__).resolve().parent / "shipped" / "policy.pt"
 
 
 def make_dob(action_scale=DEFAULT_ACTION_SCALE, gains=None):
     """The disturbance observer on the IBS's nominal model and the default control period."""
-    from baselines.dob import DisturbanceObserver, NominalModel
-    from quad_env.params import DEFAULT_PARAMS
-    from quad_env.simulator import Rates
-
     model = NominalModel.of(DEFAULT_PARAMS.vehicle, Rates().control_dt)
     return DisturbanceObserver(action_scale=action_scale, gains=gains, model=model)
 
@@ -53,8 +54,6 @@ def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
     Raises:
         ValueError: for an unknown name (listing the valid ones) or a bad checkpoint.
     """
-    from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
-
     if spec == "zero":
         return ZeroCompensator()
     if spec == "fuzzy":
@@ -78,15 +77,11 @@ def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
         comp.name = "dob-tuned"
         return comp
     if spec == "ppo" or spec.startswith("ppo:"):
-        from agents.policy import PPOCompensator
-
         raw = spec[4:]
         if spec != "ppo" and not raw.strip():
             raise ValueError("ppo:PATH needs a path, e.g. ppo:runs/ppo/policy.pt")
         return PPOCompensator.load(shipped_policy() if spec == "ppo" else Path(raw))
     if spec.startswith("sb3:"):
-        from agents.sb3_policy import load_sb3
-
         if not spec[4:].strip():
             raise ValueError("sb3:PATH needs a path, e.g. sb3:runs/sac/model.zip")
         return checked(load_sb3(spec[4:]), spec)

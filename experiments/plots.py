@@ -18,6 +18,9 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from agents.io import atomic_path  # noqa: E402
+from experiments.records import MIN_RELIABLE
+from experiments.stats import performance_profile, wilson_interval
+from quad_env.scenarios import BEYOND_SCENARIOS, MAX_STEP_HEIGHT, PAPER_STEP_TIME, get_scenario
 
 COLOURS = {"zero": "C0", "fuzzy": "C1", "ppo": "C2", "fuzzy-tuned": "C4", "dob": "C3",
            "dob-tuned": "C5"}
@@ -43,7 +46,6 @@ ZOOM_BULK = 4.0
 @dataclass(frozen=True)
 class Window:
     """A disturbance window of a scenario: ``start``–``end`` [s], ``kind`` wind or payload."""
-
     kind: str
     start: float
     end: float
@@ -83,8 +85,6 @@ def _has_wind(s) -> bool:
 
 def disturbance_windows(scenario: str) -> list[Window]:
     """The fixed wind and payload windows [s] of the named scenario (none if randomised)."""
-    from quad_env.scenarios import get_scenario
-
     try:
         s = get_scenario(scenario)
     except ValueError:
@@ -272,8 +272,6 @@ def paper_caption(number: int, rollouts: Mapping[str, object], scenario: str) ->
     What is plotted (with units), the shaded disturbance, what to look at, and each
     contender's RMS error [m] where it matters.
     """
-    from quad_env.scenarios import MAX_STEP_HEIGHT, PAPER_STEP_TIME, get_scenario
-
     s = get_scenario(scenario)
     axis = next(a for k, a, _ in PAPER_FIGURES if k == number)
     text = _what_sentence(number, rollouts, scenario)
@@ -291,8 +289,6 @@ def paper_caption(number: int, rollouts: Mapping[str, object], scenario: str) ->
 
 def _bar_legend(fig, comps: Sequence[str], hatched: bool) -> None:
     """Plain swatches per contender, one hatched swatch for n < MIN_RELIABLE, under the axes."""
-    from experiments.records import MIN_RELIABLE
-
     handles = [Patch(facecolor=_colour(c, j), label=_label(c)) for j, c in enumerate(comps)]
     if hatched:
         handles.append(Patch(facecolor="0.6", edgecolor="white", hatch="//",
@@ -306,8 +302,6 @@ def bar_chart(summary: Sequence[dict], out: Path) -> Path:
     The statistic of the tables beside it (``score_3d_mean``); bars on fewer than 10 episodes
     are hatched; beyond-authority families get their own panel (their scale is another).
     """
-    from quad_env.scenarios import BEYOND_SCENARIOS
-
     scenarios = list(dict.fromkeys(r["scenario"] for r in summary))
     groups = [g for g in ([s for s in scenarios if s not in BEYOND_SCENARIOS],
                           [s for s in scenarios if s in BEYOND_SCENARIOS]) if g]
@@ -342,8 +336,6 @@ def bar_chart(summary: Sequence[dict], out: Path) -> Path:
 
 def _profile_panel(ax, group: Mapping[str, object], t_skip: float) -> None:
     """One scenario's profiles: P(success and 3-D RMSE ≤ τ) against τ [m], Wilson bands."""
-    from experiments.stats import performance_profile, wilson_interval
-
     # Up to the worst completed episode: failures never reach any τ anyway.
     done = [r.score(t_skip)[r.completed] for r in group.values() if r.completed.any()]
     top = 1.1 * max((float(d.max()) for d in done), default=1.0)

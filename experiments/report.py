@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from agents.io import git_commit, package_versions
+from experiments.harm import harm_verdict
 from experiments.records import MIN_RELIABLE, T_SKIP
 from quad_env.scenarios import BEYOND_SCENARIOS
 
@@ -281,8 +282,6 @@ def smoothness_rows(records: Sequence[dict]) -> list[list[str]]:
 
 def harm_rows(harm: Sequence[dict]) -> list[list[str]]:
     """Do-no-harm table rows; the verdict is against zero (bare IBS) and fuzzy's smoothness."""
-    from experiments.harm import harm_verdict
-
     by = {h["compensator"]: h for h in harm}
     rows = []
     for h in harm:

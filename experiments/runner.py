@@ -13,9 +13,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from gymnasium.utils import seeding
 from rich.console import Console
 
 from agents.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
+from agents.policy import PPOCompensator
 from experiments.compensators import (
     DEFAULT_CONTENDERS,
     contender,
@@ -46,6 +48,8 @@ from quad_env.scenarios import (
     get_scenario,
 )
 from quad_env.seeds import TEST_SEED, check_evaluation_seeds
+from quad_env.simulator import air_velocity
+from quad_env.task import TrackingTask
 
 DEFAULT_SUITE = (*PAPER_SCENARIOS, *TRAIN_SCENARIOS, *EVAL_SCENARIOS, *AIR_SCENARIOS,
                  *BEYOND_SCENARIOS)
@@ -103,7 +107,6 @@ def _seeds(first: int, episodes: int) -> list[int]:
 @dataclass(frozen=True)
 class EvaluateConfig:
     """``quadfibs evaluate``: one compensator on one scenario."""
-
     compensator: str = "fuzzy"
     """zero | fuzzy | fuzzy-paper | ppo | ppo:PATH."""
     scenario: str = "paper-wind"
@@ -163,7 +166,6 @@ def robustness_scenarios() -> list[Scenario]:
 @dataclass(frozen=True)
 class CompareConfig:
     """``quadfibs compare``: every contender (zero, fuzzy, DOB, PPO, …) on a scenario suite."""
-
     policy: str | None = None
     """PPO policy (weights-only .pt or SB3 zip); None: the shipped one."""
     compensators: tuple[str, ...] = DEFAULT_CONTENDERS
@@ -196,7 +198,7 @@ class CompareResult:
 
 def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult:
     """Run ``cfg``; write the result set (report, JSON, CSV, figures) to ``cfg.out``."""
-    from experiments import plots
+    from experiments import plots  # lazy: matplotlib only where a figure is drawn
 
     if cfg.out is not None:
         check_output_dir(cfg.out)
@@ -261,11 +263,7 @@ def _gust_figure(rolls: dict[str, Rollout], out: Path) -> tuple[Path, str]:
 
     The episode: the first on which some compensator fails (else the first).
     """
-    from gymnasium.utils import seeding
-
-    from experiments import plots
-    from quad_env.simulator import air_velocity
-    from quad_env.task import TrackingTask
+    from experiments import plots  # lazy: matplotlib only where a figure is drawn
 
     first = next(iter(rolls.values()))
     failed = np.logical_or.reduce([r.failed for r in rolls.values()])
@@ -286,7 +284,7 @@ def _gust_figure(rolls: dict[str, Rollout], out: Path) -> tuple[Path, str]:
 
 def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,
                     out: Path) -> tuple[Path, str]:
-    from experiments import plots
+    from experiments import plots  # lazy: matplotlib only where a figure is drawn
 
     grid = robustness_scenarios()
     rolls = run_suite(comps, grid, seeds, console)
@@ -310,7 +308,6 @@ def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,
 @dataclass(frozen=True)
 class LearningCurveConfig:
     """``quadfibs compare --checkpoints``: every checkpoint of one or more training runs."""
-
     runs: tuple[Path, ...]
     """Training run folders."""
     scenario: str = TRAIN_SCENARIO
@@ -335,9 +332,8 @@ class LearningCurveResult:
 def learning_curve(cfg: LearningCurveConfig, console: Console | None = None
                    ) -> LearningCurveResult:
     """Score every checkpoint of ``cfg.runs`` beside zero and fuzzy; the learning curve."""
-    from agents.policy import PPOCompensator
-    from agents.train import list_checkpoints
-    from experiments import plots
+    from agents.checkpoints import list_checkpoints
+    from experiments import plots  # lazy: matplotlib only where a figure is drawn
 
     if cfg.out is not None:
         check_output_dir(cfg.out)

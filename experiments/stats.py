@@ -15,6 +15,8 @@ Conventions:
 from __future__ import annotations
 
 from collections.abc import Callable
+from math import comb
+from statistics import NormalDist
 from typing import Any, Literal
 
 import numpy as np
@@ -309,7 +311,6 @@ def summarize(x: Any, n_boot: int = 2000, seed: int | np.random.Generator = 0) -
 
 
 def _z(confidence: float) -> float:
-    from statistics import NormalDist
 
     return NormalDist().inv_cdf(0.5 + confidence / 2.0)
 
@@ -363,8 +364,6 @@ def mcnemar_exact(a_success: Any, b_success: Any) -> dict[str, Any]:
     if m == 0:
         p = 1.0
     else:
-        from math import comb
-
         tail = sum(comb(m, i) for i in range(min(a_only, b_only) + 1)) / 2.0**m
         p = min(1.0, 2.0 * tail)
     n = int(a.size)

@@ -11,7 +11,11 @@ others. ``ray.init()`` starts a local cluster by default; ``address`` joins an e
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import os
+import secrets
+import socket
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -22,6 +26,7 @@ from agents.checkpoints import SELECTED, list_checkpoints
 from agents.config import TrainConfig
 from agents.io import atomic_write_json
 from experiments.progress import progress_display
+from quad_env.jit import sources_digest
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "full": {"observation": "full"},
@@ -53,7 +58,6 @@ class Trial:
 @dataclass(frozen=True)
 class SweepConfig:
     """A sweep: the base training config, the seeds and the variants."""
-
     base: TrainConfig = field(default_factory=TrainConfig)
     """Training config every trial starts from."""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
@@ -66,7 +70,6 @@ class SweepConfig:
     """Ray cluster to join; None starts a local one."""
     workers: int | None = None
     """Trials at once on a local cluster (default: the machine's cores)."""
-
     def __post_init__(self) -> None:
         unknown = [v for v in self.variants if v not in VARIANTS]
         if unknown or not self.variants:
@@ -106,10 +109,6 @@ runs. A worker that cannot read it, or runs other code, refuses its trial with o
 
 def code_digest() -> str:
     """SHA-256 of the QuadFIBS sources this process runs (all four packages)."""
-    import hashlib
-
-    from quad_env.jit import sources_digest
-
     root = Path(__file__).resolve().parent.parent
     packages = ("quad_env", "baselines", "agents", "experiments")
     return hashlib.sha256(" ".join(sources_digest(root / p) for p in packages).encode()
@@ -118,9 +117,6 @@ def code_digest() -> str:
 
 def write_node_check(out: Path) -> dict[str, str]:
     """The driver's token and code digest, written to ``out`` for the workers to check."""
-    import secrets
-    import socket
-
     check = {"token": secrets.token_hex(16), "digest": code_digest(),
              "driver": socket.gethostname()}
     atomic_write_json(Path(out) / TOKEN, check)
@@ -129,8 +125,6 @@ def write_node_check(out: Path) -> dict[str, str]:
 
 def node_mismatch(out: Path, expected: dict[str, str]) -> str | None:
     """None if this node sees the driver's sweep folder and runs its code, else why not."""
-    import socket
-
     host = socket.gethostname()
     try:
         seen = json.loads((Path(out) / TOKEN).read_text())
@@ -149,14 +143,12 @@ def node_mismatch(out: Path, expected: dict[str, str]) -> str | None:
 
 def _run_trial(trial: Trial, check: dict[str, str] | None = None) -> dict[str, Any]:
     """One trial in a worker: train (or resume) and report; never raises."""
-    import os
-
     if check is not None:
         problem = node_mismatch(trial.folder.parents[1], check)
         if problem:
             return {"trial": trial.name, "status": "failed", "seconds": 0.0, "error": problem}
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    from agents.train import train
+    from agents.train import train  # lazy: torch and SB3 in the worker only
 
     t0 = time.perf_counter()
     try:
@@ -176,10 +168,8 @@ def _run_trial(trial: Trial, check: dict[str, str] | None = None) -> dict[str, A
 
 def _node() -> str:
     """The Ray node this task runs on (its host name outside Ray)."""
-    import socket
-
     try:
-        import ray
+        import ray  # lazy: the CLI starts without Ray
 
         return f"{socket.gethostname()}/{ray.get_runtime_context().get_node_id()[:8]}"
     except Exception:  # not inside a Ray task
@@ -188,7 +178,7 @@ def _node() -> str:
 
 def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
     """Run every unfinished trial of ``cfg`` on Ray; returns one result per trial."""
-    import ray
+    import ray  # lazy: the CLI starts without Ray
 
 
     trials = cfg.trials()
@@ -250,7 +240,7 @@ def _interrupt(pending: dict, results: dict[str, dict[str, Any]], console=None) 
     ``ray.cancel`` raises KeyboardInterrupt inside each task, which :func:`agents.train.train`
     answers with a checkpoint; a rerun of the same command resumes every trial from there.
     """
-    import ray
+    import ray  # lazy: the CLI starts without Ray
 
     refs = list(pending)
     for ref in refs:
@@ -282,6 +272,5 @@ def _write_manifest(cfg: SweepConfig, trials: list[Trial], results: dict[str, di
 
 
 def os_cpus() -> int:
-    import os
 
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()

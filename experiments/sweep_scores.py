@@ -17,14 +17,19 @@ import numpy as np
 
 from agents.checkpoints import SELECTED
 from agents.io import atomic_write_json, atomic_write_text
+from agents.policy import PPOCompensator
 from experiments import stats
+from experiments.compensators import make_compensator
+from experiments.harm import NOMINAL, TRAIN, harm_record, harm_verdict, smoothness_figures
+from experiments.records import T_SKIP
+from experiments.report import HARM_COLUMNS, harm_rows, interval, markdown_table, num
+from quad_env.rollout import rollout
 from quad_env.seeds import TEST_SEED
 
 
 @dataclass(frozen=True)
 class AggregateConfig:
     """Scores of a finished sweep: every trial's selected policy on the test episodes."""
-
     sweep: Path = Path("runs/sweep")
     """Sweep folder (with ``sweep.json``)."""
     scenarios: tuple[str, ...] = ("train", "train-air", "eval-storm", "eval-heavy",
@@ -46,8 +51,6 @@ ALPHA = 0.05
 
 def _harm_summary(variant: str, runs: list[tuple[str, dict]], refs: dict[str, dict]) -> dict:
     """Do-no-harm of a variant's runs: per run, and how many pass each check."""
-    from experiments.harm import harm_verdict
-
     verdicts = [harm_verdict(h, refs["zero"], refs["fuzzy"]) for _, h in runs]
     return {"variant": variant, "runs": [n for n, _ in runs], "per_run": [h for _, h in runs],
             "passed": {k: sum(v[k] for v in verdicts) for k in verdicts[0]}}
@@ -59,12 +62,6 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
     Rollouts are reduced to scores as they finish (15 runs × 6 scenarios × 256 episodes of
     full time series would not fit in memory).
     """
-    from agents.policy import PPOCompensator
-    from experiments.compensators import make_compensator
-    from experiments.harm import NOMINAL, TRAIN, harm_record, smoothness_figures
-    from experiments.records import T_SKIP
-    from quad_env.rollout import rollout
-
     folder = Path(cfg.sweep)
     manifest_path = folder / "sweep.json"
     if not manifest_path.exists():
@@ -151,7 +148,7 @@ def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
     Each run's score at its own selected checkpoint, on validation seeds only (never test).
     Runs validated on different episodes are not comparable, so they raise.
     """
-    from agents.validation import read_eval_rows
+    from agents.validation import read_eval_rows  # lazy: SB3
 
     candidates = []
     for t in trials:
@@ -190,7 +187,6 @@ def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
 
 
 def _fmt(res: dict) -> str:
-    from experiments.report import interval, num
 
     ci = interval(res["ci95"], 3, sign=True)
     return num(res["estimate"], 3, sign=True) + ("" if ci == "–" else f" {ci}")
@@ -198,8 +194,6 @@ def _fmt(res: dict) -> str:
 
 def sweep_markdown(result: dict) -> str:
     """The report section: per variant and scenario over runs, do no harm, per-seed table."""
-    from experiments.report import HARM_COLUMNS, harm_rows, markdown_table, num
-
     refs = result.get("references", ["zero", "fuzzy"])
     vs = [*(c for c in refs if c != "zero"), "zero"]
     runs_rows, ref_rows, seed_rows = [], [], []
@@ -262,8 +256,8 @@ def sweep_markdown(result: dict) -> str:
 
 def _learning_curves(trials: list[dict], out: Path) -> Path:
     """Validation score against steps: median across seeds per variant, min–max band."""
-    from agents.validation import read_eval_rows
-    from experiments import plots
+    from agents.validation import read_eval_rows  # lazy: SB3
+    from experiments import plots  # lazy: matplotlib only where a figure is drawn
 
     curves: dict[str, list[dict[int, float]]] = {}
     for t in trials:
