@@ -102,7 +102,6 @@ def validate_missing(out: Path, cfg: TrainConfig, references: dict[str, float]) 
     return [s for s, _ in missing]
 
 
-
 SELECTION_RULE = ("among the checkpoints whose validation success is not below bare IBS's on "
                   "the same episodes, the lowest mean failure-aware score (ties: the later)")
 """The rule that picks a run's checkpoint, fixed before any test scoring."""
