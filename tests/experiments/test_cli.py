@@ -9,10 +9,11 @@ import pathlib
 import numpy as np
 import pytest
 
-from agents import io as qio
 from experiments.cli import EXIT_USAGE, main
 from experiments.compensators import DEFAULT_CONTENDERS
 from quad_env.scenarios import PAPER_SCENARIOS
+from tests.writes import no_temp_files as _no_temp_files
+from tests.writes import write_half_then_fail as _write_half_then_fail
 
 SUBCOMMANDS = ("paper", "evaluate", "compare", "train", "bench")
 SUMMARY_KEYS = ("compensator", "scenario", "episodes", "successes", "success_rate",
@@ -44,11 +45,6 @@ def _one_line_error(capsys, command: str, *fragments: str) -> str:
     for f in fragments:
         assert f in err, err
     return err
-
-
-def _no_temp_files(folder: pathlib.Path) -> None:
-    left = [p for p in folder.rglob("*") if p.name.endswith(".tmp")]
-    assert not left, left
 
 
 # --------------------------------------------------------------------------- help
@@ -463,69 +459,6 @@ def test_bench_quick_runs(tmp_path):
 
 
 # --------------------------------------------------------------------------- atomic writes
-
-
-def _write_half_then_fail(monkeypatch, exc: BaseException, name_prefix: str) -> list:
-    """Make Path.write_text write half its text to matching temp files, then raise ``exc``."""
-    real = pathlib.Path.write_text
-    hits = []
-
-    def partial(self, data, *args, **kwargs):
-        if self.name.startswith(name_prefix):
-            hits.append(self)
-            real(self, data[: len(data) // 2], *args, **kwargs)
-            raise exc
-        return real(self, data, *args, **kwargs)
-
-    monkeypatch.setattr(pathlib.Path, "write_text", partial)
-    return hits
-
-
-@pytest.mark.parametrize("old", [None, "old content\n"], ids=["new-file", "existing-file"])
-def test_interrupted_text_write_leaves_no_half_file(tmp_path, monkeypatch, old):
-    target = tmp_path / "sub" / "result.json"
-    if old is not None:
-        target.parent.mkdir()
-        target.write_text(old)
-    hits = _write_half_then_fail(monkeypatch, OSError("disk full"), ".result.json.")
-    with pytest.raises(OSError, match="disk full"):
-        qio.atomic_write_json(target, {"values": list(range(100))})
-    assert hits, "the temp-file write was not intercepted"
-    if old is None:
-        assert not target.exists()
-    else:
-        assert target.read_text() == old
-    _no_temp_files(tmp_path)
-
-
-def test_failing_serialisation_leaves_the_old_file(tmp_path, monkeypatch):
-    target = tmp_path / "summary.json"
-    qio.atomic_write_json(target, {"a": 1})
-
-    def boom(*args, **kwargs):
-        raise TypeError("not serialisable")
-
-    monkeypatch.setattr(qio.json, "dumps", boom)
-    with pytest.raises(TypeError):
-        qio.atomic_write_json(target, {"a": 2})
-    assert json.loads(target.read_text()) == {"a": 1}
-    _no_temp_files(tmp_path)
-
-
-def test_exception_inside_atomic_path_keeps_the_old_file(tmp_path):
-    target = tmp_path / "fig.png"
-    target.write_bytes(b"old")
-    with pytest.raises(KeyboardInterrupt):
-        with qio.atomic_path(target) as tmp:
-            assert tmp.parent == target.parent and tmp != target
-            tmp.write_bytes(b"half a PNG")
-            raise KeyboardInterrupt
-    assert target.read_bytes() == b"old"
-    _no_temp_files(tmp_path)
-    with qio.atomic_path(target) as tmp:
-        tmp.write_bytes(b"new")
-    assert target.read_bytes() == b"new"
-    _no_temp_files(tmp_path)
 
 
 def test_interrupted_evaluate_keeps_the_previous_summary(tmp_path, monkeypatch, capsys):
