@@ -11,7 +11,9 @@ Two checkpoint forms load here:
   shipped policy uses this form.
 
 Both run the same deterministic forward pass: normalise and clip the observation with the
-training statistics, the tanh MLP, the mean action head, clip to [-1, 1].
+training statistics, the MLP, the mean action head, clip to [-1, 1]. The weights-only form
+also holds the deterministic actors of A2C (the same as PPO's), SAC and TD3 (ReLU MLPs whose
+head is squashed by tanh: ``output = "tanh"`` in the config), exported by :func:`save_weights`.
 
 torch and SB3 are imported where a file is read or written, so that loading this module (and
 the ``quadfibs`` CLI) stays light.
@@ -33,6 +35,7 @@ from agents.action_filter import filter_alpha, filter_step
 from agents.checkpoints import vecnormalize_path
 from agents.io import atomic_write_bytes, atomic_write_text
 from baselines.compensator import check_obs
+from quad_env import portable
 from quad_env.jit import kernel
 from quad_env.simulator import Rates
 from quad_env.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
@@ -55,6 +58,11 @@ def _first_line(exc: BaseException) -> str:
 
 ACTIVATIONS = {"tanh": 1, "relu": 2}
 """Hidden-layer activations the forward pass knows, with their kernel codes."""
+OUTPUTS = ("clip", "tanh")
+"""What follows the last layer before the clip to [-1, 1]: nothing (PPO, A2C: a Gaussian's
+mean) or tanh (SAC, TD3: a squashed actor)."""
+EXPORTABLE = ("ppo", "a2c", "sac", "td3")
+"""SB3 algorithms whose deterministic actor the weights-only form holds."""
 
 
 def _activation(name: str) -> int:
@@ -101,7 +109,7 @@ def forward(layers: list[tuple[np.ndarray, np.ndarray]], act: int, h: np.ndarray
 
 
 class PPOCompensator:
-    """Deterministic PPO policy as a :class:`~baselines.compensator.Compensator`.
+    """Deterministic SB3 actor (PPO; A2C, SAC, TD3 weights-only) as a Compensator.
 
     Build it with :meth:`load`. Attributes: ``observation`` (mode the policy was trained
     with), ``action_scale`` ``(4,)``, ``obs_dim`` (entries per call), ``history`` (calls the
@@ -138,6 +146,11 @@ class PPOCompensator:
         self._std = np.sqrt(np.asarray(config["obs_var"], dtype=np.float64) + config["epsilon"])
         self._clip = float(config["clip_obs"])
         self._act = _activation(config.get("activation", "tanh"))
+        self._output = config.get("output", "clip")
+        if self._output not in OUTPUTS:
+            raise CheckpointError(f"policy config: output {self._output!r}; valid: "
+                                  f"{', '.join(OUTPUTS)}")
+        self.name = str(config.get("algorithm", "ppo"))
         filt = config.get("action_filter", {"tau": 0.0, "alpha": 1.0})
         alpha = filt.get("alpha") if isinstance(filt, dict) else None
         if not (isinstance(alpha, int | float) and 0 < alpha <= 1):
@@ -184,7 +197,10 @@ class PPOCompensator:
                 f"{self.observation!r}); got {arr.shape[1]}"
             )
         h = np.clip((self._stacked(arr) - self._mean) / self._std, -self._clip, self._clip)
-        action = np.clip(forward(self.layers, self._act, h), -1.0, 1.0)
+        out = forward(self.layers, self._act, h)
+        if self._output == "tanh":  # SAC's and TD3's squashed actor (libm's tanh: portable)
+            out = portable.tanh(out)
+        action = np.clip(out, -1.0, 1.0)
         if self._alpha < 1.0:
             if self._filtered is None:
                 self._filtered = np.zeros_like(action)
@@ -353,17 +369,44 @@ class _DummyVec:
 
 
 def policy_layers(model) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The actor's (weight, bias) pairs of an SB3 PPO MlpPolicy, input to output."""
+    """The deterministic actor's (weight, bias) pairs (PPO, A2C, SAC, TD3), input to output."""
     return [(w.detach().double().numpy(), b.detach().double().numpy())
             for w, b in _torch_layers(model)]
 
 
-def _torch_layers(model):
+def _algorithm(model) -> str:
+    name = type(model).__name__.lower()
+    if name not in EXPORTABLE:
+        raise CheckpointError(f"cannot export a {type(model).__name__} policy weights-only; "
+                              f"valid: {', '.join(a.upper() for a in EXPORTABLE)}")
+    return name
+
+
+def _actor(model) -> tuple[list, str, str]:
+    """The deterministic actor's Linear modules, its hidden activation and its output."""
     import torch
 
-    layers = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
-    layers.append(model.policy.action_net)
-    return [(m.weight, m.bias) for m in layers]
+    algorithm = _algorithm(model)
+    if algorithm in ("ppo", "a2c"):
+        hidden = list(model.policy.mlp_extractor.policy_net)
+        head, output = [model.policy.action_net], "clip"
+    elif algorithm == "sac":
+        if model.policy.actor.use_sde:
+            raise CheckpointError("cannot export a SAC actor with gSDE weights-only")
+        hidden = list(model.policy.actor.latent_pi)
+        head, output = [model.policy.actor.mu], "tanh"
+    else:  # td3: mu = Linear, act, …, Linear, Tanh
+        hidden, head, output = list(model.policy.actor.mu)[:-1], [], "tanh"
+    linear = [m for m in hidden if isinstance(m, torch.nn.Linear)] + head
+    acts = {type(m).__name__.lower() for m in hidden if not isinstance(m, torch.nn.Linear)}
+    if len(acts) > 1 or not acts <= set(ACTIVATIONS):
+        raise CheckpointError(f"cannot export an actor with activations {sorted(acts)}; valid: "
+                              f"one of {', '.join(ACTIVATIONS)}")
+    return linear, (acts.pop() if acts else "tanh"), output
+
+
+def _torch_layers(model):
+    return [(m.weight, m.bias) for m in _actor(model)[0]]
 
 
 def export_config(model, norm, observation: str, action_scale, action_filter_tau: float = 0.0,
@@ -381,8 +424,8 @@ def export_config(model, norm, observation: str, action_scale, action_filter_tau
         clip, eps = norm.clip_obs, norm.epsilon
     else:
         mean, var, clip, eps = np.zeros(obs_dim), np.ones(obs_dim) - 1e-8, math.inf, 1e-8
-    act = model.policy.activation_fn.__name__.lower()
-    n_hidden = len(_torch_layers(model)) - 1
+    linear, act, output = _actor(model)
+    n_hidden = len(linear) - 1
     return {
         "format": WEIGHTS_FORMAT,
         "obs_dim": obs_dim,
@@ -396,6 +439,8 @@ def export_config(model, norm, observation: str, action_scale, action_filter_tau
         "clip_obs": float(clip) if math.isfinite(clip) else 1e30,
         "epsilon": float(eps),
         "activation": act,
+        "output": output,
+        "algorithm": _algorithm(model),
         "layers": [f"hidden{i}" for i in range(n_hidden)] + ["action"],
     }
 

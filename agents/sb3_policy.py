@@ -1,11 +1,13 @@
 """Any SB3 algorithm's model as a compensator: ``sb3:PATH`` in ``quadfibs compare``.
 
-PPO zips go to :class:`agents.policy.PPOCompensator` (its compiled forward pass, and the
-weights-only export); SAC, TD3, A2C (and sb3-contrib's RecurrentPPO, where installed) are
-loaded with their own class and act through ``model.predict(..., deterministic=True)`` on
-observations normalised by the VecNormalize statistics saved beside them
+PPO, A2C, SAC and TD3 models load as :class:`agents.policy.PPOCompensator` (their
+deterministic actor in the compiled forward pass the weights-only form uses, tested equal to
+``model.predict(..., deterministic=True)``); sb3-contrib's RecurrentPPO (where installed) acts
+through ``predict`` with its hidden state per row. Observations are normalised by the
+VecNormalize statistics saved beside the zip
 (``{stem}_vecnormalize.pkl``, or the checkpoint naming of ``quadfibs train``). A zip is a
-pickle: load only files you trust (the weights-only ``.pt`` of PPO policies is the safe form).
+pickle: load only files you trust (the weights-only ``.pt``, which ``save_weights`` writes for
+all four, is the safe form).
 """
 
 from __future__ import annotations
@@ -17,7 +19,15 @@ from typing import Any
 import numpy as np
 
 from agents.checkpoints import vecnormalize_path
-from agents.policy import CheckpointError, PPOCompensator, _DummyVec, sb3_algorithm
+from agents.policy import (
+    EXPORTABLE,
+    CheckpointError,
+    PPOCompensator,
+    _DummyVec,
+    export_config,
+    policy_layers,
+    sb3_algorithm,
+)
 from baselines.compensator import check_obs
 from quad_env.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
 
@@ -127,4 +137,7 @@ def load_sb3(path: str | Path):
     if stats.exists():
         norm = VecNormalize.load(str(stats), _DummyVec(model))
         norm.training = False
+    if algorithm in EXPORTABLE:  # the weights-only actor, in memory: one forward pass for all
+        scale = meta.get("action_scale", DEFAULT_ACTION_SCALE)
+        return PPOCompensator(policy_layers(model), export_config(model, norm, observation, scale))
     return SB3Compensator(model, norm, observation, algorithm)

@@ -32,7 +32,7 @@ def _train(algorithm: str, folder, observation="full"):
 def test_an_sb3_model_of_any_algorithm_acts_as_its_predict(algorithm, tmp_path):
     model, venv, zip_path = _train(algorithm, tmp_path)
     comp = make_compensator(f"sb3:{zip_path}")
-    assert comp.algorithm == algorithm and comp.observation == "full"
+    assert comp.name == algorithm and comp.observation == "full"
     obs = np.random.default_rng(0).normal(scale=2.0, size=(5, 24)).astype(np.float32)
     venv.training = False
     expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
@@ -64,3 +64,22 @@ def test_bad_sb3_paths_are_one_clear_line(tmp_path, capsys):
     assert main(["evaluate", "--compensator", f"sb3:{text}", "--scenario", "hover",
                  "--episodes", "1"]) == EXIT_USAGE
     assert "known SB3 algorithm" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("algorithm", ["sac", "td3", "a2c", "ppo"])
+def test_the_weights_only_export_holds_each_algorithms_actor(algorithm, tmp_path):
+    """save_weights → PPOCompensator.load: the same actions as SB3's predict, nothing
+    unpickled (SAC/TD3: a ReLU MLP squashed by tanh; PPO/A2C: the Gaussian's mean)."""
+    from agents.policy import save_weights
+
+    model, venv, _ = _train(algorithm, tmp_path)
+    pt, js = save_weights(model, venv, tmp_path / "p.pt", "full", venv.venv.action_scale)
+    config = json.loads(js.read_text())
+    assert config["algorithm"] == algorithm
+    assert config["output"] == ("tanh" if algorithm in ("sac", "td3") else "clip")
+    comp = PPOCompensator.load(pt)
+    obs = np.random.default_rng(1).normal(scale=2.0, size=(7, 24)).astype(np.float32)
+    venv.training = False
+    expected, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(comp(obs), np.clip(expected, -1, 1), atol=1e-5)
+    assert comp.name == algorithm
