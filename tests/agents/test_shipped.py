@@ -13,8 +13,9 @@ import pytest
 from agents.policy import WEIGHTS_FORMAT, PPOCompensator
 from experiments import stats
 from experiments.compensators import make_compensator, shipped_policy
-from quad_env.rollout import rollout
+from quad_env.rollout import rollout_many
 from quad_env.seeds import TEST_SEED, VALIDATION_SEED
+from quad_env.task import OBSERVATION_MODES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -33,8 +34,11 @@ def test_shipped_policy_is_small_and_weights_only():
     config = json.loads(SHIPPED.with_suffix(".json").read_text())
     assert config["format"] == WEIGHTS_FORMAT
     comp = PPOCompensator.load(SHIPPED)
-    assert comp.observation == "full" and comp.obs_dim == 24
-    out = comp(np.zeros((3, 24), dtype=np.float32))
+    trained = config["meta"]["config"]
+    assert comp.observation == trained["observation"]
+    assert comp.obs_dim == OBSERVATION_MODES[trained["observation"]]
+    assert comp.history == trained.get("history", 1)
+    out = comp(np.zeros((3, comp.obs_dim), dtype=np.float32))
     assert out.shape == (3, 4) and out.dtype == np.float32 and np.all(np.abs(out) <= 1)
 
 
@@ -50,39 +54,44 @@ def test_shipped_policy_was_made_by_the_documented_config_and_chosen_on_validati
     assert manifest["shipped"]["steps"] == meta["steps"]
 
 
-def _scores(comp, scenario, seeds):
-    roll = rollout(comp, scenario, seeds)
-    return roll.score(2.0), roll.completed
+FEASIBLE = ("train", "train-air", "eval-storm", "eval-heavy", "eval-mismatch", "air-breeze",
+            "air-turbulent")
+FULL_SEEDS = list(range(TEST_SEED, TEST_SEED + 256))  # the README's test episodes
+
+
+def _flown(names, scenario, seeds):
+    rolls = rollout_many({n: make_compensator(n) for n in names}, scenario, seeds)
+    return {n: (r.score(2.0), r.completed) for n, r in rolls.items()}
 
 
 @pytest.mark.results
-@pytest.mark.parametrize("scenario,margin", [("eval-heavy", 0.2), ("paper-wind", 0.02)])
-def test_shipped_policy_beats_the_fuzzy_compensator(scenario, margin):
-    """Failure-aware score, mean paired difference: the whole interval below −margin [m].
-
-    Measured (README): −0.27 m on eval-heavy (256 test seeds, interval ±0.004 m) — the margin
-    leaves room for a harmless change of the random stream — and −0.047 m on the
-    deterministic paper-wind run.
-    """
-    seeds = SEEDS if scenario.startswith("eval") else SEEDS[:1]
-    ppo, ppo_ok = _scores(make_compensator("ppo"), scenario, seeds)
-    fuzzy, fuzzy_ok = _scores(make_compensator("fuzzy"), scenario, seeds)
-    diff = stats.paired_difference(ppo, fuzzy, "mean", n_boot=2000, seed=0)
-    if len(seeds) > 1:
-        assert diff["ci95"][1] < -margin, diff
-        assert ppo_ok.sum() >= fuzzy_ok.sum()
-    else:  # paper-wind is deterministic: one episode, no interval
-        assert diff["estimate"] < -margin, diff
+@pytest.mark.parametrize("scenario", FEASIBLE)
+def test_shipped_policy_is_never_significantly_less_successful_than_bare_ibs(scenario):
+    """Target 1 (README, "The learned residual"): exact McNemar p >= 0.05 on every feasible
+    family, 256 test episodes (measured: 256/256 everywhere but air-turbulent, 254/256)."""
+    flown = _flown(("zero", "ppo"), scenario, FULL_SEEDS)
+    (_, zero_ok), (_, ppo_ok) = flown["zero"], flown["ppo"]
+    test = stats.mcnemar_exact(ppo_ok, zero_ok)
+    assert not (test["p_value"] < 0.05 and ppo_ok.sum() < zero_ok.sum()), test
 
 
 @pytest.mark.results
-def test_shipped_policy_wins_most_train_episodes_but_fails_some_that_fuzzy_completes():
-    """What the README reports on `train`: PPO scores better on most paired episodes, yet it
-    tilts out of a few that fuzzy and bare IBS complete (256 test seeds: 3 of 256)."""
-    ppo, ppo_ok = _scores(make_compensator("ppo"), "train", SEEDS)
-    fuzzy, fuzzy_ok = _scores(make_compensator("fuzzy"), "train", SEEDS)
-    poi = stats.paired_probability_of_improvement(ppo, fuzzy, n_boot=2000)
-    assert poi["ci95"][0] > 0.8, poi
-    assert fuzzy_ok.all()
-    # The README's claim, both halves: a few failures (not many) where fuzzy has none.
-    assert 0.9 <= ppo_ok.mean() < 1.0
+@pytest.mark.parametrize("scenario", FEASIBLE)
+def test_the_disturbance_observer_beats_the_shipped_policy_everywhere(scenario):
+    """The README's answer: PPO − dob > 0 on every randomised family, the whole paired
+    interval above 0 on 64 test seeds (measured on 256: +0.09 to +0.17 m)."""
+    flown = _flown(("dob", "ppo"), scenario, SEEDS)
+    diff = stats.paired_difference(flown["ppo"][0], flown["dob"][0], "mean", n_boot=2000,
+                                   seed=0)
+    assert diff["ci95"][0] > 0, diff
+
+
+@pytest.mark.results
+@pytest.mark.parametrize("scenario", ["eval-heavy", "air-turbulent"])
+def test_shipped_policy_beats_the_default_fuzzy_where_the_readme_says(scenario):
+    """PPO − fuzzy < 0, interval excluding 0, 256 test seeds (measured: −0.186 [−0.190,
+    −0.181] on eval-heavy, −0.182 [−0.279, −0.099] on air-turbulent)."""
+    flown = _flown(("fuzzy", "ppo"), scenario, FULL_SEEDS)
+    diff = stats.paired_difference(flown["ppo"][0], flown["fuzzy"][0], "mean", n_boot=2000,
+                                   seed=0)
+    assert diff["ci95"][1] < 0, diff
