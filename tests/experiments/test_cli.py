@@ -15,7 +15,8 @@ from quad_env.scenarios import PAPER_SCENARIOS
 from tests.writes import no_temp_files as _no_temp_files
 from tests.writes import write_half_then_fail as _write_half_then_fail
 
-SUBCOMMANDS = ("paper", "evaluate", "compare", "train", "bench")
+SUBCOMMANDS = ("paper", "scenarios", "evaluate", "compare", "render", "train", "bench", "sweep",
+               "tune", "tune-fuzzy")
 SUMMARY_KEYS = ("compensator", "scenario", "episodes", "successes", "success_rate",
                 "success_ci95", "score_3d_mean", "score_3d_mean_ci95", "score_3d_iqm",
                 "score_3d_iqm_ci95", "unreliable", "episodes_common", "rmse_3d_common_mean")
