@@ -208,7 +208,9 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
             with progress_display(console) as progress:
                 bar = progress.add_task(f"sweep: {len(todo)} trial(s) to run", total=len(todo))
                 while pending:
-                    ready, _ = ray.wait(list(pending), num_returns=1)
+                    # A timeout brings the main thread back to Python every second, so that
+                    # Ctrl-C (and a simulated one) is seen while trials run for hours.
+                    ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
                     for ref in ready:
                         pending.pop(ref)
                         res = ray.get(ref)

@@ -228,7 +228,9 @@ def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
     from experiments.sweep import SweepConfig, status, sweep
 
     config = tmp_path / "tiny.toml"
-    config.write_text(TOML.replace("total_timesteps = 256", "total_timesteps = 10_000_000")
+    # A budget the trial would finish in about a minute: a lost interrupt fails the test
+    # (status "done") instead of hanging it.
+    config.write_text(TOML.replace("total_timesteps = 256", "total_timesteps = 400_000")
                       .replace("checkpoint_every = 128", "checkpoint_every = 5_000_000"))
     cfg = SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0,),
                       variants=("full",), out=tmp_path / "sweep", workers=1)
@@ -245,7 +247,7 @@ def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
     with pytest.raises(KeyboardInterrupt):
         sweep(cfg, make_console())
     ckpts = list_checkpoints(trial.folder)
-    assert len(ckpts) == 1 and 0 < ckpts[0][0] < 5_000_000
+    assert len(ckpts) == 1 and 0 < ckpts[0][0] < 400_000
     recorded = json.loads((cfg.out / "sweep.json").read_text())["trials"][0]
     assert recorded["status"] == "interrupted"
     assert recorded["checkpoint_steps"] == ckpts[0][0]
