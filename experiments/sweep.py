@@ -212,8 +212,17 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
                     # Ctrl-C (and a simulated one) is seen while trials run for hours.
                     ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
                     for ref in ready:
-                        pending.pop(ref)
-                        res = ray.get(ref)
+                        trial = pending.pop(ref)
+                        try:
+                            res = ray.get(ref)
+                        except ray.exceptions.TaskCancelledError:
+                            # Cancelled under us: Ray itself answers some Ctrl-C this way.
+                            pending[ref] = trial
+                            raise KeyboardInterrupt from None
+                        except ray.exceptions.RayError as exc:  # a worker or a node lost
+                            res = {"trial": trial.name, "status": "failed", "seconds": 0.0,
+                                   "error": f"{type(exc).__name__}: "
+                                            f"{str(exc).strip().splitlines()[0][:300]}"}
                         results[res["trial"]] = res
                         progress.advance(bar)
                         if console is not None:

@@ -283,3 +283,29 @@ def test_a_two_node_cluster_runs_a_sweep_with_a_relative_folder(tmp_path, monkey
 
         ray.shutdown()
         cluster.shutdown()
+
+
+def test_a_trial_whose_worker_dies_is_reported_and_the_others_finish(tmp_path, monkeypatch):
+    """A lost worker (os._exit here; an OOM kill or a lost node on a cluster) is one failed
+    trial with Ray's reason, not a crashed sweep."""
+    from agents.train import TrainConfig, load_toml
+    from experiments import sweep as sweep_module
+
+    real = sweep_module._run_trial
+
+    def dies_on_seed_1(trial, check=None):
+        if trial.seed == 1:
+            import os
+
+            os._exit(3)
+        return real(trial, check)
+
+    monkeypatch.setattr(sweep_module, "_run_trial", dies_on_seed_1)
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML)
+    cfg = sweep_module.SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0, 1),
+                                   variants=("full",), out=tmp_path / "sweep", workers=2)
+    results = {r["trial"]: r for r in sweep_module.sweep(cfg)}
+    assert results["full/seed-0"]["status"] == "done"
+    assert results["full/seed-1"]["status"] == "failed"
+    assert "Error" in results["full/seed-1"]["error"]
