@@ -220,6 +220,7 @@ def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
     checkpoint at its current step. The periodic checkpoint never comes in this run, so the
     checkpoint on disk is the interrupt's; sweep.json says where each trial stopped."""
     import _thread
+    import signal
     import threading
     import time
 
@@ -243,9 +244,16 @@ def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
         time.sleep(3.0)  # inside model.learn by now
         _thread.interrupt_main()
 
-    threading.Thread(target=interrupt_once_training, daemon=True).start()
-    with pytest.raises(KeyboardInterrupt):
-        sweep(cfg, make_console())
+    # A process started in the background by a non-interactive shell (nohup …&, some CI
+    # runners) inherits SIGINT ignored, and then interrupt_main does nothing: install
+    # Python's own handler for the test, as an interactive terminal has it.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        threading.Thread(target=interrupt_once_training, daemon=True).start()
+        with pytest.raises(KeyboardInterrupt):
+            sweep(cfg, make_console())
+    finally:
+        signal.signal(signal.SIGINT, previous)
     ckpts = list_checkpoints(trial.folder)
     assert len(ckpts) == 1 and 0 < ckpts[0][0] < 400_000
     recorded = json.loads((cfg.out / "sweep.json").read_text())["trials"][0]
