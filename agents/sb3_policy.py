@@ -12,7 +12,6 @@ all four, is the safe form).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,7 @@ from agents.policy import (
     CheckpointError,
     PPOCompensator,
     _DummyVec,
+    _read_run_meta,
     export_config,
     policy_layers,
     sb3_algorithm,
@@ -56,12 +56,13 @@ class SB3Compensator:
     calls: call :meth:`reset` at the start of every batch of episodes.
     """
 
-    def __init__(self, model, norm, observation: str, algorithm: str) -> None:
+    def __init__(self, model, norm, observation: str, algorithm: str,
+                 action_scale=DEFAULT_ACTION_SCALE) -> None:
         self.model, self.norm, self.algorithm = model, norm, algorithm
         self.observation = observation
         self.obs_dim = OBSERVATION_MODES[observation]
         self.name = algorithm
-        self.action_scale = np.asarray(DEFAULT_ACTION_SCALE, dtype=np.float64)
+        self.action_scale = np.asarray(action_scale, dtype=np.float64)
         self._state: Any = None
         self._start: np.ndarray | None = None
 
@@ -122,8 +123,7 @@ def load_sb3(path: str | Path):
         raise CheckpointError(f"sb3:{path}: {algorithm.upper()} model unreadable "
                               f"({type(exc).__name__}: {exc})") from None
     obs_dim = int(model.observation_space.shape[0])
-    manifest = p.parent / "manifest.json"
-    meta = json.loads(manifest.read_text()).get("config", {}) if manifest.exists() else {}
+    meta = _read_run_meta(p.parent)
     inferred = {v: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
     observation = meta.get("observation", inferred)
     if observation not in OBSERVATION_MODES or OBSERVATION_MODES[observation] != obs_dim:
@@ -137,7 +137,7 @@ def load_sb3(path: str | Path):
     if stats.exists():
         norm = VecNormalize.load(str(stats), _DummyVec(model))
         norm.training = False
+    scale = meta.get("action_scale", DEFAULT_ACTION_SCALE)
     if algorithm in EXPORTABLE:  # the weights-only actor, in memory: one forward pass for all
-        scale = meta.get("action_scale", DEFAULT_ACTION_SCALE)
         return PPOCompensator(policy_layers(model), export_config(model, norm, observation, scale))
-    return SB3Compensator(model, norm, observation, algorithm)
+    return SB3Compensator(model, norm, observation, algorithm, scale)
