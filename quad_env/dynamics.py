@@ -37,7 +37,7 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_env.jit import kernel, row, serial_and_parallel
+from quad_env.jit import inline, kernel, serial_and_parallel
 from quad_env.mixer import rotor_map
 from quad_env.params import (
     P_ARM,
@@ -96,7 +96,7 @@ GROUND_FADE = 1.0 / 64.0
 DESIGN_MODEL = float(PlantModel.DESIGN)
 """The packed plant's model code for the design model (compiled in as a constant)."""
 
-@row
+@inline
 def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected) into ``out (3, 3)``."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -113,7 +113,7 @@ def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     out[2, 2] = cf * ct
 
 
-@row
+@inline
 def ground_effect_of(z: float, on: float, radius: float, height: float) -> float:
     """:func:`ground_effect` from the plant's entries: ``on`` (P_GROUND), R and h [m]."""
     if on == 0.0:
@@ -122,7 +122,7 @@ def ground_effect_of(z: float, on: float, radius: float, height: float) -> float
     return max((radius / (4.0 * z_rotor)) ** 2 - GROUND_FADE, 0.0)
 
 
-@row
+@inline
 def ground_effect(z: float, p: np.ndarray) -> float:
     """Share k_ge of the induced velocity removed near the floor (eq. 6 corrected).
 
@@ -132,7 +132,7 @@ def ground_effect(z: float, p: np.ndarray) -> float:
     return ground_effect_of(z, p[P_GROUND], p[P_RADIUS], p[P_HEIGHT])
 
 
-@row
+@inline
 def wrap_angle(angle: float) -> float:
     """``angle`` wrapped to [−π, π) [rad]."""
     shifted = angle + math.pi
@@ -163,7 +163,7 @@ T_SIZE = 34
 the world and body frames, per-vehicle rotor constants, Ω_r, Ω̇_r and the load sums."""
 
 
-@row
+@inline
 def derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, n):
     """Time derivatives of the ``n`` vehicles in the first lanes of a block.
 
@@ -198,7 +198,7 @@ def derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, 
             _design_lane(s, p, force, mass_scale[v], inertia_scale[v], ds, tmp, v)
 
 
-@row
+@inline
 def _kinematics(s, cmd, p, air, ds, tmp, n):
     """R, the air-relative velocity, motor lag, kinematics and per-vehicle rotor constants."""
     for v in range(n):
@@ -268,7 +268,7 @@ def _kinematics(s, cmd, p, air, ds, tmp, n):
         tmp[T_TZ, v] = 0.0
 
 
-@row
+@inline
 def _rotor_loads(s, p, ds, tmp, i, n):
     """Rotor ``i`` of every lane: inflow rate, blade-element loads (eqs. 2–6), their sums."""
     for v in range(n):
@@ -332,7 +332,7 @@ def _rotor_loads(s, p, ds, tmp, i, n):
         tmp[T_TZ, v] = tz if idle else tz + (rx * hy - ry * hx - SPIN[i] * q)
 
 
-@row
+@inline
 def _body_accelerations(s, p, force, mass_scale, inertia_scale, ds, tmp, n):
     """Rigid-body accelerations of every lane from the summed rotor loads and body drag."""
     for v in range(n):
@@ -361,7 +361,7 @@ def _body_accelerations(s, p, force, mass_scale, inertia_scale, ds, tmp, n):
         ds[DY, v] = fwy / m
 
 
-@row
+@inline
 def _design_lane(s, p, force, mass_scale, inertia_scale, ds, tmp, v):
     """Lane ``v`` under the design model, eq. (7) with the corrected b's (erratum 2)."""
     m = p[P_MASS, v] * mass_scale
@@ -386,37 +386,35 @@ def _design_lane(s, p, force, mass_scale, inertia_scale, ds, tmp, v):
         ds[16 + i, v] = 0.0
 
 
-@row
-def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k1, k2, k3, k4, xs, tmp, n,
-              crashed):
+@inline
+def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k, xs, tmp, n, crashed):
     """Advance the ``n`` vehicles of a block by one RK4 step of ``dt`` seconds in place.
 
-    Arrays as :func:`derivative_block`; ``k1``–``k4`` and ``xs`` are scratch ``(20, lanes)``;
-    ``crashed (lanes,)`` is set True for a vehicle that crashes (never reset here). The rotor
-    command is held over the step. Ground contact is handled after the step: below z = 0 the
-    vehicle rests on the floor; touching it faster than :data:`CRASH_SPEED` is a crash.
+    Arrays as :func:`derivative_block`; ``k`` is scratch ``(4, 20, lanes)`` for the four slopes
+    and ``xs`` scratch ``(20, lanes)``; ``crashed (lanes,)`` is set True for a vehicle that
+    crashes (never reset here). The rotor command is held over the step. Ground contact is
+    handled after the step: below z = 0 the vehicle rests on the floor; touching it faster than
+    :data:`CRASH_SPEED` is a crash.
     """
     for v in range(n):
         for i in range(4):
             if p[P_TAU1 + i, v] <= 0.0:
                 # No motor lag on this rotor: its speed follows the command at once.
                 s[12 + i, v] = min(max(cmd[i, v], p[P_OMEGA_MIN, v]), p[P_OMEGA_MAX, v])
-    derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, k1, tmp, n)
+    # The four stages share one call site: each inlined call is another copy to compile.
+    x_stage = s
+    for stage in range(4):
+        slope = k[stage]
+        derivative_block(x_stage, cmd, p, force, air, mass_scale, inertia_scale, slope, tmp, n)
+        if stage < 3:
+            h = dt if stage == 2 else 0.5 * dt
+            for j in range(STATE_SIZE):
+                for v in range(n):
+                    xs[j, v] = s[j, v] + h * slope[j, v]
+            x_stage = xs
     for j in range(STATE_SIZE):
         for v in range(n):
-            xs[j, v] = s[j, v] + 0.5 * dt * k1[j, v]
-    derivative_block(xs, cmd, p, force, air, mass_scale, inertia_scale, k2, tmp, n)
-    for j in range(STATE_SIZE):
-        for v in range(n):
-            xs[j, v] = s[j, v] + 0.5 * dt * k2[j, v]
-    derivative_block(xs, cmd, p, force, air, mass_scale, inertia_scale, k3, tmp, n)
-    for j in range(STATE_SIZE):
-        for v in range(n):
-            xs[j, v] = s[j, v] + dt * k3[j, v]
-    derivative_block(xs, cmd, p, force, air, mass_scale, inertia_scale, k4, tmp, n)
-    for j in range(STATE_SIZE):
-        for v in range(n):
-            s[j, v] += dt / 6.0 * (k1[j, v] + 2.0 * k2[j, v] + 2.0 * k3[j, v] + k4[j, v])
+            s[j, v] += dt / 6.0 * (k[0, j, v] + 2.0 * k[1, j, v] + 2.0 * k[2, j, v] + k[3, j, v])
     for v in range(n):
         if s[Z, v] < 0.0:
             if s[DZ, v] < -CRASH_SPEED:
@@ -433,29 +431,28 @@ def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k1, k2, k3, 
             s[DPSI, v] = 0.0
 
 
-@row
+@inline
 def load_column(values, out, v):
     """Copy ``values (k,)`` into column ``v`` of ``out (k, lanes)``."""
     for j in range(values.shape[0]):
         out[j, v] = values[j]
 
 
-@row
+@inline
 def store_column(block, v, out):
     """Copy column ``v`` of ``block (k, lanes)`` into ``out (k,)``."""
     for j in range(out.shape[0]):
         out[j] = block[j, v]
 
 
-@row
+@inline
 def rk4_scratch(lanes):
-    """Scratch ``k1``–``k4``, ``xs`` and ``tmp`` of :func:`rk4_block` for ``lanes`` lanes."""
-    return (np.empty((STATE_SIZE, lanes)), np.empty((STATE_SIZE, lanes)),
-            np.empty((STATE_SIZE, lanes)), np.empty((STATE_SIZE, lanes)),
-            np.empty((STATE_SIZE, lanes)), np.empty((T_SIZE, lanes)))
+    """Scratch ``k``, ``xs`` and ``tmp`` of :func:`rk4_block` for ``lanes`` lanes."""
+    return (np.empty((4, STATE_SIZE, lanes)), np.empty((STATE_SIZE, lanes)),
+            np.empty((T_SIZE, lanes)))
 
 
-@row
+@inline
 def derivative_row(
     x: np.ndarray,
     omega_cmd: np.ndarray,
@@ -504,7 +501,7 @@ def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
         p = np.empty((plant.shape[1], LANES))
         f = np.empty((3, LANES))
         w = np.empty((3, LANES))
-        k1, k2, k3, k4, xs, tmp = rk4_scratch(LANES)
+        k, xs, tmp = rk4_scratch(LANES)
         ones = np.ones(LANES)
         hit = np.zeros(LANES, dtype=np.bool_)
         for v in range(lanes):
@@ -515,7 +512,7 @@ def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
             load_column(force_ext[r], f, v)
             load_column(air[r], w, v)
         for _ in range(n_steps):
-            rk4_block(s, cmd, p, f, w, ones, ones, dt, k1, k2, k3, k4, xs, tmp, lanes, hit)
+            rk4_block(s, cmd, p, f, w, ones, ones, dt, k, xs, tmp, lanes, hit)
         for v in range(lanes):
             store_column(s, v, state[lo + v])
             crashed[lo + v] = hit[v]

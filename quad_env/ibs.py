@@ -39,7 +39,7 @@ from quad_env.dynamics import (
     Z,
     wrap_angle,
 )
-from quad_env.jit import row
+from quad_env.jit import inline
 from quad_env.mixer import mix_row
 from quad_env.params import N_G, N_IXX, N_IYY, N_IZZ, N_JTP, N_MASS
 from quad_env.references import reference_row
@@ -121,7 +121,7 @@ PAPER_GAINS = IBSGains()
 """The paper's attitude and altitude gains with our position gains (2, 0.5, 1)."""
 
 
-@row
+@inline
 def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
     """Roll and pitch [rad] that point the thrust along the world force (fx, fy, fz) at yaw ψ.
 
@@ -136,7 +136,7 @@ def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, 
     return phi, theta
 
 
-@row
+@inline
 def ibs_row(
     x: np.ndarray,
     t: float,

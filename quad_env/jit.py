@@ -1,44 +1,54 @@
 """How the compiled core is built: one numba decorator per role, so every part compiles alike.
 
-* :data:`kernel` — a compiled function called from Python (a batch loop or a helper).
-* :data:`row` — a piece of a kernel's inner loop (the plant's block stages, RK4, the IBS, the
-  mixer, the reference, the wind), inlined into its callers at numba-IR level. Left as calls,
-  every compiled call increfs and decrefs each array argument with an atomic instruction
-  (≈ 70 per physics step in the row-by-row kernel this replaced), and on two threads sharing
-  one batch array those contend for one cache line; inlined, numba prunes most of them. An
-  inlined call *inside* a loop that should vectorise still brings its argument refcounts into
-  the loop body, so the plant's stages each own their loop over the lanes
+* :data:`kernel` — a compiled function called from Python (a batch loop or a helper), or a
+  large piece of one called from several kernels (then compiled once and shared by all of
+  them, e.g. the serial and parallel builds of one batch loop).
+* :data:`inline` — a piece of a kernel's inner loop (the plant's stages, the IBS, the mixer,
+  the reference, the wind), inlined into its callers at numba-IR level. Left as calls, every
+  compiled call increfs and decrefs each array argument with an atomic instruction (≈ 70 per
+  physics step in the row-by-row kernel this replaced), and on two threads sharing one batch
+  array those contend for one cache line; inlined, numba prunes most of them. An inlined call
+  *inside* a loop that should vectorise still brings its argument refcounts into the loop
+  body, so the plant's stages each own their loop over the lanes
   (:func:`quad_env.dynamics.derivative_block`). Inlining changes no arithmetic: results are
-  bit-identical. A row function called from Python (tests, helpers) compiles on its own.
+  bit-identical. Each call site is a copy to compile, so large pieces called at several sites
+  are kernels instead. An inlined function called from Python compiles on its own.
 * :func:`serial_and_parallel` — one batch loop built twice, on one core and on all.
 
 All roles use numpy's error model (division by zero gives inf/NaN, caught by the kernels'
 finiteness checks, instead of raising inside a compiled loop) and numba's on-disk cache.
 
-numba stamps a cached function with its own source file only: after an edit of a row
-function in one module, a kernel in another module would load its cached machine code with the
-old row inlined. :func:`stamp_package_caches` (run on import) adds the digest of all of this
-package's sources to the stamp of every cached function defined in it, wherever numba keeps
-the cache (in the tree, ``NUMBA_CACHE_DIR`` or the per-user directory); an entry written from
-other sources — by an older checkout, or by a process still running older code — is then
-recompiled instead of loaded. It uses numba's cache-locator classes (not public API); should a
-numba release drop them, :func:`drop_stale_cache` empties the in-tree cache on a source change
-instead.
+**The cache is keyed to the package's sources.** numba stamps a cached function with its own
+source file only: after an edit of an inlined function in one module, a kernel in another
+module would load its cached machine code with the old body inlined. On import, this module
+points numba's documented cache directory setting (``NUMBA_CACHE_DIR``) at a folder named by
+the digest of all of this package's sources, before any compiled function is defined: an edit
+anywhere gives a new, empty folder, so nothing compiled from other sources is ever loaded.
+The folder lies under the directory you set in ``NUMBA_CACHE_DIR`` if you set one, else in the
+package's ``__pycache__`` (or ``~/.cache/quadfibs`` where that is not writable); folders of
+earlier sources there are deleted. The setting holds for the whole process (other numba code
+cached in it is keyed the same way) and passes to subprocesses (``QUADFIBS_CACHE_BASE`` keeps
+the base), which key their own folders by their own sources.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
+import sys
+import tempfile
 import types
 import warnings
 from pathlib import Path
 
 import numba as nb
+from numba.core import config
 
 PACKAGE = Path(__file__).resolve().parent
-STAMP = "numba-sources.sha256"
-"""File in the package's ``__pycache__`` holding the digest of the sources the cache is for."""
+BASE_ENV = "QUADFIBS_CACHE_BASE"
+"""Environment variable holding the directory the digest-named cache folders live in."""
+PREFIX = "numba-"
 
 
 def sources_digest(package: Path = PACKAGE) -> str:
@@ -50,71 +60,60 @@ def sources_digest(package: Path = PACKAGE) -> str:
     return h.hexdigest()
 
 
-def _stamped(base: type, package: Path, digest: str) -> type:
-    """A numba cache locator like ``base`` for functions of ``package``, its stamp + digest."""
-
-    class PackageStamped(base):
-        @classmethod
-        def from_function(cls, py_func, py_file):
-            if Path(py_file).resolve().parent != package:
-                return None
-            return super().from_function(py_func, py_file)
-
-        def get_source_stamp(self):
-            return (super().get_source_stamp(), digest)
-
-    PackageStamped.__name__ = PackageStamped.__qualname__ = f"PackageStamped{base.__name__}"
-    return PackageStamped
-
-
-def stamp_package_caches(package: Path = PACKAGE) -> bool:
-    """Key every cached numba function of ``package`` to the digest of all its sources.
-
-    Returns False (and changes nothing) if this numba has no cache-locator classes to extend.
-    """
+def _writable(path: Path) -> bool:
     try:
-        from numba.core import caching
-
-        impl = caching.CacheImpl
-        bases = (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator,
-                 caching.UserWideCacheLocator)
-        locators = list(impl._locator_classes)
-    except AttributeError:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError:
         return False
+    return True
+
+
+def cache_base(package: Path = PACKAGE) -> tuple[Path, bool]:
+    """The directory holding the digest folders, and whether it is the package's own.
+
+    ``QUADFIBS_CACHE_BASE`` (set by a parent process), else ``NUMBA_CACHE_DIR`` as the user
+    set it, else the package's ``__pycache__``, else ``$XDG_CACHE_HOME/quadfibs``.
+    """
+    for name in (BASE_ENV, "NUMBA_CACHE_DIR"):
+        if os.environ.get(name):
+            return Path(os.environ[name]), False
+    own = package / "__pycache__"
+    if _writable(own):
+        return own, True
+    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return home / "quadfibs", False
+
+
+def prune(base: Path, keep: Path) -> None:
+    """Delete digest folders in ``base`` other than ``keep``, and earlier releases' loose files."""
+    for old in base.glob(f"{PREFIX}*"):
+        if old != keep and old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+    for loose in [*base.glob("*.nbi"), *base.glob("*.nbc"), base / "numba-sources.sha256"]:
+        loose.unlink(missing_ok=True)
+
+
+def key_cache_to(package: Path = PACKAGE) -> Path:
+    """Point numba's cache at ``<base>/numba-<digest of package's sources>``; return it.
+
+    Functions defined after the call are cached there (:func:`cache_base` says where the base
+    is). In the package's own ``__pycache__``, the folders of other digests are deleted.
+    """
     package = package.resolve()
-    ours = [_stamped(base, package, sources_digest(package)) for base in bases]
-    impl._locator_classes = ours + locators
-    return True
+    base, own = cache_base(package)
+    folder = base / f"{PREFIX}{sources_digest(package)[:16]}"
+    if own:
+        prune(base, folder)
+    os.environ[BASE_ENV] = str(base)
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    config.reload_config()
+    return folder
 
 
-def drop_stale_cache(package: Path = PACKAGE) -> bool:
-    """Delete the package's numba cache files if its sources changed; True if it did.
-
-    The fallback of :func:`stamp_package_caches`: it manages only the in-tree cache (the
-    package's ``__pycache__``), not ``NUMBA_CACHE_DIR`` or the per-user cache directory.
-    """
-    cache = package / "__pycache__"
-    digest = sources_digest(package)
-    stamp = cache / STAMP
-    try:
-        if stamp.read_text() == digest:
-            return False
-    except OSError:
-        pass
-    try:
-        for path in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
-            path.unlink(missing_ok=True)
-        cache.mkdir(exist_ok=True)
-        tmp = cache / f"{STAMP}.{os.getpid()}"
-        tmp.write_text(digest)
-        os.replace(tmp, stamp)
-    except OSError:
-        return False
-    return True
-
-
-if not stamp_package_caches():
-    drop_stale_cache()
+CACHE_DIR = key_cache_to()
+"""Where this process's compiled kernels are cached."""
 
 if nb.config.USING_SVML:
     # With Intel's SVML numba vectorises the plant's trigonometry loop with SVML's sin/cos
@@ -123,11 +122,35 @@ if nb.config.USING_SVML:
     warnings.warn("numba is using Intel SVML: QuadFIBS's batch = loop bit-for-bit guarantee "
                   "needs NUMBA_DISABLE_INTEL_SVML=1 in the environment", stacklevel=2)
 
-kernel = nb.njit(cache=True, error_model="numpy")
-"""Decorator: a compiled function called from Python."""
+COMPILE_SECONDS = 40
+"""About how long the first run compiles the simulation kernels on 2 cores [s] (measured
+with ``python -m experiments.bench_compile``; docs/benchmarks.md)."""
+_announced = False
 
-row = nb.njit(cache=True, error_model="numpy", inline="always")
-"""Decorator: a per-vehicle function inlined into the kernels that call it."""
+
+def announce_compile(function: str) -> bool:
+    """Say once per process, on stderr, that the kernels compile if ``function`` is not cached.
+
+    ``function`` is ``module.qualname`` of the kernel that takes longest to compile.
+
+    Returns True if it printed.
+    """
+    global _announced
+    if _announced:
+        return False
+    _announced = True
+    if any(CACHE_DIR.rglob(f"{function}-*.nbi")):
+        return False
+    print(f"quadfibs: compiling the simulation kernels for this machine, first run only "
+          f"(about {COMPILE_SECONDS} s); cached in {CACHE_DIR}", file=sys.stderr, flush=True)
+    return True
+
+
+kernel = nb.njit(cache=True, error_model="numpy")
+"""Decorator: a compiled function called from Python, or a large one shared by kernels."""
+
+inline = nb.njit(cache=True, error_model="numpy", inline="always")
+"""Decorator: a per-vehicle or per-block function inlined into the kernels that call it."""
 
 
 def serial_and_parallel(fn):
@@ -135,6 +158,7 @@ def serial_and_parallel(fn):
 
     The parallel build gets its own function name: numba's on-disk cache is keyed by the
     function's name and line, so two builds of one function would share (and swap) entries.
+    Keep the loop thin and its body in a :data:`kernel`: that body then compiles once.
     """
     clone = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel",
                                fn.__defaults__, fn.__closure__)

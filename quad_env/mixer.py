@@ -9,11 +9,11 @@ import math
 
 import numpy as np
 
-from quad_env.jit import kernel, row
+from quad_env.jit import inline, kernel
 from quad_env.params import N_ARM, N_B, N_D, N_OMEGA_MAX, N_OMEGA_MIN, NOMINAL_SIZE
 
 
-@row
+@inline
 def rotor_map(w1: float, w2: float, w3: float, w4: float, b: float, arm: float, d: float):
     """(U1, U2, U3, U4) from squared rotor speeds wᵢ = Ωᵢ² [rad²/s²]."""
     return (
@@ -24,7 +24,7 @@ def rotor_map(w1: float, w2: float, w3: float, w4: float, b: float, arm: float, 
     )
 
 
-@row
+@inline
 def mix_row(u: np.ndarray, nominal: np.ndarray, omega_out: np.ndarray, u_out: np.ndarray) -> bool:
     """Rotor speeds for the command ``u (4,)``, clipped to the limits; returns True if clipped.
 

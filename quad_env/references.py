@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from quad_env.jit import kernel, row
+from quad_env.jit import inline, kernel
 
 N_SINES = 4
 """Sinusoids per axis."""
@@ -27,7 +27,7 @@ REF_SIZE = 4 + 3 * N_SINES
 AXES = ("x", "y", "z", "psi")
 
 
-@row
+@inline
 def reference_row(coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
     """Evaluate one reference ``coeffs (4, REF_SIZE)`` at ``t`` [s] into ``out (3, 4)``.
 

@@ -36,7 +36,7 @@ from quad_env.dynamics import (
     store_column,
 )
 from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
-from quad_env.jit import kernel, row, serial_and_parallel
+from quad_env.jit import announce_compile, inline, kernel, serial_and_parallel
 from quad_env.params import (
     DEFAULT_PARAMS,
     P_TAU1,
@@ -145,7 +145,7 @@ def pack_disturbance(
     return d
 
 
-@row
+@inline
 def _external_force(dist: np.ndarray, t: float, out: np.ndarray) -> None:
     if dist[D_WIND_ON] <= t < dist[D_WIND_OFF]:
         for a in range(3):
@@ -180,7 +180,7 @@ def external_force(dist: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
-@row
+@inline
 def _air_velocity(dist, coef, turb, t, out):
     """Air velocity over the control period starting at ``t`` [s]: mean + turbulence."""
     if dist[D_WIND_ON] <= t < dist[D_WIND_OFF]:
@@ -193,7 +193,7 @@ def _air_velocity(dist, coef, turb, t, out):
         out[2] = 0.0
 
 
-@nb.njit(cache=True)
+@kernel
 def _air_record(dist, coef, turb, dt, steps, out):
     for r in range(dist.shape[0]):
         for k in range(steps):
@@ -225,109 +225,120 @@ def air_velocity(dist: np.ndarray, control_dt: float, steps: int) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@kernel
 def _init_turbulence(coef, dist, rows, turb):
     for r in rows:
         turbulence.init_row(coef[r], np.int64(dist[r, D_TURB_KEY]), turb[r])
 
 
+@kernel
+def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
+                   n_sub, n_rk4, u_out, sat_out, turb_coef, turb):
+    """Advance block ``b`` (rows b·LANES … b·LANES + LANES − 1) by one control period.
+
+    The body of :func:`_advance`, compiled once for its serial and parallel builds.
+    """
+    n = state.shape[0]
+    # One block of up to LANES running vehicles: the IBS per vehicle, the plant and RK4
+    # for the block at once (dynamics.rk4_block), in structure-of-arrays scratch.
+    rows = np.empty(LANES, dtype=np.int64)
+    lanes = 0
+    for r in range(b * LANES, min(n, (b + 1) * LANES)):
+        if status[r] == STATUS_OK:
+            rows[lanes] = r
+            lanes += 1
+    if lanes == 0:
+        return
+    s = np.empty((STATE_SIZE, LANES))
+    cmd = np.empty((4, LANES))
+    p = np.empty((plant.shape[1], LANES))
+    force = np.empty((3, LANES))
+    air = np.empty((3, LANES))
+    ms = np.ones(LANES)
+    js = np.ones(LANES)
+    k, xs, tmp = rk4_scratch(LANES)
+    crashed = np.zeros(LANES, dtype=np.bool_)
+    steps = np.empty(LANES, dtype=np.int64)
+    n_sat = np.zeros(LANES, dtype=np.int64)
+    running = np.ones(LANES, dtype=np.bool_)
+    codes = np.full(LANES, STATUS_OK, dtype=np.int64)
+    u_app = np.zeros((4, LANES))
+    x = np.empty(STATE_SIZE)
+    ref_buf = np.empty((3, 4))
+    u_cmd = np.empty(4)
+    omega_cmd = np.empty(4)
+    applied = np.empty(4)
+    f = np.empty(3)
+    w = np.empty(3)
+    for v in range(lanes):
+        r = rows[v]
+        load_column(state[r], s, v)
+        load_column(plant[r], p, v)
+        steps[v] = step[r]
+        # Wind (force and air) and gusts are held over the control period.
+        _external_force(dist[r], step[r] * dt, f)
+        _air_velocity(dist[r], turb_coef[r], turb[r], step[r] * dt, w)
+        for j in range(3):
+            force[j, v] = f[j]
+            air[j, v] = w[j]
+    n_running = lanes
+    for _ in range(n_sub):
+        if n_running == 0:
+            break
+        for v in range(lanes):
+            if not running[v]:
+                continue
+            r = rows[v]
+            t = steps[v] * dt
+            store_column(s, v, x)
+            if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
+                       omega_cmd, applied):
+                n_sat[v] += 1
+            for i in range(4):
+                cmd[i, v] = omega_cmd[i]
+                u_app[i, v] = applied[i]
+            if t >= dist[r, D_MASS_TIME]:
+                ms[v] = dist[r, D_MASS_SCALE]
+                js[v] = dist[r, D_INERTIA_SCALE]
+            crashed[v] = False
+        for _ in range(n_rk4):
+            rk4_block(s, cmd, p, force, air, ms, js, dt / n_rk4, k, xs, tmp,
+                      lanes, crashed)
+        for v in range(lanes):
+            if not running[v]:
+                continue
+            steps[v] += 1
+            finite = True
+            for j in range(STATE_SIZE):
+                if not math.isfinite(s[j, v]):
+                    finite = False
+            if not finite:
+                codes[v] = STATUS_NONFINITE
+            elif crashed[v]:
+                codes[v] = STATUS_CRASHED
+            if codes[v] != STATUS_OK:
+                # Stopped here: keep this state (the lane keeps computing, unread).
+                running[v] = False
+                n_running -= 1
+                store_column(s, v, state[rows[v]])
+    for v in range(lanes):
+        r = rows[v]
+        if running[v]:
+            store_column(s, v, state[r])
+        for i in range(4):
+            u_out[r, i] = u_app[i, v]
+        sat_out[r] = n_sat[v] / n_sub
+        period = step[r] // n_sub
+        step[r] = steps[v]
+        status[r] = codes[v]
+        turbulence.step_row(turb_coef[r], np.int64(dist[r, D_TURB_KEY]), period, turb[r])
+
+
 def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
              n_sub, n_rk4, u_out, sat_out, turb_coef, turb):
-    n = state.shape[0]
-    for b in nb.prange((n + LANES - 1) // LANES):
-        # One block of up to LANES running vehicles: the IBS per vehicle, the plant and RK4
-        # for the block at once (dynamics.rk4_block), in structure-of-arrays scratch.
-        rows = np.empty(LANES, dtype=np.int64)
-        lanes = 0
-        for r in range(b * LANES, min(n, (b + 1) * LANES)):
-            if status[r] == STATUS_OK:
-                rows[lanes] = r
-                lanes += 1
-        if lanes == 0:
-            continue
-        s = np.empty((STATE_SIZE, LANES))
-        cmd = np.empty((4, LANES))
-        p = np.empty((plant.shape[1], LANES))
-        force = np.empty((3, LANES))
-        air = np.empty((3, LANES))
-        ms = np.ones(LANES)
-        js = np.ones(LANES)
-        k1, k2, k3, k4, xs, tmp = rk4_scratch(LANES)
-        crashed = np.zeros(LANES, dtype=np.bool_)
-        steps = np.empty(LANES, dtype=np.int64)
-        n_sat = np.zeros(LANES, dtype=np.int64)
-        running = np.ones(LANES, dtype=np.bool_)
-        codes = np.full(LANES, STATUS_OK, dtype=np.int64)
-        u_app = np.zeros((4, LANES))
-        x = np.empty(STATE_SIZE)
-        ref_buf = np.empty((3, 4))
-        u_cmd = np.empty(4)
-        omega_cmd = np.empty(4)
-        applied = np.empty(4)
-        f = np.empty(3)
-        w = np.empty(3)
-        for v in range(lanes):
-            r = rows[v]
-            load_column(state[r], s, v)
-            load_column(plant[r], p, v)
-            steps[v] = step[r]
-            # Wind (force and air) and gusts are held over the control period.
-            _external_force(dist[r], step[r] * dt, f)
-            _air_velocity(dist[r], turb_coef[r], turb[r], step[r] * dt, w)
-            for j in range(3):
-                force[j, v] = f[j]
-                air[j, v] = w[j]
-        n_running = lanes
-        for _ in range(n_sub):
-            if n_running == 0:
-                break
-            for v in range(lanes):
-                if not running[v]:
-                    continue
-                r = rows[v]
-                t = steps[v] * dt
-                store_column(s, v, x)
-                if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
-                           omega_cmd, applied):
-                    n_sat[v] += 1
-                for i in range(4):
-                    cmd[i, v] = omega_cmd[i]
-                    u_app[i, v] = applied[i]
-                if t >= dist[r, D_MASS_TIME]:
-                    ms[v] = dist[r, D_MASS_SCALE]
-                    js[v] = dist[r, D_INERTIA_SCALE]
-                crashed[v] = False
-            for _ in range(n_rk4):
-                rk4_block(s, cmd, p, force, air, ms, js, dt / n_rk4, k1, k2, k3, k4, xs, tmp,
-                          lanes, crashed)
-            for v in range(lanes):
-                if not running[v]:
-                    continue
-                steps[v] += 1
-                finite = True
-                for j in range(STATE_SIZE):
-                    if not math.isfinite(s[j, v]):
-                        finite = False
-                if not finite:
-                    codes[v] = STATUS_NONFINITE
-                elif crashed[v]:
-                    codes[v] = STATUS_CRASHED
-                if codes[v] != STATUS_OK:
-                    # Stopped here: keep this state (the lane keeps computing, unread).
-                    running[v] = False
-                    n_running -= 1
-                    store_column(s, v, state[rows[v]])
-        for v in range(lanes):
-            r = rows[v]
-            if running[v]:
-                store_column(s, v, state[r])
-            for i in range(4):
-                u_out[r, i] = u_app[i, v]
-            sat_out[r] = n_sat[v] / n_sub
-            period = step[r] // n_sub
-            step[r] = steps[v]
-            status[r] = codes[v]
-            turbulence.step_row(turb_coef[r], np.int64(dist[r, D_TURB_KEY]), period, turb[r])
+    for b in nb.prange((state.shape[0] + LANES - 1) // LANES):
+        _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nominal, gains,
+                       dt, n_sub, n_rk4, u_out, sat_out, turb_coef, turb)
 
 
 _advance_serial, _advance_parallel = serial_and_parallel(_advance)
@@ -431,6 +442,7 @@ class ClosedLoop:
         self.turb = np.zeros((n, turbulence.STATE_SIZE))
         """Dryden filter states per row."""
         self._kernel = _advance_parallel if n >= PARALLEL_MIN_BATCH else _advance_serial
+        announce_compile("simulator._advance_block")
 
     @property
     def time(self) -> np.ndarray:

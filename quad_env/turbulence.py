@@ -27,12 +27,11 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 from scipy.special import gammainc
 
 from quad_env import portable
-from quad_env.jit import row
+from quad_env.jit import inline, kernel
 
 FT = 0.3048
 """One foot [m] (the military specifications are written in feet)."""
@@ -194,14 +193,14 @@ def discretise(sigma: np.ndarray, length: np.ndarray, speed: np.ndarray, mean_ai
     return coef
 
 
-@nb.njit(cache=True, inline="always")
+@inline
 def _mix(z):
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
-@nb.njit(cache=True)
+@kernel
 def gaussian(key: int, step: int, component: int) -> float:
     """Standard normal number for (key, step, component), a pure function of the three."""
     c = np.uint64(step) * np.uint64(16) + np.uint64(component)
@@ -212,7 +211,7 @@ def gaussian(key: int, step: int, component: int) -> float:
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@nb.njit(cache=True)
+@kernel
 def init_row(coef: np.ndarray, key: int, x: np.ndarray) -> None:
     """Draw the stationary initial filter state ``x (5,)`` of one row."""
     for j in range(STATE_SIZE):
@@ -226,7 +225,7 @@ def init_row(coef: np.ndarray, key: int, x: np.ndarray) -> None:
         x[2 + 2 * axis] = coef[k0 + 10] * gaussian(key, 0, _INIT + 2 + 2 * axis)
 
 
-@row
+@inline
 def step_row(coef: np.ndarray, key: int, step: int, x: np.ndarray) -> None:
     """Advance one row's filter state ``x (5,)`` by one sample, with the noise of ``step``."""
     if coef[K_ON] == 0.0:
@@ -243,7 +242,7 @@ def step_row(coef: np.ndarray, key: int, step: int, x: np.ndarray) -> None:
         x[i + 1] = coef[k0 + 2] * a + coef[k0 + 3] * b + coef[k0 + 5] * z1 + coef[k0 + 6] * z2
 
 
-@row
+@inline
 def velocity_row(coef: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     """Add the turbulence velocity of state ``x`` to ``out (3,)`` [m/s, world frame]."""
     if coef[K_ON] == 0.0:
@@ -258,7 +257,7 @@ def velocity_row(coef: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     out[2] += w
 
 
-@nb.njit(cache=True)
+@kernel
 def _record(coef, keys, steps, out):
     x = np.empty(STATE_SIZE)
     for r in range(coef.shape[0]):

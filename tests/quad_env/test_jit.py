@@ -1,4 +1,4 @@
-"""The numba cache guard: a kernel never runs machine code compiled from older sources."""
+"""The numba cache: keyed to the package's sources, so no kernel runs stale machine code."""
 
 from __future__ import annotations
 
@@ -6,93 +6,121 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
-import pytest
+import numba
 
 from quad_env import jit
 
-
-def _package(tmp_path):
-    (tmp_path / "a.py").write_text("x = 1\n")
-    (tmp_path / "b.py").write_text("y = 2\n")
-    cache = tmp_path / "__pycache__"
-    cache.mkdir()
-    return cache
-
-
-def _fill(cache):
-    for name in ("a.kernel-10.py311.nbi", "a.kernel-10.py311.1.nbc", "b.cpython-311.pyc"):
-        (cache / name).write_text("cached")
-
-
-def test_cache_is_kept_while_the_sources_are_unchanged(tmp_path):
-    cache = _package(tmp_path)
-    assert jit.drop_stale_cache(tmp_path)  # no stamp yet: nothing can be trusted
-    _fill(cache)
-    assert not jit.drop_stale_cache(tmp_path)
-    assert sorted(p.name for p in cache.iterdir()) == sorted(
-        ["a.kernel-10.py311.nbi", "a.kernel-10.py311.1.nbc", "b.cpython-311.pyc", jit.STAMP])
-
-
-def test_editing_any_source_drops_the_numba_files_only(tmp_path):
-    cache = _package(tmp_path)
-    jit.drop_stale_cache(tmp_path)
-    _fill(cache)
-    (tmp_path / "b.py").write_text("y = 3\n")  # an edit in another module than the kernel's
-    assert jit.drop_stale_cache(tmp_path)
-    assert sorted(p.name for p in cache.iterdir()) == ["b.cpython-311.pyc", jit.STAMP]
-    assert (cache / jit.STAMP).read_text() == jit.sources_digest(tmp_path)
+PACKAGE_ROOT = Path(jit.__file__).resolve().parent.parent
 
 
 def test_the_digest_covers_names_and_contents(tmp_path):
-    _package(tmp_path)
+    (tmp_path / "a.py").write_text("x = 1\n")
     before = jit.sources_digest(tmp_path)
+    (tmp_path / "a.py").write_text("x = 2\n")
+    edited = jit.sources_digest(tmp_path)
     (tmp_path / "a.py").rename(tmp_path / "c.py")
-    assert jit.sources_digest(tmp_path) != before
+    assert len({before, edited, jit.sources_digest(tmp_path)}) == 3
 
 
-def _two_module_package(root, register: bool):
-    """A package whose cached kernel (kern.g) inlines a row function of another module."""
+def test_prune_keeps_the_current_folder_and_foreign_files(tmp_path):
+    keep = tmp_path / "numba-aaaa"
+    for folder in (keep, tmp_path / "numba-bbbb"):
+        folder.mkdir()
+        (folder / "x.nbi").write_text("cached")
+    for name in ("old.kernel-10.py311.nbi", "old.kernel-10.py311.1.nbc", "numba-sources.sha256",
+                 "mod.cpython-311.pyc"):
+        (tmp_path / name).write_text("old")
+    jit.prune(tmp_path, keep)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mod.cpython-311.pyc", "numba-aaaa"]
+    assert (keep / "x.nbi").exists()
+
+
+def test_this_process_caches_in_the_folder_of_its_sources_digest():
+    assert jit.CACHE_DIR.name == f"numba-{jit.sources_digest()[:16]}"
+    assert numba.config.CACHE_DIR == str(jit.CACHE_DIR) == os.environ["NUMBA_CACHE_DIR"]
+    from quad_env.task import TrackingTask
+
+    TrackingTask(1, "hover")  # its kernels are compiled or loaded by now in this session
+    import numpy as np
+
+    from quad_env import references
+
+    references.evaluate(references.hover(1), np.zeros(1))
+    assert list(jit.CACHE_DIR.rglob("references._reference_batch-*.nbi"))
+
+
+def _two_module_package(root: Path) -> Path:
+    """A package whose cached kernel (kern.g) inlines a function of another module."""
     pkg = root / "pkgx"
     pkg.mkdir()
-    (pkg / "__init__.py").write_text(textwrap.dedent(f"""
+    (pkg / "__init__.py").write_text(textwrap.dedent("""
         from pathlib import Path
         from quad_env import jit
-        if {register}:
-            jit.stamp_package_caches(Path(__file__).parent)
+        FOLDER = jit.key_cache_to(Path(__file__).parent)
     """))
-    (pkg / "rows.py").write_text("from quad_env.jit import row\n\n\n@row\ndef f(x):\n"
+    (pkg / "rows.py").write_text("from quad_env.jit import inline\n\n\n@inline\ndef f(x):\n"
                                  "    return x + 1.0\n")
     (pkg / "kern.py").write_text("from pkgx.rows import f\nfrom quad_env.jit import kernel\n\n\n"
                                  "@kernel\ndef g(x):\n    return f(x)\n")
     return pkg
 
 
-def _g_of_one(root) -> float:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), *sys.path])}
-    env.pop("NUMBA_CACHE_DIR", None)
-    out = subprocess.run([sys.executable, "-c", "import pkgx.kern as k; print(k.g(1.0))"],
-                         cwd=root, env=env, capture_output=True, text=True, timeout=300)
+def _run(root: Path, code: str, **env_vars: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", jit.BASE_ENV)}
+    env.update(env_vars)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), str(PACKAGE_ROOT), *sys.path])
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True,
+                         text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    return float(out.stdout.split()[-1])
+    return out
 
 
-@pytest.mark.parametrize("register", [True, False])
-def test_an_edit_in_another_module_recompiles_the_cached_kernel(tmp_path, register):
-    """With the package stamp, editing the inlined row recompiles the kernel; without it, numba
-    loads the stale machine code (the hazard the stamp exists for)."""
-    pkg = _two_module_package(tmp_path, register)
-    assert _g_of_one(tmp_path) == 2.0
-    assert list((pkg / "__pycache__").glob("kern.g-*.nbi"))  # cached
+_G = "import pkgx, pkgx.kern as k; print(k.g(1.0), sum(k.g.stats.cache_hits.values()), pkgx.FOLDER)"
+
+
+def test_an_edit_in_another_module_recompiles_and_an_unchanged_tree_loads(tmp_path):
+    pkg = _two_module_package(tmp_path)
+    base = tmp_path / "base"
+
+    def g_of_one():
+        value, hits, folder = _run(tmp_path, _G, QUADFIBS_CACHE_BASE=str(base)).stdout.split()
+        return float(value), int(hits), Path(folder)
+
+    value, hits, folder = g_of_one()
+    assert (value, hits) == (2.0, 0)
+    assert folder.parent == base and list(folder.rglob("kern.g-*.nbi"))
+    assert g_of_one()[:2] == (2.0, 1)  # unchanged sources: loaded from the cache
     (pkg / "rows.py").write_text((pkg / "rows.py").read_text().replace("1.0", "2.0"))
-    assert _g_of_one(tmp_path) == (3.0 if register else 2.0)
+    value, hits, edited = g_of_one()
+    assert (value, hits) == (3.0, 0) and edited != folder
 
 
-def test_quad_env_kernels_are_stamped_with_the_package_digest():
-    from numba.core import caching
+def test_a_user_cache_dir_is_the_base_and_subprocesses_keep_it(tmp_path):
+    user = tmp_path / "mine"
+    code = ("import os, subprocess, sys; from quad_env import jit; print(jit.CACHE_DIR); "
+            "print(subprocess.run([sys.executable, '-c', 'from quad_env import jit; "
+            "print(jit.CACHE_DIR)'], capture_output=True, text=True).stdout.strip())")
+    parent, child = _run(tmp_path, code, NUMBA_CACHE_DIR=str(user)).stdout.split()
+    assert Path(parent) == Path(child) == user / f"numba-{jit.sources_digest()[:16]}"
 
-    from quad_env.simulator import _advance_serial
 
-    locator = caching.FunctionCache(_advance_serial.py_func)._impl.locator
-    assert type(locator).__name__.startswith("PackageStamped")
-    assert locator.get_source_stamp()[1] == jit.sources_digest()
+def test_the_first_run_says_it_compiles_once_and_a_warm_run_says_nothing(tmp_path):
+    import numpy as np
+
+    from quad_env.simulator import ClosedLoop
+
+    ClosedLoop(1).advance(np.zeros((1, 4)))  # this process's cache now holds the kernel
+    code = "from quad_env.simulator import ClosedLoop; ClosedLoop(1); ClosedLoop(2)"
+    cold = _run(tmp_path, code, QUADFIBS_CACHE_BASE=str(tmp_path / "empty")).stderr
+    assert cold.count("compiling the simulation kernels") == 1, cold
+    warm = _run(tmp_path, code, QUADFIBS_CACHE_BASE=str(jit.CACHE_DIR.parent)).stderr
+    assert "compiling" not in warm, warm
+
+
+def test_no_private_numba_names_in_the_package():
+    for path in sorted(Path(jit.__file__).parent.glob("*.py")):
+        text = path.read_text()
+        for name in ("numba.core.caching", "_locator_classes", "CacheImpl", "config._"):
+            assert name not in text, f"{path.name} uses numba's private {name}"
