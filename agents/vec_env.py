@@ -18,8 +18,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
 from agents.action_filter import filter_alpha, filter_step
 from agents.config import TrainConfig
+from quad_env.reward import RewardConfig
 from quad_env.seeds import training_seeds
-from quad_env.task import RewardConfig
 from quad_env.vector_env import QuadFIBSVectorEnv
 
 

@@ -7,9 +7,10 @@ from gymnasium.envs.registration import register, registry
 
 from quad_env.ibs import PAPER_GAINS, IBSGains
 from quad_env.params import DEFAULT_PARAMS, DESIGN_PARAMS, PlantModel, QuadParams
+from quad_env.reward import RewardConfig
 from quad_env.scenarios import SCENARIOS, Scenario, get_scenario
 from quad_env.simulator import ClosedLoop, Rates
-from quad_env.task import RewardConfig, TrackingTask
+from quad_env.task import TrackingTask
 
 ENV_ID = "QuadFIBS-v0"
 

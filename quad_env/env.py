@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_env.dynamics import X, Y, Z
-from quad_env.task import DEFAULT_ACTION_SCALE, TrackingTask
+from quad_env.task import DEFAULT_ACTION_SCALE, T_NONE, TrackingTask
 
 
 class QuadFIBSEnv(gym.Env):
@@ -60,7 +60,10 @@ class QuadFIBSEnv(gym.Env):
     r = ½ exp(−‖e_xyz‖ / 3 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking
     terms give 1 for perfect tracking, keep a slope out to the 10–15 m divergence limit and reward
     centimetre precision; a termination subtracts 10 (see ``RewardConfig``; its optional
-    ``action_rate_weight`` also charges ‖a_k − a_{k−1}‖², off by default).
+    ``action_rate_weight`` also charges ‖a_k − a_{k−1}‖², off by default). ``info`` carries the
+    terms as added — ``reward_tracking``, ``reward_yaw``, ``reward_effort``,
+    ``reward_action_rate``, ``reward_termination`` — which sum to the reward; the function is
+    ``quad_env.reward.step_reward``.
 
     ## Starting State
     Randomised scenarios start on the reference: its position and velocity at t = 0, the
@@ -140,16 +143,21 @@ class QuadFIBSEnv(gym.Env):
     def step(self, action):
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step(): no episode is running")
-        self.task.step(action, single=True)
+        task = self.task
+        task.step(action, single=True)
         if self.render_mode is not None:
-            self._trail.append(self.task.loop.state[0, [X, Y, Z]].copy())
+            self._trail.append(task.loop.state[0, [X, Y, Z]].copy())
         if self.render_mode == "human":
             self.render()
-        return (self._obs(), float(self.task.reward[0]), bool(self.task.terminated[0]),
-                bool(self.task.truncated[0]), self.task.info_row(0))
+        terminated = bool(task.code[0] != T_NONE)
+        truncated = not terminated and bool(task.elapsed[0] >= task.max_episode_steps)
+        return self._obs(), float(task.reward[0]), terminated, truncated, task.info_row(0)
 
     def _obs(self) -> np.ndarray:
-        return self.task.noisy_obs(self._rows, [self.np_random])[0].astype(np.float32)
+        task = self.task
+        if task.scenario.sensor_noise > 0:
+            return task.noisy_obs(self._rows, [self.np_random])[0].astype(np.float32)
+        return task.obs[0].astype(np.float32)
 
     def render(self):
         if self.render_mode is None:

@@ -8,7 +8,6 @@ Gymnasium envs are thin shells around it; the evaluator drives it directly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -31,9 +30,17 @@ from quad_env.dynamics import (
     wrap_angle,
 )
 from quad_env.ibs import PAPER_GAINS, IBSGains
-from quad_env.jit import serial_and_parallel
+from quad_env.jit import kernel, serial_and_parallel
 from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
 from quad_env.references import reference_row
+from quad_env.reward import (
+    C_MAX_ERROR,
+    C_MAX_TILT,
+    TERMS,
+    RewardConfig,
+    pack_config,
+    step_reward,
+)
 from quad_env.scenarios import Scenario, get_scenario
 from quad_env.simulator import STATUS_CRASHED, STATUS_NONFINITE, ClosedLoop, EpisodeSpec, Rates
 
@@ -71,53 +78,6 @@ TERMINATION_REASONS = ("", "crash", "nonfinite", "tilt", "tracking_error")
 T_NONE, T_CRASH, T_NONFINITE, T_TILT, T_ERROR = range(5)
 
 
-@dataclass(frozen=True)
-class RewardConfig:
-    """r = (1 − w_f)·exp(−‖e_xyz‖/s) + w_f·exp(−‖e_xyz‖/s_f) − w_ψ|e_ψ| − w_a‖a‖².
-
-    Minus a penalty on termination. The tracking terms lie in (0, 1]: the coarse one keeps a
-    slope at metre-size errors (a clipped quadratic would go flat exactly where wind pushes the
-    vehicle), the fine one rewards centimetre precision. The yaw and effort terms can make a
-    step's reward slightly negative (≥ −0.35), far less than the termination penalty.
-    """
-
-    error_scale: float = 3.0
-    """Position error s of the coarse exponential tracking term [m] (slope up to ≈ 10 m)."""
-    fine_error_scale: float = 0.1
-    """Position error s_f of the fine exponential tracking term [m]."""
-    fine_weight: float = 0.5
-    """Share w_f of the fine term [-]."""
-    yaw_weight: float = 0.1
-    """Weight w_ψ of |e_ψ| [1/rad]."""
-    effort_weight: float = 0.01
-    """Weight w_a of the squared action norm [-]."""
-    action_rate_weight: float = 0.0
-    """Weight w_Δ of the squared action change per control step ‖a_k − a_{k−1}‖² [-]
-    (0: off, the v0 reward; a penalty on chattering residuals)."""
-    termination_penalty: float = 10.0
-    """Subtracted on a crash, excessive tilt or tracking error [-]."""
-    max_tilt: float = math.radians(80.0)
-    """Tilt beyond which the episode terminates [rad]."""
-
-    def __post_init__(self) -> None:
-        for name in ("error_scale", "fine_error_scale"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
-                raise ValueError(f"RewardConfig.{name} must be finite and > 0")
-        if not 0.0 <= self.fine_weight <= 1.0:
-            raise ValueError("RewardConfig.fine_weight must be in [0, 1]")
-        for name in ("yaw_weight", "effort_weight", "termination_penalty",
-                     "action_rate_weight"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
-                raise ValueError(f"RewardConfig.{name} must be finite and >= 0")
-        if not 0 < self.max_tilt < math.pi:
-            raise ValueError("RewardConfig.max_tilt must be in (0, π) rad")
-
-
-# Packed reward/termination config read by the compiled observer (one slot each).
-C_ERROR_SCALE, C_YAW_WEIGHT, C_EFFORT_WEIGHT, C_PENALTY, C_MAX_TILT, C_MAX_ERROR = range(6)
-C_FINE_SCALE, C_FINE_WEIGHT, C_RATE_WEIGHT = 6, 7, 8
-CONFIG_SIZE = 9
-
 # Observation layout beyond the 8 tracking errors (names and units in OBS_NAMES, OBS_UNITS).
 O_PHI, O_THETA, O_DPHI, O_DTHETA, O_DPSI = range(8, 13)
 O_REF_ACC = 13
@@ -131,23 +91,8 @@ O_PSI = 24
 O_ROTOR_FORCE = 25
 
 
-def pack_config(reward: RewardConfig, max_error: float) -> np.ndarray:
-    """The ``(CONFIG_SIZE,)`` vector the compiled observer reads (slots ``C_*``)."""
-    cfg = np.empty(CONFIG_SIZE)
-    cfg[C_ERROR_SCALE] = reward.error_scale
-    cfg[C_YAW_WEIGHT] = reward.yaw_weight
-    cfg[C_EFFORT_WEIGHT] = reward.effort_weight
-    cfg[C_PENALTY] = reward.termination_penalty
-    cfg[C_MAX_TILT] = reward.max_tilt
-    cfg[C_MAX_ERROR] = max_error
-    cfg[C_FINE_SCALE] = reward.fine_error_scale
-    cfg[C_FINE_WEIGHT] = reward.fine_weight
-    cfg[C_RATE_WEIGHT] = reward.action_rate_weight
-    return cfg
-
-
 def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight, status, cfg,
-             obs, err, reward, code):
+             obs, err, reward, terms, code):
     for r in nb.prange(state.shape[0]):
         ref_buf = np.empty((3, 4))
         x = state[r]
@@ -184,19 +129,7 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
             # The body z axis (third column of R) carries the applied thrust U1.
             for j in range(3):
                 o[O_ROTOR_FORCE + j] = u_applied[r, 0] * rot[j, 2]
-        pos2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
-        a2 = 0.0
-        da2 = 0.0
-        for j in range(4):
-            a2 += prev_action[r, j] * prev_action[r, j]
-            da2 += action_change[r, j] * action_change[r, j]
-        dist = math.sqrt(pos2)
-        w_fine = cfg[C_FINE_WEIGHT]
-        rew = ((1.0 - w_fine) * math.exp(-dist / cfg[C_ERROR_SCALE])
-               + w_fine * math.exp(-dist / cfg[C_FINE_SCALE])
-               - cfg[C_YAW_WEIGHT] * abs(e[3]) - cfg[C_EFFORT_WEIGHT] * a2)
-        if cfg[C_RATE_WEIGHT] != 0.0:
-            rew -= cfg[C_RATE_WEIGHT] * da2
+        dist = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         c = T_NONE
         if status[r] == STATUS_CRASHED:
             c = T_CRASH
@@ -210,17 +143,37 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
             # Never let a NaN state travel into an observation.
             for j in range(o.shape[0]):
                 o[j] = 0.0
-            rew = 0.0
-        if c != T_NONE:
-            rew -= cfg[C_PENALTY]
-        reward[r] = rew
+        reward[r] = step_reward(e, prev_action[r], action_change[r], c != T_NONE,
+                                c == T_NONFINITE, cfg, terms[r])
         code[r] = c
 
 
 _observe_serial, _observe_parallel = serial_and_parallel(_observe)
 
 
-@nb.njit(cache=True)
+@kernel
+def _take_action(raw, scale, prev, change, comp, elapsed):
+    """Take ``raw (n, 4)``, clipped to [-1, 1], as the step's action (updated in place).
+
+    The action change goes into ``change``, the action into ``prev``, its physical compensation
+    into ``comp``; ``elapsed`` counts the step. Changes nothing and returns False if an entry
+    of ``raw`` is not finite.
+    """
+    for r in range(raw.shape[0]):
+        for j in range(4):
+            if not math.isfinite(raw[r, j]):
+                return False
+    for r in range(raw.shape[0]):
+        for j in range(4):
+            a = min(max(raw[r, j], -1.0), 1.0)
+            change[r, j] = a - prev[r, j]
+            prev[r, j] = a
+            comp[r, j] = a * scale[j]
+        elapsed[r] += 1
+    return True
+
+
+@kernel
 def _clip_finite(a, out):
     for r in range(a.shape[0]):
         for j in range(a.shape[1]):
@@ -298,10 +251,14 @@ class TrackingTask:
         self._weight = float(self.loop.nominal[N_MASS] * self.loop.nominal[N_G])
         self.prev_action = np.zeros((n, 4))
         self.action_change = np.zeros((n, 4))
+        self.compensation = np.zeros((n, 4))
+        """The last step's physical compensation ``(n, 4)``: action × ``action_scale``."""
         self.elapsed = np.zeros(n, dtype=np.int64)
         self.obs = np.zeros((n, self.obs_dim), dtype=np.float64)
         self.error = np.zeros((n, 8))
         self.reward = np.zeros(n)
+        self.reward_terms = np.zeros((n, len(TERMS)))
+        """The reward's terms per row (quad_env.reward.TERMS), summing to ``reward``."""
         self.code = np.zeros(n, dtype=np.int64)
         self.noise_std = self.scenario.noise_std
 
@@ -320,6 +277,7 @@ class TrackingTask:
         self.loop.reset(spec, rows)
         self.prev_action[rows] = 0.0
         self.action_change[rows] = 0.0
+        self.compensation[rows] = 0.0
         self.elapsed[rows] = 0
         self._evaluate()
         # A reset never terminates: limits are judged from the first step on.
@@ -329,34 +287,43 @@ class TrackingTask:
         """One episode of the scenario drawn from ``rng``, inside this IBS's tilt authority."""
         return self.scenario.sample(rng, 1, self.params, self.loop.gains.max_tilt)
 
-    def check_action(self, action: np.ndarray, single: bool = False) -> np.ndarray:
-        """Validate ``action`` — ``(4,)`` if ``single`` else ``(n, 4)``; clip it to [-1, 1].
-
-        Raises:
-            ValueError: for a wrong shape or NaN/inf entries.
-        """
+    def _as_action(self, action, single: bool) -> np.ndarray:
+        """``action`` checked for shape and type, as float64 ``(n, 4)`` (a view if it can)."""
         a = np.asarray(action)
         expected = (4,) if single else (self.n, 4)
         if a.shape != expected:
             raise ValueError(
                 f"action must be shaped {expected} (ΔFx, ΔFy, ΔFz, ΔMψ in [-1, 1]); got {a.shape}"
             )
-        if single:
-            a = a.reshape(1, 4)
         if a.dtype.kind not in "fiu":
             raise ValueError(f"action must be numeric; got dtype {a.dtype}")
+        if single:
+            a = a.reshape(1, 4)
+        return a.astype(np.float64, copy=False)
+
+    def check_action(self, action: np.ndarray, single: bool = False) -> np.ndarray:
+        """Validate ``action`` — ``(4,)`` if ``single`` else ``(n, 4)``; clip it to [-1, 1].
+
+        Raises:
+            ValueError: for a wrong shape or NaN/inf entries.
+        """
+        a = self._as_action(action, single)
         out = np.empty((self.n, 4))
-        if not _clip_finite(a.astype(np.float64, copy=False), out):
+        if not _clip_finite(a, out):
             raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
         return out
 
     def step(self, action: np.ndarray, single: bool = False) -> None:
-        """Advance every row by one control period under ``action (n, 4)`` in [-1, 1]."""
-        a = self.check_action(action, single)
-        self.loop.advance(a * self.action_scale)
-        self.action_change = a - self.prev_action
-        self.prev_action = a
-        self.elapsed += 1
+        """Advance every row by one control period under ``action (n, 4)`` in [-1, 1].
+
+        ``single``: ``action`` is one row's ``(4,)`` (``n`` = 1). Finite entries outside
+        [-1, 1] are clipped; a wrong shape or NaN/inf raises ``ValueError`` before any change.
+        """
+        a = self._as_action(action, single)
+        if not _take_action(a, self.action_scale, self.prev_action, self.action_change,
+                            self.compensation, self.elapsed):
+            raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
+        self.loop.advance(self.compensation)
         self._evaluate()
 
     def _evaluate(self) -> None:
@@ -364,8 +331,7 @@ class TrackingTask:
         observe = _observe_parallel if self.n >= PARALLEL_MIN_BATCH else _observe_serial
         observe(loop.state, loop.ref, loop.step_count, self.rates.physics_dt, loop.u_applied,
                  self.prev_action, self.action_change, self._weight, loop.status, self._cfg,
-                 self.obs, self.error,
-                 self.reward, self.code)
+                 self.obs, self.error, self.reward, self.reward_terms, self.code)
 
     @property
     def terminated(self) -> np.ndarray:
@@ -388,21 +354,38 @@ class TrackingTask:
 
         ``tracking_error`` (8,) as the observation's first entries, ``ibs_command`` U applied
         (N, N·m), ``compensation`` (N, N, N, N·m), ``saturation`` (fraction of physics steps
-        with a rotor at its limit), ``time`` [s].
+        with a rotor at its limit), ``time`` [s], and the reward's terms
+        ``reward_tracking``, ``reward_yaw``, ``reward_effort``, ``reward_action_rate``,
+        ``reward_termination`` (:data:`quad_env.reward.TERMS`; they sum to the reward).
         """
-        return {
+        info = {
             "tracking_error": self.error[rows].copy(),
             "ibs_command": self.loop.u_applied[rows].copy(),
-            "compensation": self.prev_action[rows] * self.action_scale,
+            "compensation": self.compensation[rows].copy(),
             "saturation": self.loop.saturation[rows].copy(),
             "time": self.loop.step_count[rows] * self.rates.physics_dt,
         }
+        terms = self.reward_terms[rows]
+        for k, name in enumerate(TERMS):
+            info[f"reward_{name}"] = terms[..., k].copy()
+        return info
 
     def info_row(self, r: int) -> dict:
-        """:meth:`info` of one row, plus ``termination_reason`` when it terminated."""
-        info = self.info(r)
-        info["saturation"] = float(info["saturation"])
-        info["time"] = float(info["time"])
-        if self.code[r] != T_NONE:
-            info["termination_reason"] = TERMINATION_REASONS[self.code[r]]
+        """:meth:`info` of one row, scalars as floats.
+
+        Plus ``termination_reason`` when the row terminated.
+        """
+        loop = self.loop
+        info = {
+            "tracking_error": self.error[r].copy(),
+            "ibs_command": loop.u_applied[r].copy(),
+            "compensation": self.compensation[r].copy(),
+            "saturation": float(loop.saturation[r]),
+            "time": float(loop.step_count[r] * self.rates.physics_dt),
+        }
+        for name, value in zip(TERMS, self.reward_terms[r].tolist(), strict=True):
+            info[f"reward_{name}"] = value
+        code = self.code[r]
+        if code != T_NONE:
+            info["termination_reason"] = TERMINATION_REASONS[code]
         return info

@@ -265,7 +265,9 @@ def test_unseeded_resets_continue_the_generator():
 def test_info_contents_and_termination_reason():
     env = QuadFIBSEnv(scenario=TIGHT, max_episode_steps=30)
     obs, info = env.reset(seed=0)
-    assert set(info) == {"tracking_error", "ibs_command", "compensation", "saturation", "time"}
+    assert set(info) == {"tracking_error", "ibs_command", "compensation", "saturation", "time",
+                         "reward_tracking", "reward_yaw", "reward_effort", "reward_action_rate",
+                         "reward_termination"}
     assert info["time"] == 0.0
     rng = np.random.default_rng(0)
     terminated = False

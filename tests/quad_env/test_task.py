@@ -398,3 +398,40 @@ def test_action_rate_penalty_charges_the_change_of_action():
         previous = a
     with pytest.raises(ValueError, match="action_rate_weight"):
         RewardConfig(action_rate_weight=-1.0)
+
+
+def test_reward_terms_in_info_sum_to_the_reward_and_follow_the_formula():
+    """info["reward_<term>"] (MuJoCo v5's convention) add up to the reward bit for bit."""
+    import gymnasium as gym
+
+    from quad_env.dynamics import X
+    from quad_env.reward import TERMS
+
+    env = gym.make("QuadFIBS-v0", scenario="train",
+                   reward=RewardConfig(action_rate_weight=0.3)).unwrapped
+    _, info = env.reset(seed=3)
+    assert [k for k in info if k.startswith("reward_")] == [f"reward_{t}" for t in TERMS]
+    rng = np.random.default_rng(0)
+    previous = np.zeros(4)
+    for _ in range(60):
+        a = rng.uniform(-1.2, 1.2, 4)
+        _, reward, terminated, _, info = env.step(a)
+        clipped = np.clip(a, -1, 1)
+        e = info["tracking_error"]
+        total = 0.0
+        for t in TERMS:
+            total += info[f"reward_{t}"]
+        assert total == reward
+        expected = _expected_reward(e[None], clipped[None], w_a=0.0)[0] + 0.1 * abs(e[3])
+        assert info["reward_tracking"] == pytest.approx(expected, abs=1e-12)
+        assert info["reward_yaw"] == pytest.approx(-0.1 * abs(e[3]), abs=1e-15)
+        assert info["reward_effort"] == pytest.approx(-0.01 * np.sum(clipped**2), abs=1e-15)
+        assert info["reward_action_rate"] == pytest.approx(
+            -0.3 * np.sum((clipped - previous) ** 2), abs=1e-14)
+        assert info["reward_termination"] == (-10.0 if terminated else 0.0)
+        previous = clipped
+    env.task.loop.state[0, X] += 50.0  # far off the reference: the next step terminates
+    _, reward, terminated, _, info = env.step(np.zeros(4))
+    assert terminated and info["termination_reason"] == "tracking_error"
+    assert info["reward_termination"] == -10.0
+    assert sum(info[f"reward_{t}"] for t in TERMS) == pytest.approx(reward, abs=0)

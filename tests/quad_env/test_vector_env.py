@@ -13,7 +13,9 @@ from quad_env.env import QuadFIBSEnv
 from quad_env.vector_env import QuadFIBSVectorEnv
 
 ENV_ID = "QuadFIBS-v0"
-INFO_KEYS = ("tracking_error", "ibs_command", "compensation", "saturation", "time")
+INFO_KEYS = ("tracking_error", "ibs_command", "compensation", "saturation", "time",
+             "reward_tracking", "reward_yaw", "reward_effort", "reward_action_rate",
+             "reward_termination")
 
 # Terminates (5 cm error limit) within a few steps under random actions.
 TIGHT = Scenario("test-tight", duration=2.0, trajectories=("circle", "hover"), max_error=0.05)
