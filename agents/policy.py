@@ -307,24 +307,34 @@ class PPOCompensator:
                 raise CheckpointError(
                     f"normalisation {str(stats)!r} unreadable ({_first_line(exc)})"
                 ) from None
-        obs_dim = int(model.observation_space.shape[0])
-        inferred = {v: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
         meta = _read_run_meta(p.parent)
-        observation = meta.get("observation", inferred)
         history = meta.get("history", 1)
-        if (observation not in OBSERVATION_MODES
-                or OBSERVATION_MODES[observation] * history != obs_dim):
-            raise CheckpointError(
-                f"checkpoint {str(p)!r} takes {obs_dim} observation entries, which fits no "
-                f"observation mode ({OBSERVATION_MODES}) with its history ({history}) or "
-                "disagrees with its manifest"
-            )
+        observation = observation_mode(int(model.observation_space.shape[0]), meta, history,
+                                       f"checkpoint {str(p)!r}")
         # A zip without a manifest was trained at the env's default scale (its one source).
         config = export_config(model, norm, observation=observation,
                                action_scale=meta.get("action_scale", DEFAULT_ACTION_SCALE),
                                action_filter_tau=meta.get("action_filter_tau", 0.0),
                                history=history)
         return cls(policy_layers(model), config)
+
+
+def observation_mode(obs_dim: int, meta: dict, history: int, source: str) -> str:
+    """The observation mode of a model taking ``obs_dim`` inputs: its manifest's, else inferred.
+
+    Raises:
+        CheckpointError: if no mode (times ``history`` stacked frames) gives ``obs_dim``, or the
+            manifest's mode does not.
+    """
+    inferred = {v * history: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
+    observation = meta.get("observation", inferred)
+    if (observation not in OBSERVATION_MODES
+            or OBSERVATION_MODES[observation] * history != obs_dim):
+        raise CheckpointError(
+            f"{source} takes {obs_dim} observation entries, which fits no observation mode "
+            f"({OBSERVATION_MODES}) with its history ({history}) or disagrees with its manifest"
+        )
+    return observation
 
 
 def sb3_algorithm(zip_path: Path) -> str | None:

@@ -25,6 +25,7 @@ from agents.policy import (
     _DummyVec,
     _read_run_meta,
     export_config,
+    observation_mode,
     policy_layers,
     sb3_algorithm,
 )
@@ -122,13 +123,8 @@ def load_sb3(path: str | Path):
     except Exception as exc:
         raise CheckpointError(f"sb3:{path}: {algorithm.upper()} model unreadable "
                               f"({type(exc).__name__}: {exc})") from None
-    obs_dim = int(model.observation_space.shape[0])
     meta = _read_run_meta(p.parent)
-    inferred = {v: k for k, v in OBSERVATION_MODES.items()}.get(obs_dim)
-    observation = meta.get("observation", inferred)
-    if observation not in OBSERVATION_MODES or OBSERVATION_MODES[observation] != obs_dim:
-        raise CheckpointError(f"sb3:{path}: takes {obs_dim} observation entries, which fits no "
-                              f"observation mode ({OBSERVATION_MODES})")
+    observation = observation_mode(int(model.observation_space.shape[0]), meta, 1, f"sb3:{path}:")
     if model.action_space.shape != (4,):
         raise CheckpointError(f"sb3:{path}: acts in {model.action_space}; the compensation "
                               "slot takes 4 actions in [-1, 1]")
