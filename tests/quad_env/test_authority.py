@@ -85,16 +85,6 @@ def test_a_reference_below_the_floor_is_outside_authority():
 RANDOMISED = (*TRAIN_SCENARIOS, *EVAL_SCENARIOS)
 
 
-@pytest.mark.parametrize("name", RANDOMISED)
-def test_every_draw_of_a_randomised_family_is_inside_authority(name):
-    s = get_scenario(name)
-    spec = s.sample(np.random.default_rng(3), 200)
-    req = requirement(spec, s.duration)
-    assert np.all(req.tilt <= TILT_MARGIN * LIMIT)
-    assert np.all(req.thrust <= 0.8 * req.thrust_max)
-    assert np.all(req.min_altitude >= 1.0)
-
-
 @pytest.mark.parametrize("name", BEYOND_SCENARIOS)
 def test_the_beyond_authority_family_is_beyond_it(name):
     s = get_scenario(name)
@@ -102,14 +92,14 @@ def test_the_beyond_authority_family_is_beyond_it(name):
     assert np.all((req.tilt > LIMIT) | (req.thrust > req.thrust_max))
 
 
-def test_authority_holds_for_every_named_scenario():
+def test_unfiltered_scenarios_are_where_they_say():
     for s in SCENARIOS.values():
         req = requirement(s.sample(np.random.default_rng(0), 20), s.duration)
+        # The sampler itself keeps "inside" draws inside (re-checking its own rule proves
+        # nothing; test_feasibility flies them). The others are not filtered:
         if s.authority == "beyond":
             assert not req.inside(LIMIT).any(), s.name
-        elif s.authority == "inside":
-            assert req.inside(LIMIT).all(), s.name
-        else:  # the paper's runs: within the limits (paper-wind needs 36.3° of 45°)
+        elif s.authority != "inside":  # the paper's runs (paper-wind needs 36.3° of 45°)
             assert np.all(req.tilt <= LIMIT) and np.all(req.thrust <= req.thrust_max), s.name
 
 
