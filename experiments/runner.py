@@ -35,6 +35,7 @@ from experiments.records import (
 from experiments.report import (
     report_markdown,
 )
+from quad_env.disturbance import air_velocity
 from quad_env.metrics import METRIC_NAMES
 from quad_env.rollout import Rollout, rollout, rollout_many
 from quad_env.scenarios import (
@@ -48,7 +49,6 @@ from quad_env.scenarios import (
     get_scenario,
 )
 from quad_env.seeds import TEST_SEED, check_evaluation_seeds
-from quad_env.simulator import air_velocity
 from quad_env.task import TrackingTask
 
 DEFAULT_SUITE = (*PAPER_SCENARIOS, *TRAIN_SCENARIOS, *EVAL_SCENARIOS, *AIR_SCENARIOS,

@@ -32,17 +32,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_env import dynamics, portable, references
-from quad_env.params import P_B, P_G, P_MASS, P_OMEGA_MAX, P_THRUST_SCALE
-from quad_env.simulator import (
+from quad_env.disturbance import (
     D_AIR,
     D_MASS_SCALE,
     D_MASS_TIME,
     D_TURB_SIGMA,
     D_WIND_OFF,
     D_WIND_ON,
-    EpisodeSpec,
     external_force,
 )
+from quad_env.params import P_B, P_G, P_MASS, P_OMEGA_MAX, P_THRUST_SCALE
+from quad_env.simulator import EpisodeSpec
 from quad_env.turbulence import wind_axis
 
 TILT_MARGIN = 0.8
@@ -106,8 +106,9 @@ def trim_table() -> tuple[np.ndarray, np.ndarray]:
     plant: hub forces, rolling moments, translational lift, body drag); the tilt it settles at,
     or inf where it cannot hold the hover. Measured once per process (≈ 1 s).
     """
+    from quad_env.disturbance import no_disturbance
     from quad_env.params import DEFAULT_PARAMS, pack_plant
-    from quad_env.simulator import ClosedLoop, no_disturbance
+    from quad_env.simulator import ClosedLoop
 
     n = TRIM_SPEEDS.size
     loop = ClosedLoop(n, DEFAULT_PARAMS)

@@ -25,6 +25,7 @@ import numpy as np
 
 from quad_env import portable, references, turbulence
 from quad_env.authority import requirement
+from quad_env.disturbance import N_GUST_SINES, pack_disturbance
 from quad_env.dynamics import (
     DPSI,
     DX,
@@ -55,7 +56,7 @@ from quad_env.params import (
     QuadParams,
     pack_plant,
 )
-from quad_env.simulator import N_GUST_SINES, EpisodeSpec, pack_disturbance
+from quad_env.simulator import EpisodeSpec
 
 TRAJECTORIES = ("paper", "paper-steps", "hover", "circle", "helix", "figure8", "random")
 """Trajectory families a scenario can draw from (a family listed twice is drawn twice as often).

@@ -18,11 +18,11 @@ from scipy import signal
 
 from baselines.dob import DEFAULT_DOB_GAINS, DisturbanceObserver, DOBGains, NominalModel
 from experiments.compensators import make_compensator, make_dob
+from quad_env.disturbance import D_MASS_SCALE, external_force
 from quad_env.dynamics import PSI
 from quad_env.params import DEFAULT_PARAMS, PlantModel
 from quad_env.rollout import rollout
 from quad_env.scenarios import Scenario
-from quad_env.simulator import D_MASS_SCALE, external_force
 from quad_env.task import OBS_EXTENDED, TrackingTask
 
 SEED = 2_000_000  # validation seeds, never the test stream

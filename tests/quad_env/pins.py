@@ -116,8 +116,9 @@ def _episodes() -> dict[str, np.ndarray]:
     from gymnasium.utils import seeding
 
     from quad_env.authority import trim_table
+    from quad_env.disturbance import turbulence_coef
     from quad_env.scenarios import SCENARIOS
-    from quad_env.simulator import Rates, turbulence_coef
+    from quad_env.simulator import Rates
 
     out = {}
     dt = Rates().control_dt

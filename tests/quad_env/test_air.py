@@ -12,11 +12,12 @@ from scipy.signal import welch
 from baselines import ZeroCompensator
 from quad_env import turbulence
 from quad_env.authority import requirement, trim_table
+from quad_env.disturbance import D_AIR, D_TURB_KEY, pack_disturbance
 from quad_env.dynamics import DX, DY, DZ, INFLOW, OMEGA, PHI, PSI, THETA, Z, derivative
 from quad_env.params import DEFAULT_PARAMS, pack_plant
 from quad_env.rollout import rollout
 from quad_env.scenarios import Scenario, get_scenario
-from quad_env.simulator import D_AIR, D_TURB_KEY, ClosedLoop, pack_disturbance
+from quad_env.simulator import ClosedLoop
 from quad_env.task import TrackingTask
 
 PLANT = pack_plant(DEFAULT_PARAMS)
@@ -236,7 +237,7 @@ def test_bad_wind_parameters_raise_clear_errors():
 
 
 def test_air_velocity_record_is_what_the_closed_loop_flies_through():
-    from quad_env.simulator import air_velocity
+    from quad_env.disturbance import air_velocity
 
     scen = Scenario("t-window", duration=6.0, trajectories=("hover",), air_speed=(4.0, 4.0),
                     turbulence_wind6=(10.0, 10.0), wind_on=(2.0, 2.0),

@@ -7,6 +7,7 @@ import pytest
 
 from quad_env import references
 from quad_env.authority import TILT_MARGIN, requirement
+from quad_env.disturbance import D_MASS_SCALE, D_MASS_TIME, D_WIND, no_disturbance
 from quad_env.ibs import PAPER_GAINS
 from quad_env.params import DEFAULT_PARAMS, pack_plant
 from quad_env.scenarios import (
@@ -17,14 +18,7 @@ from quad_env.scenarios import (
     Scenario,
     get_scenario,
 )
-from quad_env.simulator import (
-    D_MASS_SCALE,
-    D_MASS_TIME,
-    D_WIND,
-    ClosedLoop,
-    EpisodeSpec,
-    no_disturbance,
-)
+from quad_env.simulator import ClosedLoop, EpisodeSpec
 
 G = DEFAULT_PARAMS.vehicle.gravity
 LIMIT = PAPER_GAINS.max_tilt

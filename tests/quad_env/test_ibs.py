@@ -17,6 +17,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from quad_env import dynamics, references
+from quad_env.disturbance import no_disturbance
 from quad_env.ibs import (
     G_COS_TILT,
     G_MAX_TILT,
@@ -29,7 +30,7 @@ from quad_env.ibs import (
     ibs_row,
 )
 from quad_env.params import DESIGN_PARAMS, pack_nominal, pack_plant
-from quad_env.simulator import ClosedLoop, EpisodeSpec, Rates, no_disturbance
+from quad_env.simulator import ClosedLoop, EpisodeSpec, Rates
 
 # State layout (docs/model.md / quad_env.dynamics docstring), written out rather than imported.
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)

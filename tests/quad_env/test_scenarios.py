@@ -8,6 +8,19 @@ import numpy as np
 import pytest
 
 from quad_env import references
+from quad_env.disturbance import (
+    D_AIR,
+    D_GUST,
+    D_INERTIA_SCALE,
+    D_MASS_SCALE,
+    D_MASS_TIME,
+    D_TURB_KEY,
+    D_TURB_SIGMA,
+    D_WIND,
+    D_WIND_OFF,
+    D_WIND_ON,
+    N_GUST_SINES,
+)
 from quad_env.dynamics import static_inflow
 from quad_env.params import (
     DEFAULT_PARAMS,
@@ -26,19 +39,6 @@ from quad_env.scenarios import (
     TRAIN_SCENARIOS,
     Scenario,
     get_scenario,
-)
-from quad_env.simulator import (
-    D_AIR,
-    D_GUST,
-    D_INERTIA_SCALE,
-    D_MASS_SCALE,
-    D_MASS_TIME,
-    D_TURB_KEY,
-    D_TURB_SIGMA,
-    D_WIND,
-    D_WIND_OFF,
-    D_WIND_ON,
-    N_GUST_SINES,
 )
 
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)

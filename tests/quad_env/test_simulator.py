@@ -15,6 +15,16 @@ from gymnasium.utils import seeding
 from baselines.fuzzy import PAPER_FUZZY_GAINS, FuzzyCompensator
 from baselines.zero import ZeroCompensator
 from quad_env import dynamics, references
+from quad_env.disturbance import (
+    D_MASS_SCALE,
+    D_MASS_TIME,
+    D_WIND,
+    D_WIND_OFF,
+    D_WIND_ON,
+    DIST_SIZE,
+    external_force_row,
+    no_disturbance,
+)
 from quad_env.ibs import PAPER_GAINS
 from quad_env.params import (
     DEFAULT_PARAMS,
@@ -26,12 +36,6 @@ from quad_env.params import (
 from quad_env.rollout import rollout
 from quad_env.scenarios import get_scenario
 from quad_env.simulator import (
-    D_MASS_SCALE,
-    D_MASS_TIME,
-    D_WIND,
-    D_WIND_OFF,
-    D_WIND_ON,
-    DIST_SIZE,
     PARALLEL_MIN_BATCH,
     STATUS_CRASHED,
     STATUS_NONFINITE,
@@ -39,8 +43,6 @@ from quad_env.simulator import (
     ClosedLoop,
     EpisodeSpec,
     Rates,
-    _external_force,
-    no_disturbance,
 )
 from quad_env.task import DEFAULT_ACTION_SCALE, TrackingTask
 
@@ -197,7 +199,7 @@ def test_paper_wind_force_window_is_10_to_40_seconds():
     out = np.empty(3)
     for t, expected in ((0.0, 0.0), (9.999, 0.0), (10.0, 1.0), (25.0, 1.0), (39.999, 1.0),
                         (40.0, 0.0), (49.0, 0.0)):
-        _external_force(dist, t, out)
+        external_force_row(dist, t, out)
         np.testing.assert_array_equal(out, np.array([10.0, 10.0, -10.0]) * expected, err_msg=t)
 
 
