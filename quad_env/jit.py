@@ -25,10 +25,10 @@ points numba's documented cache directory setting (``NUMBA_CACHE_DIR``) at a fol
 the digest of all of this package's sources, before any compiled function is defined: an edit
 anywhere gives a new, empty folder, so nothing compiled from other sources is ever loaded.
 The folder lies under the directory you set in ``NUMBA_CACHE_DIR`` if you set one, else in the
-package's ``__pycache__`` (or ``~/.cache/quadfibs`` where that is not writable); folders of
-earlier sources there are deleted. The setting holds for the whole process (other numba code
-cached in it is keyed the same way) and passes to subprocesses (``QUADFIBS_CACHE_BASE`` keeps
-the base), which key their own folders by their own sources.
+package's ``__pycache__`` (or ``~/.cache/quadfibs`` where that is not writable); there, all but
+the two most recently used folders of other sources are deleted. The setting holds for the
+whole process (other numba code cached in it is keyed the same way) and passes to subprocesses
+(``QUADFIBS_CACHE_BASE`` keeps the base), which key their own folders by their own sources.
 """
 
 from __future__ import annotations
@@ -86,11 +86,16 @@ def cache_base(package: Path = PACKAGE) -> tuple[Path, bool]:
     return home / "quadfibs", False
 
 
-def prune(base: Path, keep: Path) -> None:
-    """Delete digest folders in ``base`` other than ``keep``, and earlier releases' loose files."""
-    for old in base.glob(f"{PREFIX}*"):
-        if old != keep and old.is_dir():
-            shutil.rmtree(old, ignore_errors=True)
+def prune(base: Path, keep: Path, spare: int = 2) -> None:
+    """Delete the digest folders in ``base`` but ``keep`` and the ``spare`` latest others.
+
+    The spares serve a second checkout or a job still running older sources. Loose cache files
+    of earlier releases go too.
+    """
+    others = sorted((p for p in base.glob(f"{PREFIX}*") if p != keep and p.is_dir()),
+                    key=lambda p: p.stat().st_mtime, reverse=True)
+    for old in others[spare:]:
+        shutil.rmtree(old, ignore_errors=True)
     for loose in [*base.glob("*.nbi"), *base.glob("*.nbc"), base / "numba-sources.sha256"]:
         loose.unlink(missing_ok=True)
 
@@ -99,7 +104,7 @@ def key_cache_to(package: Path = PACKAGE) -> Path:
     """Point numba's cache at ``<base>/numba-<digest of package's sources>``; return it.
 
     Functions defined after the call are cached there (:func:`cache_base` says where the base
-    is). In the package's own ``__pycache__``, the folders of other digests are deleted.
+    is). In the package's own ``__pycache__``, older folders of other digests are deleted.
     """
     package = package.resolve()
     base, own = cache_base(package)

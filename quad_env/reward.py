@@ -65,19 +65,13 @@ C_ERROR_SCALE, C_YAW_WEIGHT, C_EFFORT_WEIGHT, C_PENALTY, C_MAX_TILT, C_MAX_ERROR
 C_FINE_SCALE, C_FINE_WEIGHT, C_RATE_WEIGHT = 6, 7, 8
 CONFIG_SIZE = 9
 
-
-# Packed reward/termination config read by the compiled observer (one slot each).
-C_ERROR_SCALE, C_YAW_WEIGHT, C_EFFORT_WEIGHT, C_PENALTY, C_MAX_TILT, C_MAX_ERROR = range(6)
-C_FINE_SCALE, C_FINE_WEIGHT, C_RATE_WEIGHT = 6, 7, 8
-CONFIG_SIZE = 9
-
 TERMS = ("tracking", "yaw", "effort", "action_rate", "termination")
 """The reward's terms in order, each as added (penalties ≤ 0); ``info["reward_<term>"]``.
 
 ``tracking`` = (1 − w_f)·exp(−‖e_xyz‖/s) + w_f·exp(−‖e_xyz‖/s_f), ``yaw`` = −w_ψ|e_ψ|,
 ``effort`` = −w_a‖a‖², ``action_rate`` = −w_Δ‖a_k − a_{k−1}‖², ``termination`` = −penalty on
 the step that terminates. Their sum, added in this order, is the reward bit for bit."""
-R_TRACKING, R_YAW, R_EFFORT, R_RATE, R_TERMINATION = range(len(TERMS))
+TERM_TRACKING, TERM_YAW, TERM_EFFORT, TERM_RATE, TERM_TERMINATION = range(len(TERMS))
 
 
 def pack_config(reward: RewardConfig, max_error: float) -> np.ndarray:
@@ -118,14 +112,14 @@ def step_reward(e, action, action_change, terminated, nonfinite, cfg, terms):
             a2 += action[j] * action[j]
             da2 += action_change[j] * action_change[j]
         w_fine = cfg[C_FINE_WEIGHT]
-        terms[R_TRACKING] = ((1.0 - w_fine) * math.exp(-dist / cfg[C_ERROR_SCALE])
+        terms[TERM_TRACKING] = ((1.0 - w_fine) * math.exp(-dist / cfg[C_ERROR_SCALE])
                              + w_fine * math.exp(-dist / cfg[C_FINE_SCALE]))
-        terms[R_YAW] = -(cfg[C_YAW_WEIGHT] * abs(e[3]))
-        terms[R_EFFORT] = -(cfg[C_EFFORT_WEIGHT] * a2)
+        terms[TERM_YAW] = -(cfg[C_YAW_WEIGHT] * abs(e[3]))
+        terms[TERM_EFFORT] = -(cfg[C_EFFORT_WEIGHT] * a2)
         if cfg[C_RATE_WEIGHT] != 0.0:
-            terms[R_RATE] = -(cfg[C_RATE_WEIGHT] * da2)
+            terms[TERM_RATE] = -(cfg[C_RATE_WEIGHT] * da2)
     if terminated:
-        terms[R_TERMINATION] = -cfg[C_PENALTY]
+        terms[TERM_TERMINATION] = -cfg[C_PENALTY]
     total = 0.0
     for j in range(terms.shape[0]):
         total += terms[j]

@@ -21,8 +21,8 @@ from quad_env.scenarios import Scenario, get_scenario
 from quad_env.seeds import check_evaluation_seeds
 from quad_env.task import (
     DEFAULT_ACTION_SCALE,
+    END_NONFINITE,
     OBSERVATION_MODES,
-    T_NONFINITE,
     TERMINATION_REASONS,
     TrackingTask,
 )
@@ -238,7 +238,7 @@ def _rollout_batch(comps, scen, seeds, action_scale, record, task_kwargs, progre
             action[sl] = comp(obs[sl, :dim]) if on else 0.0
         task.step(action)
         # A non-finite state is never a sample: its error would poison every metric.
-        valid = alive & (task.code != T_NONFINITE)
+        valid = alive & (task.code != END_NONFINITE)
         comp_now = task.prev_action * task.action_scale
         ended = alive & task.terminated
         for i, (label, sl) in enumerate(zip(comps, slices, strict=True)):

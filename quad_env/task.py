@@ -75,7 +75,7 @@ compensator's inputs; ``extended``: ``full`` plus ψ and the world-frame rotor f
 (:data:`EXTENDED_NAMES`) — what a disturbance observer needs, offered to every contender."""
 
 TERMINATION_REASONS = ("", "crash", "nonfinite", "tilt", "tracking_error")
-T_NONE, T_CRASH, T_NONFINITE, T_TILT, T_ERROR = range(5)
+END_NONE, END_CRASH, END_NONFINITE, END_TILT, END_ERROR = range(5)
 
 
 # Observation layout beyond the 8 tracking errors (names and units in OBS_NAMES, OBS_UNITS).
@@ -130,21 +130,21 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
             for j in range(3):
                 o[O_ROTOR_FORCE + j] = u_applied[r, 0] * rot[j, 2]
         dist = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        c = T_NONE
+        c = END_NONE
         if status[r] == STATUS_CRASHED:
-            c = T_CRASH
+            c = END_CRASH
         elif status[r] == STATUS_NONFINITE:
-            c = T_NONFINITE
+            c = END_NONFINITE
         elif math.cos(x[PHI]) * math.cos(x[THETA]) < math.cos(cfg[C_MAX_TILT]):
-            c = T_TILT
+            c = END_TILT
         elif dist > cfg[C_MAX_ERROR]:
-            c = T_ERROR
-        if c == T_NONFINITE:
+            c = END_ERROR
+        if c == END_NONFINITE:
             # Never let a NaN state travel into an observation.
             for j in range(o.shape[0]):
                 o[j] = 0.0
-        reward[r] = step_reward(e, prev_action[r], action_change[r], c != T_NONE,
-                                c == T_NONFINITE, cfg, terms[r])
+        reward[r] = step_reward(e, prev_action[r], action_change[r], c != END_NONE,
+                                c == END_NONFINITE, cfg, terms[r])
         code[r] = c
 
 
@@ -281,7 +281,7 @@ class TrackingTask:
         self.elapsed[rows] = 0
         self._evaluate()
         # A reset never terminates: limits are judged from the first step on.
-        self.code[rows] = T_NONE
+        self.code[rows] = END_NONE
 
     def sample(self, rng: np.random.Generator) -> EpisodeSpec:
         """One episode of the scenario drawn from ``rng``, inside this IBS's tilt authority."""
@@ -335,7 +335,7 @@ class TrackingTask:
 
     @property
     def terminated(self) -> np.ndarray:
-        return self.code != T_NONE
+        return self.code != END_NONE
 
     @property
     def truncated(self) -> np.ndarray:
@@ -386,6 +386,6 @@ class TrackingTask:
         for name, value in zip(TERMS, self.reward_terms[r].tolist(), strict=True):
             info[f"reward_{name}"] = value
         code = self.code[r]
-        if code != T_NONE:
+        if code != END_NONE:
             info["termination_reason"] = TERMINATION_REASONS[code]
         return info

@@ -48,12 +48,19 @@ K_ON = 0
 K_DIR = 1
 """ê_u's world x, y components (2)."""
 K_U = 3
-"""u: Φ, √(1 − Φ²)·σ, σ (3)."""
+"""u: the first-order block (slots ``U_*``)."""
+U_PHI, U_GAIN, U_SIGMA = range(3)
+"""Offsets in the u block: Φ, the noise gain √(1 − Φ²)·σ, σ (the stationary deviation)."""
 K_V = 6
-"""v: Φ (4, row-major), chol(Q_d) (l11, l21, l22), output C (2), √diag P (2) — 11 slots."""
-K_W = K_V + 11
-"""w: as v."""
-COEF_SIZE = K_W + 11
+"""v: a second-order block (slots ``SO_*``)."""
+(SO_F11, SO_F12, SO_F21, SO_F22, SO_L11, SO_L21, SO_L22, SO_C1, SO_C2, SO_P1,
+ SO_P2) = range(11)
+"""Offsets in a second-order block: the transition Φ row-major (4), the Cholesky factor of the
+noise covariance Q_d (l11, l21, l22), the output row C (2), the stationary √diag P (2)."""
+SO_SIZE = 11
+K_W = K_V + SO_SIZE
+"""w: a second-order block, as v."""
+COEF_SIZE = K_W + SO_SIZE
 STATE_SIZE = 5
 """Filter state per row: u, v (2), w (2)."""
 
@@ -134,7 +141,7 @@ def wind_axis(mean_air: np.ndarray) -> np.ndarray:
 
 
 def _second_order(sigma, length, speed, dt, out):
-    """Exact sampling of H = K(a² + √3 a s)/(s + a)² into ``out (n, 11)``."""
+    """Exact sampling of H = K(a² + √3 a s)/(s + a)² into ``out (n, SO_SIZE)`` (``SO_*``)."""
     a = speed / length
     q = math.pi  # white-noise intensity of a unit one-sided spectrum
     k = sigma * np.sqrt(length / (math.pi * speed))
@@ -185,11 +192,11 @@ def discretise(sigma: np.ndarray, length: np.ndarray, speed: np.ndarray, mean_ai
     coef[:, K_ON] = np.any(sigma > 0, axis=1)
     coef[:, K_DIR:K_DIR + 2] = wind_axis(mean_air)
     phi_u = portable.exp(-speed / length[:, 0] * dt)
-    coef[:, K_U] = phi_u
-    coef[:, K_U + 1] = sigma[:, 0] * np.sqrt(-portable.expm1(-2 * speed / length[:, 0] * dt))
-    coef[:, K_U + 2] = sigma[:, 0]
+    coef[:, K_U + U_PHI] = phi_u
+    coef[:, K_U + U_GAIN] = sigma[:, 0] * np.sqrt(-portable.expm1(-2 * speed / length[:, 0] * dt))
+    coef[:, K_U + U_SIGMA] = sigma[:, 0]
     for axis, k0 in ((1, K_V), (2, K_W)):
-        _second_order(sigma[:, axis], length[:, axis], speed, dt, coef[:, k0:k0 + 11])
+        _second_order(sigma[:, axis], length[:, axis], speed, dt, coef[:, k0:k0 + SO_SIZE])
     return coef
 
 
@@ -218,11 +225,11 @@ def init_row(coef: np.ndarray, key: int, x: np.ndarray) -> None:
         x[j] = 0.0
     if coef[K_ON] == 0.0:
         return
-    x[0] = coef[K_U + 2] * gaussian(key, 0, _INIT)
+    x[0] = coef[K_U + U_SIGMA] * gaussian(key, 0, _INIT)
     for axis in range(2):
-        k0 = K_V + 11 * axis
-        x[1 + 2 * axis] = coef[k0 + 9] * gaussian(key, 0, _INIT + 1 + 2 * axis)
-        x[2 + 2 * axis] = coef[k0 + 10] * gaussian(key, 0, _INIT + 2 + 2 * axis)
+        k0 = K_V + SO_SIZE * axis
+        x[1 + 2 * axis] = coef[k0 + SO_P1] * gaussian(key, 0, _INIT + 1 + 2 * axis)
+        x[2 + 2 * axis] = coef[k0 + SO_P2] * gaussian(key, 0, _INIT + 2 + 2 * axis)
 
 
 @inline
@@ -230,16 +237,17 @@ def step_row(coef: np.ndarray, key: int, step: int, x: np.ndarray) -> None:
     """Advance one row's filter state ``x (5,)`` by one sample, with the noise of ``step``."""
     if coef[K_ON] == 0.0:
         return
-    x[0] = coef[K_U] * x[0] + coef[K_U + 1] * gaussian(key, step, 0)
+    x[0] = coef[K_U + U_PHI] * x[0] + coef[K_U + U_GAIN] * gaussian(key, step, 0)
     for axis in range(2):
-        k0 = K_V + 11 * axis
+        k0 = K_V + SO_SIZE * axis
         i = 1 + 2 * axis
         z1 = gaussian(key, step, i)
         z2 = gaussian(key, step, i + 1)
         a = x[i]
         b = x[i + 1]
-        x[i] = coef[k0] * a + coef[k0 + 1] * b + coef[k0 + 4] * z1
-        x[i + 1] = coef[k0 + 2] * a + coef[k0 + 3] * b + coef[k0 + 5] * z1 + coef[k0 + 6] * z2
+        x[i] = coef[k0 + SO_F11] * a + coef[k0 + SO_F12] * b + coef[k0 + SO_L11] * z1
+        x[i + 1] = (coef[k0 + SO_F21] * a + coef[k0 + SO_F22] * b + coef[k0 + SO_L21] * z1
+                    + coef[k0 + SO_L22] * z2)
 
 
 @inline
@@ -248,8 +256,8 @@ def velocity_row(coef: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     if coef[K_ON] == 0.0:
         return
     u = x[0]
-    v = coef[K_V + 7] * x[1] + coef[K_V + 8] * x[2]
-    w = coef[K_W + 7] * x[3] + coef[K_W + 8] * x[4]
+    v = coef[K_V + SO_C1] * x[1] + coef[K_V + SO_C2] * x[2]
+    w = coef[K_W + SO_C1] * x[3] + coef[K_W + SO_C2] * x[4]
     cx = coef[K_DIR]
     cy = coef[K_DIR + 1]
     out[0] += cx * u - cy * v

@@ -24,16 +24,19 @@ def test_the_digest_covers_names_and_contents(tmp_path):
     assert len({before, edited, jit.sources_digest(tmp_path)}) == 3
 
 
-def test_prune_keeps_the_current_folder_and_foreign_files(tmp_path):
+def test_prune_keeps_the_current_folder_the_recent_ones_and_foreign_files(tmp_path):
     keep = tmp_path / "numba-aaaa"
-    for folder in (keep, tmp_path / "numba-bbbb"):
+    for age, name in enumerate(("numba-aaaa", "numba-bbbb", "numba-cccc", "numba-dddd")):
+        folder = tmp_path / name
         folder.mkdir()
         (folder / "x.nbi").write_text("cached")
+        os.utime(folder, (1e9 - age * 100, 1e9 - age * 100))  # bbbb newest of the others
     for name in ("old.kernel-10.py311.nbi", "old.kernel-10.py311.1.nbc", "numba-sources.sha256",
                  "mod.cpython-311.pyc"):
         (tmp_path / name).write_text("old")
-    jit.prune(tmp_path, keep)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["mod.cpython-311.pyc", "numba-aaaa"]
+    jit.prune(tmp_path, keep, spare=1)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mod.cpython-311.pyc", "numba-aaaa",
+                                                          "numba-bbbb"]
     assert (keep / "x.nbi").exists()
 
 

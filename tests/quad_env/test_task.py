@@ -370,13 +370,13 @@ def test_wrong_config_types_raise_a_clear_error(kwargs):
 def test_the_error_limit_is_strict_exactly_at_the_limit():
     """Error exactly at max_error does not terminate; a hair beyond does (`>` not `>=`)."""
     from quad_env.dynamics import X, Y, Z
-    from quad_env.task import T_ERROR, T_NONE
+    from quad_env.task import END_ERROR, END_NONE
 
     scen = Scenario("limit", duration=1.0, trajectories=("hover",), max_error=5.0)
     task = TrackingTask(1, scen)
     task.reset_rows(np.arange(1), [task.sample(np.random.default_rng(0))])
     ref = references.evaluate(task.loop.ref, 0.0)[0, 0]
-    for dx, code in ((3.0, T_NONE), (3.0 + 1e-9, T_ERROR)):
+    for dx, code in ((3.0, END_NONE), (3.0 + 1e-9, END_ERROR)):
         task.loop.state[0, [X, Y, Z]] = ref[:3] + [dx, 4.0, 0.0]  # |e| = 5 m exactly, then more
         task._evaluate()
         assert task.code[0] == code
