@@ -316,10 +316,14 @@ class ClosedLoop:
         comp = np.ascontiguousarray(compensation, dtype=np.float64)
         if comp.shape != (self.n, 4):
             raise ValueError(f"compensation must be shaped ({self.n}, 4); got {comp.shape}")
-        self._kernel(self.state, self.integ, self.step_count, self.status, comp,
-                     self.plant, self.dist, self.ref, self.nominal, self._gains,
-                     self.rates.physics_dt, self.rates.substeps, self.rates.rk4_substeps,
-                     self.u_applied, self.saturation, self.turb_coef, self.turb)
+        self._kernel(*self.kernel_args(comp))
+
+    def kernel_args(self, comp: np.ndarray) -> tuple:
+        """The closed-loop kernel's arguments for compensation ``comp (n, 4)``, in its order."""
+        return (self.state, self.integ, self.step_count, self.status, comp,
+                self.plant, self.dist, self.ref, self.nominal, self._gains,
+                self.rates.physics_dt, self.rates.substeps, self.rates.rk4_substeps,
+                self.u_applied, self.saturation, self.turb_coef, self.turb)
 
     def reference(self) -> np.ndarray:
         """Reference at the current time ``(n, 3, 4)``: position, velocity, acceleration."""

@@ -42,7 +42,14 @@ from quad_env.reward import (
     step_reward,
 )
 from quad_env.scenarios import Scenario, get_scenario
-from quad_env.simulator import STATUS_CRASHED, STATUS_NONFINITE, ClosedLoop, EpisodeSpec, Rates
+from quad_env.simulator import (
+    STATUS_CRASHED,
+    STATUS_NONFINITE,
+    ClosedLoop,
+    EpisodeSpec,
+    Rates,
+    _advance_serial,
+)
 
 DEFAULT_ACTION_SCALE = (5.0, 5.0, 5.0, 0.1)
 """Physical compensation at action ±1: ΔFx, ΔFy, ΔFz [N, world frame], ΔMψ [N·m]."""
@@ -75,6 +82,8 @@ compensator's inputs; ``extended``: ``full`` plus ψ and the world-frame rotor f
 (:data:`EXTENDED_NAMES`) — what a disturbance observer needs, offered to every contender."""
 
 TERMINATION_REASONS = ("", "crash", "nonfinite", "tilt", "tracking_error")
+TERM_KEYS = tuple(f"reward_{term}" for term in TERMS)
+"""``info`` keys of the reward's terms (:data:`quad_env.reward.TERMS`)."""
 END_NONE, END_CRASH, END_NONFINITE, END_TILT, END_ERROR = range(5)
 
 
@@ -174,6 +183,26 @@ def _take_action(raw, scale, prev, change, comp, elapsed):
 
 
 @kernel
+def _step_serial(raw, scale, prev, change, comp, elapsed, state, integ, step, status, plant,
+                 dist, ref, nominal, gains, dt, n_sub, n_rk4, u_out, sat_out, turb_coef, turb,
+                 weight, cfg, obs, err, reward, terms, code):
+    """One control step of a batch on one core, in one call from Python.
+
+    Takes the action, advances the closed loop and observes with the same compiled functions
+    as the three calls of the parallel path (:func:`_take_action`, the closed loop's kernel,
+    :func:`_observe`), saving two dispatches. False (and nothing changed) for a non-finite
+    action.
+    """
+    if not _take_action(raw, scale, prev, change, comp, elapsed):
+        return False
+    _advance_serial(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt, n_sub,
+                    n_rk4, u_out, sat_out, turb_coef, turb)
+    _observe_serial(state, ref, step, dt, u_out, prev, change, weight, status, cfg, obs, err,
+                    reward, terms, code)
+    return True
+
+
+@kernel
 def _clip_finite(a, out):
     for r in range(a.shape[0]):
         for j in range(a.shape[1]):
@@ -261,6 +290,13 @@ class TrackingTask:
         """The reward's terms per row (quad_env.reward.TERMS), summing to ``reward``."""
         self.code = np.zeros(n, dtype=np.int64)
         self.noise_std = self.scenario.noise_std
+        self._serial = n < PARALLEL_MIN_BATCH
+        loop_args = self.loop.kernel_args(self.compensation)
+        self._serial_args = (self.compensation, self.elapsed, *loop_args[:4], *loop_args[5:],
+                             self._weight, self._cfg, self.obs, self.error, self.reward,
+                             self.reward_terms, self.code)
+        """:func:`_step_serial`'s arguments after the action's (arrays only ever updated in
+        place, so binding them once holds)."""
 
     def reset_rows(self, rows: np.ndarray, specs: list[EpisodeSpec]) -> None:
         """Start new episodes on ``rows`` with one single-row spec each."""
@@ -320,11 +356,18 @@ class TrackingTask:
         [-1, 1] are clipped; a wrong shape or NaN/inf raises ``ValueError`` before any change.
         """
         a = self._as_action(action, single)
-        if not _take_action(a, self.action_scale, self.prev_action, self.action_change,
-                            self.compensation, self.elapsed):
+        if self._serial:
+            # One call: the action, the closed loop, the observation (the single env's path).
+            ok = _step_serial(a, self.action_scale, self.prev_action, self.action_change,
+                              *self._serial_args)
+        else:
+            ok = _take_action(a, self.action_scale, self.prev_action, self.action_change,
+                              self.compensation, self.elapsed)
+            if ok:
+                self.loop.advance(self.compensation)
+                self._evaluate()
+        if not ok:
             raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
-        self.loop.advance(self.compensation)
-        self._evaluate()
 
     def _evaluate(self) -> None:
         loop = self.loop
@@ -366,8 +409,8 @@ class TrackingTask:
             "time": self.loop.step_count[rows] * self.rates.physics_dt,
         }
         terms = self.reward_terms[rows]
-        for k, name in enumerate(TERMS):
-            info[f"reward_{name}"] = terms[..., k].copy()
+        for k, key in enumerate(TERM_KEYS):
+            info[key] = terms[..., k].copy()
         return info
 
     def info_row(self, r: int) -> dict:
@@ -380,12 +423,11 @@ class TrackingTask:
             "tracking_error": self.error[r].copy(),
             "ibs_command": loop.u_applied[r].copy(),
             "compensation": self.compensation[r].copy(),
-            "saturation": float(loop.saturation[r]),
-            "time": float(loop.step_count[r] * self.rates.physics_dt),
+            "saturation": loop.saturation.item(r),
+            "time": loop.step_count.item(r) * self.rates.physics_dt,
         }
-        for name, value in zip(TERMS, self.reward_terms[r].tolist(), strict=True):
-            info[f"reward_{name}"] = value
-        code = self.code[r]
+        info.update(zip(TERM_KEYS, self.reward_terms[r].tolist(), strict=True))
+        code = self.code.item(r)
         if code != END_NONE:
             info["termination_reason"] = TERMINATION_REASONS[code]
         return info
