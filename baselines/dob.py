@@ -35,10 +35,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-import numba as nb
 import numpy as np
 
 from baselines.compensator import ACTION_DIM, resolve_action_scale
+from quad_env.jit import kernel
 
 OBS_DIM = 28
 """Entries of the ``extended`` observation the observer reads (quad_env.task.OBS_EXTENDED)."""
@@ -75,7 +75,7 @@ _P_SCALE_Z = 19
 _PACKED = 20
 
 
-@nb.njit(cache=True)
+@kernel
 def _rotor_momentum(o, p) -> float:
     """J_TP Ω_r of the applied command: Ω_i from U through the nominal mixer (mixer.mix_row)."""
     b, d, arm = p[_P_B], p[_P_D], p[_P_ARM]
@@ -90,7 +90,7 @@ def _rotor_momentum(o, p) -> float:
     return p[_P_JTP] * omega_r
 
 
-@nb.njit(cache=True)
+@kernel
 def _observe(obs, memory, estimate, count, p, out) -> int:
     """One control step for every row: update the estimates and write the actions.
 

@@ -24,10 +24,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numba as nb
 import numpy as np
 
 from baselines.compensator import ACTION_DIM, ERROR_OBS_DIM, check_obs, resolve_action_scale
+from quad_env.jit import kernel
 
 RULE_TABLE = np.array(
     [
@@ -40,7 +40,7 @@ RULE_TABLE = np.array(
 RULE_TABLE.flags.writeable = False
 
 
-@nb.njit(cache=True)
+@kernel
 def _memberships_of(v: float) -> tuple[float, float, float]:
     """(N, Z, P) of one input: saturate to [−1, 1]; N = (|v| − v)/2, Z = 1 − |v|, P = (|v| + v)/2.
 
@@ -51,7 +51,7 @@ def _memberships_of(v: float) -> tuple[float, float, float]:
     return 0.5 * (a - v), 1.0 - a, 0.5 * (a + v)
 
 
-@nb.njit(cache=True)
+@kernel
 def _infer(e_prime: float, de_prime: float) -> float:
     """u′ of one FLC: product AND over Table 1, weighted average of the singletons."""
     ma = _memberships_of(e_prime)
@@ -66,19 +66,19 @@ def _infer(e_prime: float, de_prime: float) -> float:
     return num / den
 
 
-@nb.njit(cache=True)
+@kernel
 def _memberships_flat(v, out):
     for k in range(v.shape[0]):
         out[k, 0], out[k, 1], out[k, 2] = _memberships_of(v[k])
 
 
-@nb.njit(cache=True)
+@kernel
 def _sugeno_flat(a, b, out):
     for k in range(a.shape[0]):
         out[k] = _infer(a[k], b[k])
 
 
-@nb.njit(cache=True)
+@kernel
 def _actions(obs, g1, g2, out_gain, out) -> bool:
     """Actions clip(out_gain·u′(g1·e, g2·ė), −1, 1) for ``obs (n, ≥8)``; False on any NaN/inf."""
     for r in range(obs.shape[0]):
