@@ -58,7 +58,7 @@ def profile() -> dict[str, float]:
     """Nanoseconds per vehicle: per call of each part, and per physics step of the kernel."""
     from gymnasium.utils import seeding
 
-    from quad_env.simulator import _advance_parallel, _advance_serial
+    from quad_env.simulator import advance_parallel, advance_serial
     from quad_env.task import TrackingTask
 
     task = TrackingTask(N, "train")
@@ -80,8 +80,8 @@ def profile() -> dict[str, float]:
     out["plant RK4 step (4 derivatives), one thread"] = _best(lambda: _rk4_batch_serial(
         state, cmd, loop.plant, zeros, zeros, DT, REPS, crashed)) / (REPS * N) * 1e9
     substeps = loop.rates.substeps
-    for name, kernel in (("kernel, one thread", _advance_serial),
-                         ("kernel, all threads", _advance_parallel)):
+    for name, kernel in (("kernel, one thread", advance_serial),
+                         ("kernel, all threads", advance_parallel)):
         state, ig, steps = loop.state.copy(), loop.integ.copy(), loop.step_count.copy()
         status, u, sat = loop.status.copy(), np.zeros((N, 4)), np.zeros(N)
         coef, turb = loop.turb_coef.copy(), loop.turb.copy()

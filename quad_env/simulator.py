@@ -173,7 +173,9 @@ def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains,
                        gains, dt, n_sub, n_rk4, u_out, sat_out, turb_coef, turb)
 
 
-_advance_serial, _advance_parallel = serial_and_parallel(_advance)
+advance_serial, advance_parallel = serial_and_parallel(_advance)
+"""The closed loop's kernel on one core and on all (:meth:`ClosedLoop.advance` picks by batch size;
+its arguments in order: :meth:`ClosedLoop.kernel_args`)."""
 
 RK4_TAU_RATIO = 2.5
 """RK4 is stable on a first-order lag while step / τ < 2.78; we require step / τ <= 2.5."""
@@ -273,7 +275,7 @@ class ClosedLoop:
         """Exactly sampled Dryden filters per row (quad_env.turbulence), set at reset."""
         self.turb = np.zeros((n, turbulence.STATE_SIZE))
         """Dryden filter states per row."""
-        self._kernel = _advance_parallel if n >= PARALLEL_MIN_BATCH else _advance_serial
+        self._kernel = advance_parallel if n >= PARALLEL_MIN_BATCH else advance_serial
         announce_compile("simulator._advance_block")
 
     @property

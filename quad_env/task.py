@@ -48,7 +48,7 @@ from quad_env.simulator import (
     ClosedLoop,
     EpisodeSpec,
     Rates,
-    _advance_serial,
+    advance_serial,
 )
 
 DEFAULT_ACTION_SCALE = (5.0, 5.0, 5.0, 0.1)
@@ -195,7 +195,7 @@ def _step_serial(raw, scale, prev, change, comp, elapsed, state, integ, step, st
     """
     if not _take_action(raw, scale, prev, change, comp, elapsed):
         return False
-    _advance_serial(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt, n_sub,
+    advance_serial(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt, n_sub,
                     n_rk4, u_out, sat_out, turb_coef, turb)
     _observe_serial(state, ref, step, dt, u_out, prev, change, weight, status, cfg, obs, err,
                     reward, terms, code)
