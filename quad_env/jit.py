@@ -26,9 +26,10 @@ the digest of all of this package's sources, before any compiled function is def
 anywhere gives a new, empty folder, so nothing compiled from other sources is ever loaded.
 The folder lies under the directory you set in ``NUMBA_CACHE_DIR`` if you set one, else in the
 package's ``__pycache__`` (or ``~/.cache/quadfibs`` where that is not writable); there, all but
-the two most recently used folders of other sources are deleted. The setting holds for the
-whole process (other numba code cached in it is keyed the same way) and passes to subprocesses
-(``QUADFIBS_CACHE_BASE`` keeps the base), which key their own folders by their own sources.
+the two most recently used folders of other sources (a folder's time is its last import) are
+deleted. The setting holds for the whole process (other numba code cached in it is keyed the
+same way) and passes to subprocesses (``QUADFIBS_CACHE_BASE`` keeps the base), which key their
+own folders by their own sources.
 """
 
 from __future__ import annotations
@@ -109,6 +110,11 @@ def key_cache_to(package: Path = PACKAGE) -> Path:
     package = package.resolve()
     base, own = cache_base(package)
     folder = base / f"{PREFIX}{sources_digest(package)[:16]}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        os.utime(folder)  # its time is its last use: what prune keeps of other sources
+    except OSError:
+        pass  # numba will say where it cannot cache
     if own:
         prune(base, folder)
     os.environ[BASE_ENV] = str(base)
