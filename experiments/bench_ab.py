@@ -25,6 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+# The harness is this string, the same for both trees — not the trees' own bench code
+# (experiments.bench, bench_crazyflow), which may differ between them.
 _WORKLOAD = """
 import json, sys, time
 import gymnasium as gym

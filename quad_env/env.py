@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_env.dynamics import X, Y, Z
-from quad_env.task import DEFAULT_ACTION_SCALE, END_NONE, TrackingTask
+from quad_env.task import DEFAULT_ACTION_SCALE, TrackingTask
 
 
 class QuadFIBSEnv(gym.Env):
@@ -149,8 +149,7 @@ class QuadFIBSEnv(gym.Env):
             self._trail.append(task.loop.state[0, [X, Y, Z]].copy())
         if self.render_mode == "human":
             self.render()
-        terminated = bool(task.code[0] != END_NONE)
-        truncated = not terminated and bool(task.elapsed[0] >= task.max_episode_steps)
+        terminated, truncated = task.ended(0)
         return self._obs(), float(task.reward[0]), terminated, truncated, task.info_row(0)
 
     def _obs(self) -> np.ndarray:

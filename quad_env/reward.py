@@ -124,4 +124,3 @@ def step_reward(e, action, action_change, terminated, nonfinite, cfg, terms):
     for j in range(terms.shape[0]):
         total += terms[j]
     return total
-

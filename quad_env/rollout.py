@@ -239,7 +239,6 @@ def _rollout_batch(comps, scen, seeds, action_scale, record, task_kwargs, progre
         task.step(action)
         # A non-finite state is never a sample: its error would poison every metric.
         valid = alive & (task.code != END_NONFINITE)
-        comp_now = task.prev_action * task.action_scale
         ended = alive & task.terminated
         for i, (label, sl) in enumerate(zip(comps, slices, strict=True)):
             if not running[i]:
@@ -247,7 +246,7 @@ def _rollout_batch(comps, scen, seeds, action_scale, record, task_kwargs, progre
             o = out[label]
             o["errors"][:, k] = task.error[sl, :4]
             o["valid"][:, k] = valid[sl]
-            o["compensation"][:, k] = comp_now[sl]
+            o["compensation"][:, k] = task.compensation[sl]
             o["saturation"][:, k] = task.loop.saturation[sl]
             if record:
                 s = task.loop.state[sl]

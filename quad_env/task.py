@@ -161,6 +161,19 @@ _observe_serial, _observe_parallel = serial_and_parallel(_observe)
 
 
 @kernel
+def _clip_finite(a, out):
+    """``a (n, k)`` clipped to [-1, 1] into ``out``; False, ``out`` untouched, on a NaN/inf."""
+    for r in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[r, j]):
+                return False
+    for r in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[r, j] = min(max(a[r, j], -1.0), 1.0)
+    return True
+
+
+@kernel
 def _take_action(raw, scale, prev, change, comp, elapsed):
     """Take ``raw (n, 4)``, clipped to [-1, 1], as the step's action (updated in place).
 
@@ -168,13 +181,11 @@ def _take_action(raw, scale, prev, change, comp, elapsed):
     into ``comp``; ``elapsed`` counts the step. Changes nothing and returns False if an entry
     of ``raw`` is not finite.
     """
+    if not _clip_finite(raw, comp):
+        return False
     for r in range(raw.shape[0]):
         for j in range(4):
-            if not math.isfinite(raw[r, j]):
-                return False
-    for r in range(raw.shape[0]):
-        for j in range(4):
-            a = min(max(raw[r, j], -1.0), 1.0)
+            a = comp[r, j]
             change[r, j] = a - prev[r, j]
             prev[r, j] = a
             comp[r, j] = a * scale[j]
@@ -199,17 +210,6 @@ def _step_serial(raw, scale, prev, change, comp, elapsed, state, integ, step, st
                     n_rk4, u_out, sat_out, turb_coef, turb)
     _observe_serial(state, ref, step, dt, u_out, prev, change, weight, status, cfg, obs, err,
                     reward, terms, code)
-    return True
-
-
-@kernel
-def _clip_finite(a, out):
-    for r in range(a.shape[0]):
-        for j in range(a.shape[1]):
-            v = a[r, j]
-            if not math.isfinite(v):
-                return False
-            out[r, j] = min(max(v, -1.0), 1.0)
     return True
 
 
@@ -383,6 +383,11 @@ class TrackingTask:
     @property
     def truncated(self) -> np.ndarray:
         return (self.elapsed >= self.max_episode_steps) & ~self.terminated
+
+    def ended(self, r: int) -> tuple[bool, bool]:
+        """(:attr:`terminated`, :attr:`truncated`) of row ``r`` as Python bools."""
+        terminated = self.code.item(r) != END_NONE
+        return terminated, not terminated and self.elapsed.item(r) >= self.max_episode_steps
 
     def noisy_obs(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
         """Observations of ``rows`` with the scenario's sensor noise drawn from ``rngs``."""
