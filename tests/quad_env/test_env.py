@@ -464,9 +464,15 @@ def test_rejected_action_does_not_advance_the_env():
     env, ref = QuadFIBSEnv(), QuadFIBSEnv()
     env.reset(seed=4)
     ref.reset(seed=4)
-    for bad in (np.array([np.nan, 0, 0, 0]), np.zeros(3), np.array(["a", "b", "c", "d"])):
+    task = env.task
+    before = (task.prev_action.copy(), task.compensation.copy(), task.elapsed.copy())
+    for bad in (np.array([np.nan, 0, 0, 0]), np.array([0.5, 0.5, 0.5, np.inf]), np.zeros(3),
+                np.array(["a", "b", "c", "d"])):
         with pytest.raises(ValueError):
             env.step(bad)
+        for kept, now in zip(before, (task.prev_action, task.compensation, task.elapsed),
+                             strict=True):
+            np.testing.assert_array_equal(now, kept)  # nothing half-written
     a = np.full(4, 0.3, np.float32)
     o1, r1, *_, i1 = env.step(a)
     o2, r2, *_, i2 = ref.step(a)
