@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from quad_env import turbulence
+from quad_env import trig, turbulence
 from quad_env.jit import inline, kernel
 
 # Disturbance vector layout (per vehicle).
@@ -121,7 +121,7 @@ def external_force_row(dist: np.ndarray, t: float, out: np.ndarray) -> None:
             for k in range(N_GUST_SINES):
                 j = D_GUST + (a * N_GUST_SINES + k) * 3
                 if dist[j] != 0.0:
-                    f += dist[j] * math.sin(dist[j + 1] * t + dist[j + 2])
+                    f += dist[j] * trig.sin(dist[j + 1] * t + dist[j + 2])
             out[a] = f
     else:
         out[0] = 0.0

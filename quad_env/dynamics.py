@@ -39,6 +39,7 @@ import numpy as np
 
 from quad_env.jit import inline, kernel, serial_and_parallel
 from quad_env.mixer import rotor_map
+from quad_env.trig import sincos
 from quad_env.params import (
     P_ARM,
     P_B,
@@ -99,9 +100,9 @@ DESIGN_MODEL = float(PlantModel.DESIGN)
 @inline
 def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
     """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected) into ``out (3, 3)``."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
+    sf, cf = sincos(phi)
+    st, ct = sincos(theta)
+    sp, cp = sincos(psi)
     out[0, 0] = ct * cp
     out[0, 1] = sf * st * cp - cf * sp
     out[0, 2] = cf * st * cp + sf * sp
@@ -181,12 +182,9 @@ def derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, 
         n: lanes in use.
     """
     for v in range(n):
-        tmp[T_CF, v] = math.cos(s[PHI, v])
-        tmp[T_SF, v] = math.sin(s[PHI, v])
-        tmp[T_CT, v] = math.cos(s[THETA, v])
-        tmp[T_ST, v] = math.sin(s[THETA, v])
-        tmp[T_CP, v] = math.cos(s[PSI, v])
-        tmp[T_SP, v] = math.sin(s[PSI, v])
+        tmp[T_SF, v], tmp[T_CF, v] = sincos(s[PHI, v])
+        tmp[T_ST, v], tmp[T_CT, v] = sincos(s[THETA, v])
+        tmp[T_SP, v], tmp[T_CP, v] = sincos(s[PSI, v])
     # Each stage owns its loop over the lanes: an inlined call inside the loop would bring the
     # refcount calls of its array arguments into the loop body and stop the vectoriser.
     _kinematics(s, cmd, p, air, ds, tmp, n)

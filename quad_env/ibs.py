@@ -39,10 +39,12 @@ from quad_env.dynamics import (
     Z,
     wrap_angle,
 )
+from quad_env import trig
 from quad_env.jit import inline
 from quad_env.mixer import mix_row
 from quad_env.params import N_G, N_IXX, N_IYY, N_IZZ, N_JTP, N_MASS
 from quad_env.references import reference_row
+from quad_env.trig import sincos
 
 OMEGA0 = OMEGA.start
 """State index of Ω1 (rotor speeds Ω1..Ω4 follow)."""
@@ -108,7 +110,7 @@ class IBSGains:
         The fields in order (slots 0–19), then the tilt limit's tangent and cosine
         (``G_TAN_TILT``, ``G_COS_TILT``), computed once here instead of at every IBS call.
         """
-        return np.array([*astuple(self), math.tan(self.max_tilt), math.cos(self.max_tilt)],
+        return np.array([*astuple(self), math.tan(self.max_tilt), float(trig.sincos_array(self.max_tilt)[1])],
                         dtype=np.float64)
 
     def loop(self, index: int) -> tuple[float, float, float]:
@@ -130,7 +132,7 @@ def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, 
     """
     norm = math.sqrt(fx * fx + fy * fy + fz * fz)
     nx, ny, nz = fx / norm, fy / norm, fz / norm
-    sp, cp = math.sin(psi), math.cos(psi)
+    sp, cp = sincos(psi)
     phi = math.asin(min(max(nx * sp - ny * cp, -1.0), 1.0))
     theta = math.atan2(nx * cp + ny * sp, nz)
     return phi, theta
@@ -217,7 +219,7 @@ def ibs_row(
         fx *= fh_max / fh
         fy *= fh_max / fh
     phi_d, theta_d = force_attitude(fx, fy, fz, psi)
-    tilt = max(math.cos(phi) * math.cos(theta), gains[G_COS_TILT])
+    tilt = max(trig.cos(phi) * trig.cos(theta), gains[G_COS_TILT])
     u_cmd[0] = fz / tilt
 
     # Attitude loops (eqs. 16–18 corrected, erratum 3); desired rates are zero.

@@ -6,12 +6,14 @@ kernels, or the C library's scalar functions), and those differ in the last bits
 the path from a seed to an episode — the trajectory shapes, the authority check that accepts or
 redraws a draw, the start state, the turbulence filters — goes through the functions here
 instead: compiled loops that call the C library's scalar functions (the same ones Python's
-``math`` module calls), whatever the CPU's vector width. Arithmetic (``+ − × ÷``, ``sqrt``) is
-IEEE-exact in numpy and needs no wrapper (a hypotenuse is written √(a² + b²), not ``hypot``,
-whose results differ between C libraries).
+``math`` module calls), whatever the CPU's vector width, except for ``sin`` and ``cos``, which
+are the model's own (:mod:`quad_env.trig`: the same bits with every C library too). Arithmetic
+(``+ − × ÷``, ``sqrt``) is IEEE-exact in numpy and needs no wrapper (a hypotenuse is written
+√(a² + b²), not ``hypot``, whose results differ between C libraries).
 
 Every function takes array-likes (broadcast against each other) and returns a float64 array of
-the broadcast shape. The test suite checks each against ``math`` element for element, and that
+the broadcast shape. The test suite checks each against ``math`` (sin and cos against
+:mod:`quad_env.trig`) element for element, and that
 no numpy transcendental ufunc is called while an episode is drawn.
 """
 
@@ -21,6 +23,7 @@ import math
 
 import numpy as np
 
+from quad_env import trig
 from quad_env.jit import kernel
 
 
@@ -32,10 +35,6 @@ def _unary(code, a, out):
             out[i] = math.exp(v)
         elif code == 1:
             out[i] = math.log(v)
-        elif code == 2:
-            out[i] = math.sin(v)
-        elif code == 3:
-            out[i] = math.cos(v)
         elif code == 4:
             out[i] = math.tan(v)
         elif code == 5:
@@ -82,13 +81,13 @@ def log(a) -> np.ndarray:
 
 
 def sin(a) -> np.ndarray:
-    """Sin a, a in rad."""
-    return _apply_unary(2, a)
+    """Sin a, a in rad (:func:`quad_env.trig.sincos`)."""
+    return trig.sincos_array(a)[0]
 
 
 def cos(a) -> np.ndarray:
-    """Cos a, a in rad."""
-    return _apply_unary(3, a)
+    """Cos a, a in rad (:func:`quad_env.trig.sincos`)."""
+    return trig.sincos_array(a)[1]
 
 
 def tan(a) -> np.ndarray:

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from quad_env.jit import inline, kernel
+from quad_env.trig import sincos
 
 N_SINES = 4
 """Sinusoids per axis."""
@@ -46,9 +47,9 @@ def reference_row(coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
                 continue
             w = coeffs[a, R_SINES + 3 * k + 1]
             arg = w * t + coeffs[a, R_SINES + 3 * k + 2]
-            s = math.sin(arg)
+            s, c = sincos(arg)
             pos += amp * s
-            vel += amp * w * math.cos(arg)
+            vel += amp * w * c
             acc -= amp * w * w * s
         out[0, a] = pos
         out[1, a] = vel

@@ -29,6 +29,7 @@ from quad_env.dynamics import (
     rotation_row,
     wrap_angle,
 )
+from quad_env import trig
 from quad_env.ibs import PAPER_GAINS, IBSGains
 from quad_env.jit import kernel, serial_and_parallel
 from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
@@ -144,7 +145,7 @@ def _observe(state, ref, step, dt, u_applied, prev_action, action_change, weight
             c = END_CRASH
         elif status[r] == STATUS_NONFINITE:
             c = END_NONFINITE
-        elif math.cos(x[PHI]) * math.cos(x[THETA]) < math.cos(cfg[C_MAX_TILT]):
+        elif trig.cos(x[PHI]) * trig.cos(x[THETA]) < trig.cos(cfg[C_MAX_TILT]):
             c = END_TILT
         elif dist > cfg[C_MAX_ERROR]:
             c = END_ERROR

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from scipy.special import gammainc
 
-from quad_env import portable
+from quad_env import portable, trig
 from quad_env.jit import inline, kernel
 
 FT = 0.3048
@@ -215,7 +215,7 @@ def gaussian(key: int, step: int, component: int) -> float:
     h2 = _mix(h1 + _GOLDEN)
     u1 = (float(h1 >> _S11) + 0.5) * _TWO_53
     u2 = float(h2 >> _S11) * _TWO_53
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+    return math.sqrt(-2.0 * math.log(u1)) * trig.cos(2.0 * math.pi * u2)
 
 
 @kernel

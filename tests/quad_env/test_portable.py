@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from gymnasium.utils import seeding
 
-from quad_env import portable
+from quad_env import portable, trig
 from quad_env.scenarios import SCENARIOS
 
 X = np.random.default_rng(0).uniform(-10.0, 10.0, 4001)
 UNARY = [(portable.exp, math.exp, X), (portable.log, math.log, np.abs(X) + 1e-3),
-         (portable.sin, math.sin, X), (portable.cos, math.cos, X), (portable.tan, math.tan, X),
+         (portable.sin, trig.sin, X), (portable.cos, trig.cos, X), (portable.tan, math.tan, X),
          (portable.arccos, math.acos, X / 10.001), (portable.expm1, math.expm1, X),
          (portable.tanh, math.tanh, X)]
 
