@@ -9,8 +9,6 @@ and :func:`external_force` give the same quantities to analyses without flying.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from quad_env import trig, turbulence

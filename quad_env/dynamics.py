@@ -39,7 +39,6 @@ import numpy as np
 
 from quad_env.jit import inline, kernel, serial_and_parallel
 from quad_env.mixer import rotor_map
-from quad_env.trig import sincos
 from quad_env.params import (
     P_ARM,
     P_B,
@@ -69,6 +68,7 @@ from quad_env.params import (
     PLANT_SIZE,
     PlantModel,
 )
+from quad_env.trig import sincos
 
 STATE_SIZE = 20
 """Length of the plant state vector."""

@@ -25,41 +25,44 @@ def rotor_map(w1: float, w2: float, w3: float, w4: float, b: float, arm: float, 
 
 
 @inline
+def _clip(w: float, lo: float, hi: float):
+    """(w clipped to [lo, hi], whether it was)."""
+    below = w < lo
+    above = w > hi
+    return (lo if below else (hi if above else w)), below | above
+
+
+@inline
+def mix_lane(u1: float, u2: float, u3: float, u4: float, b: float, arm: float, d: float,
+             lo: float, hi: float):
+    """The mixer on scalars: (Ω1..Ω4 [rad/s], the applied U1..U4, clipped) for the command U.
+
+    ``lo``, ``hi`` are the limits on Ω² [rad²/s²]. No branch that cannot become a select, so
+    that it vectorises in a loop over a block's lanes.
+    """
+    base = u1 / (4.0 * b)
+    roll = u2 / (2.0 * b * arm)
+    pitch = u3 / (2.0 * b * arm)
+    yaw = u4 / (4.0 * d)
+    w1, c1 = _clip(base + pitch - yaw, lo, hi)
+    w2, c2 = _clip(base - roll + yaw, lo, hi)
+    w3, c3 = _clip(base - pitch - yaw, lo, hi)
+    w4, c4 = _clip(base + roll + yaw, lo, hi)
+    o1, o2, o3, o4 = math.sqrt(w1), math.sqrt(w2), math.sqrt(w3), math.sqrt(w4)
+    a1, a2, a3, a4 = rotor_map(o1**2, o2**2, o3**2, o4**2, b, arm, d)
+    return o1, o2, o3, o4, a1, a2, a3, a4, c1 | c2 | c3 | c4
+
+
+@inline
 def mix_row(u: np.ndarray, nominal: np.ndarray, omega_out: np.ndarray, u_out: np.ndarray) -> bool:
     """Rotor speeds for the command ``u (4,)``, clipped to the limits; returns True if clipped.
 
     ``omega_out (4,)`` gets Ω [rad/s]; ``u_out (4,)`` the command actually applied.
     """
-    b = nominal[N_B]
-    d = nominal[N_D]
-    arm = nominal[N_ARM]
-    lo = nominal[N_OMEGA_MIN] ** 2
-    hi = nominal[N_OMEGA_MAX] ** 2
-    base = u[0] / (4.0 * b)
-    roll = u[1] / (2.0 * b * arm)
-    pitch = u[2] / (2.0 * b * arm)
-    yaw = u[3] / (4.0 * d)
-    w1 = base + pitch - yaw
-    w2 = base - roll + yaw
-    w3 = base - pitch - yaw
-    w4 = base + roll + yaw
-    clipped = False
-    ws = (w1, w2, w3, w4)
-    for i in range(4):
-        w = ws[i]
-        if w < lo:
-            w = lo
-            clipped = True
-        elif w > hi:
-            w = hi
-            clipped = True
-        omega_out[i] = math.sqrt(w)
-    a1, a2, a3, a4 = rotor_map(omega_out[0] ** 2, omega_out[1] ** 2, omega_out[2] ** 2,
-                               omega_out[3] ** 2, b, arm, d)
-    u_out[0] = a1
-    u_out[1] = a2
-    u_out[2] = a3
-    u_out[3] = a4
+    (omega_out[0], omega_out[1], omega_out[2], omega_out[3], u_out[0], u_out[1], u_out[2],
+     u_out[3], clipped) = mix_lane(u[0], u[1], u[2], u[3], nominal[N_B], nominal[N_ARM],
+                                   nominal[N_D], nominal[N_OMEGA_MIN] ** 2,
+                                   nominal[N_OMEGA_MAX] ** 2)
     return clipped
 
 

@@ -29,6 +29,23 @@ AXES = ("x", "y", "z", "psi")
 
 
 @inline
+def axis_start(offset: float, rate: float, step_time: float, step_height: float, t: float):
+    """(position, velocity, acceleration) of one axis's ramp and step at ``t`` [s]."""
+    pos = offset + rate * t
+    pos = pos + step_height if t > step_time else pos
+    return pos, rate, 0.0
+
+
+@inline
+def add_sine(amp: float, w: float, phase: float, t: float, pos: float, vel: float, acc: float):
+    """(pos, vel, acc) plus one sinusoid A·sin(ωt + φ) and its two derivatives (A = 0: none)."""
+    s, c = sincos(w * t + phase)
+    on = amp != 0.0
+    return ((pos + amp * s) if on else pos, (vel + amp * w * c) if on else vel,
+            (acc - amp * w * w * s) if on else acc)
+
+
+@inline
 def reference_row(coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
     """Evaluate one reference ``coeffs (4, REF_SIZE)`` at ``t`` [s] into ``out (3, 4)``.
 
@@ -36,24 +53,38 @@ def reference_row(coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
     """
     # Indexed in two dimensions: a row view (coeffs[a]) would cost an atomic refcount pair.
     for a in range(4):
-        pos = coeffs[a, R_OFFSET] + coeffs[a, R_RATE] * t
-        if t > coeffs[a, R_STEP_TIME]:
-            pos += coeffs[a, R_STEP_HEIGHT]
-        vel = coeffs[a, R_RATE]
-        acc = 0.0
+        pos, vel, acc = axis_start(coeffs[a, R_OFFSET], coeffs[a, R_RATE],
+                                   coeffs[a, R_STEP_TIME], coeffs[a, R_STEP_HEIGHT], t)
         for k in range(N_SINES):
-            amp = coeffs[a, R_SINES + 3 * k]
-            if amp == 0.0:
-                continue
-            w = coeffs[a, R_SINES + 3 * k + 1]
-            arg = w * t + coeffs[a, R_SINES + 3 * k + 2]
-            s, c = sincos(arg)
-            pos += amp * s
-            vel += amp * w * c
-            acc -= amp * w * w * s
+            j = R_SINES + 3 * k
+            pos, vel, acc = add_sine(coeffs[a, j], coeffs[a, j + 1], coeffs[a, j + 2], t,
+                                     pos, vel, acc)
         out[0, a] = pos
         out[1, a] = vel
         out[2, a] = acc
+
+
+@inline
+def reference_block(coeffs: np.ndarray, t: np.ndarray, out: np.ndarray, n: int) -> None:
+    """:func:`reference_row` for the ``n`` vehicles in the first lanes of a block.
+
+    Args:
+        coeffs: references ``(4, REF_SIZE, lanes)``, one vehicle per column.
+        t: times ``(lanes,)`` [s].
+        out: ``(3, 4, lanes)``: position, velocity, acceleration of (x, y, z, ψ).
+        n: lanes in use.
+    """
+    for a in range(4):
+        for v in range(n):
+            out[0, a, v], out[1, a, v], out[2, a, v] = axis_start(
+                coeffs[a, R_OFFSET, v], coeffs[a, R_RATE, v], coeffs[a, R_STEP_TIME, v],
+                coeffs[a, R_STEP_HEIGHT, v], t[v])
+        for k in range(N_SINES):
+            j = R_SINES + 3 * k
+            for v in range(n):
+                out[0, a, v], out[1, a, v], out[2, a, v] = add_sine(
+                    coeffs[a, j, v], coeffs[a, j + 1, v], coeffs[a, j + 2, v], t[v],
+                    out[0, a, v], out[1, a, v], out[2, a, v])
 
 
 @kernel

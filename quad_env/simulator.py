@@ -47,7 +47,7 @@ from quad_env.dynamics import (
     rk4_scratch,
     store_column,
 )
-from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, IBSGains, ibs_row
+from quad_env.ibs import N_INTEGRATORS, PAPER_GAINS, W_SIZE, IBSGains, ibs_block
 from quad_env.jit import announce_compile, kernel, serial_and_parallel
 from quad_env.params import (
     DEFAULT_PARAMS,
@@ -70,8 +70,8 @@ def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nomina
     The body of :func:`_advance`, compiled once for its serial and parallel builds.
     """
     n = state.shape[0]
-    # One block of up to LANES running vehicles: the IBS per vehicle, the plant and RK4
-    # for the block at once (dynamics.rk4_block), in structure-of-arrays scratch.
+    # One block of up to LANES running vehicles: the IBS (ibs.ibs_block), the plant and RK4
+    # (dynamics.rk4_block) for the block at once, in structure-of-arrays scratch.
     rows = np.empty(LANES, dtype=np.int64)
     lanes = 0
     for r in range(b * LANES, min(n, (b + 1) * LANES)):
@@ -94,17 +94,25 @@ def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nomina
     running = np.ones(LANES, dtype=np.bool_)
     codes = np.full(LANES, STATUS_OK, dtype=np.int64)
     u_app = np.zeros((4, LANES))
-    x = np.empty(STATE_SIZE)
-    ref_buf = np.empty((3, 4))
-    u_cmd = np.empty(4)
-    omega_cmd = np.empty(4)
-    applied = np.empty(4)
+    refs = np.empty((4, ref.shape[2], LANES))
+    ig = np.empty((N_INTEGRATORS, LANES))
+    cp = np.empty((4, LANES))
+    t = np.empty(LANES)
+    rb = np.empty((3, 4, LANES))
+    scratch = np.empty((W_SIZE, LANES))
+    u_cmd = np.zeros((4, LANES))
+    clipped = np.zeros(LANES, dtype=np.bool_)
     f = np.empty(3)
     w = np.empty(3)
     for v in range(lanes):
         r = rows[v]
         load_column(state[r], s, v)
         load_column(plant[r], p, v)
+        load_column(integ[r], ig, v)
+        load_column(comp[r], cp, v)
+        for a in range(4):
+            for j in range(ref.shape[2]):
+                refs[a, j, v] = ref[r, a, j]
         steps[v] = step[r]
         # Wind (force and air) and gusts are held over the control period.
         external_force_row(dist[r], step[r] * dt, f)
@@ -117,18 +125,16 @@ def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nomina
         if n_running == 0:
             break
         for v in range(lanes):
+            t[v] = steps[v] * dt
+        ibs_block(s, t, refs, nominal, gains, ig, cp, dt, running, rb, scratch, u_cmd, cmd,
+                  u_app, clipped, lanes)
+        for v in range(lanes):
             if not running[v]:
                 continue
             r = rows[v]
-            t = steps[v] * dt
-            store_column(s, v, x)
-            if ibs_row(x, t, ref[r], nominal, gains, integ[r], comp[r], dt, ref_buf, u_cmd,
-                       omega_cmd, applied):
+            if clipped[v]:
                 n_sat[v] += 1
-            for i in range(4):
-                cmd[i, v] = omega_cmd[i]
-                u_app[i, v] = applied[i]
-            if t >= dist[r, D_MASS_TIME]:
+            if t[v] >= dist[r, D_MASS_TIME]:
                 ms[v] = dist[r, D_MASS_SCALE]
                 js[v] = dist[r, D_INERTIA_SCALE]
             crashed[v] = False
@@ -156,6 +162,7 @@ def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nomina
         r = rows[v]
         if running[v]:
             store_column(s, v, state[r])
+        store_column(ig, v, integ[r])
         for i in range(4):
             u_out[r, i] = u_app[i, v]
         sat_out[r] = n_sat[v] / n_sub

@@ -12,6 +12,7 @@ import math
 import numba as nb
 import numpy as np
 
+from quad_env import trig
 from quad_env.dynamics import (
     DPHI,
     DPSI,
@@ -29,7 +30,6 @@ from quad_env.dynamics import (
     rotation_row,
     wrap_angle,
 )
-from quad_env import trig
 from quad_env.ibs import PAPER_GAINS, IBSGains
 from quad_env.jit import kernel, serial_and_parallel
 from quad_env.params import DEFAULT_PARAMS, N_G, N_MASS, QuadParams
