@@ -1,8 +1,9 @@
 """Where a physics step goes: the closed-loop kernel's parts timed alone.
 
 ``python -m experiments.profile_kernel`` — 1024 ``train`` vehicles a few control steps in;
-the reference and the IBS each called for every vehicle on one thread, the plant's RK4 step
-through its block kernel on one thread, then the whole kernel on one thread and on all.
+the reference and the IBS each evaluated block by block (LANES vehicles) on one thread, the
+plant's RK4 step through its block kernel on one thread, then the whole kernel on one thread
+and on all.
 Figures in docs/benchmarks.md ("Where the time goes"); as with ``quadfibs bench``, compare
 ratios within one run.
 """
@@ -15,9 +16,9 @@ import numba as nb
 import numpy as np
 
 from experiments.bench import best_of
-from quad_env.dynamics import _rk4_batch_serial
-from quad_env.ibs import ibs_row
-from quad_env.references import reference_row
+from quad_env.dynamics import LANES, _rk4_batch_serial
+from quad_env.ibs import W_SIZE, ibs_block
+from quad_env.references import reference_block
 
 N = 1024
 REPS = 50
@@ -25,26 +26,50 @@ DT = 0.002
 
 
 @nb.njit
-def _references(ref, reps):
-    buf = np.empty((3, 4))
+def _blocks(state, ref, integ):
+    """The batch in structure-of-arrays blocks of LANES, as the kernel holds it."""
+    nb_ = state.shape[0] // LANES
+    s = np.empty((nb_, state.shape[1], LANES))
+    r = np.empty((nb_, 4, ref.shape[2], LANES))
+    ig = np.empty((nb_, integ.shape[1], LANES))
+    for b in range(nb_):
+        for v in range(LANES):
+            row = b * LANES + v
+            s[b, :, v] = state[row]
+            ig[b, :, v] = integ[row]
+            for a in range(4):
+                r[b, a, :, v] = ref[row, a]
+    return s, r, ig
+
+
+@nb.njit
+def _references(r, reps):
+    t = np.empty(LANES)
+    out = np.empty((3, 4, LANES))
     total = 0.0
     for k in range(reps):
-        for r in range(ref.shape[0]):
-            reference_row(ref[r], k * DT, buf)
-            total += buf[0, 0]
+        t[:] = k * DT
+        for b in range(r.shape[0]):
+            reference_block(r[b], t, out, LANES)
+            total += out[0, 0, 0]
     return total
 
 
 @nb.njit
-def _ibs(state, ref, nominal, gains, integ, comp, reps):
-    buf = np.empty((3, 4))
-    u_cmd, omega, u_app = np.empty(4), np.empty(4), np.empty(4)
+def _ibs(s, r, nominal, gains, ig, reps):
+    t = np.empty(LANES)
+    active = np.ones(LANES, dtype=np.bool_)
+    comp = np.zeros((4, LANES))
+    rb, w = np.empty((3, 4, LANES)), np.empty((W_SIZE, LANES))
+    u_cmd, omega, u_app = np.empty((4, LANES)), np.empty((4, LANES)), np.empty((4, LANES))
+    clipped = np.empty(LANES, dtype=np.bool_)
     total = 0.0
     for k in range(reps):
-        for r in range(state.shape[0]):
-            ibs_row(state[r], k * DT, ref[r], nominal, gains, integ[r], comp[r], DT, buf,
-                    u_cmd, omega, u_app)
-            total += omega[0]
+        t[:] = k * DT
+        for b in range(s.shape[0]):
+            ibs_block(s[b], t, r[b], nominal, gains, ig[b], comp, DT, active, rb, w, u_cmd,
+                      omega, u_app, clipped, LANES)
+            total += omega[0, 0]
     return total
 
 
@@ -67,11 +92,11 @@ def profile() -> dict[str, float]:
     for _ in range(5):
         loop.advance(np.zeros((N, 4)))
     comp = np.zeros((N, 4))
-    integ = loop.integ.copy()
+    s, r, ig = _blocks(loop.state, loop.ref, loop.integ.copy())
     out = {
-        "reference_row": _best(lambda: _references(loop.ref, REPS)),
-        "ibs_row (with its reference)": _best(lambda: _ibs(
-            loop.state, loop.ref, loop.nominal, loop._gains, integ, comp, REPS)),
+        "reference (reference_block)": _best(lambda: _references(r, REPS)),
+        "IBS (ibs_block, with its reference)": _best(lambda: _ibs(
+            s, r, loop.nominal, loop._gains, ig, REPS)),
     }
     out = {k: v / (REPS * N) * 1e9 for k, v in out.items()}
     # The plant alone: RK4 steps (four derivative_block calls each) through the block kernel.

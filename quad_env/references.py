@@ -81,6 +81,12 @@ def reference_block(coeffs: np.ndarray, t: np.ndarray, out: np.ndarray, n: int) 
                 coeffs[a, R_STEP_HEIGHT, v], t[v])
         for k in range(N_SINES):
             j = R_SINES + 3 * k
+            # A sinusoid no vehicle of the block has (A = 0 in every lane) is skipped whole.
+            used = False
+            for v in range(n):
+                used |= coeffs[a, j, v] != 0.0
+            if not used:
+                continue
             for v in range(n):
                 out[0, a, v], out[1, a, v], out[2, a, v] = add_sine(
                     coeffs[a, j, v], coeffs[a, j + 1, v], coeffs[a, j + 2, v], t[v],
