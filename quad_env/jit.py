@@ -2,7 +2,10 @@
 
 * :data:`kernel` — a compiled function called from Python (a batch loop or a helper), or a
   large piece of one called from several kernels (then compiled once and shared by all of
-  them, e.g. the serial and parallel builds of one batch loop).
+  them, e.g. the serial and parallel builds of one batch loop), or a small function of scalars
+  used at many sites (:func:`quad_env.trig.sincos`): compiled once, and LLVM inlines it where
+  it is called (no array arguments, so no refcounts), which a numba-IR copy per call site
+  would have cost in compile time (measured: 79 s instead of 56 s for the main job).
 * :data:`inline` — a piece of a kernel's inner loop (the plant's stages, the IBS, the mixer,
   the reference, the wind), inlined into its callers at numba-IR level. Left as calls, every
   compiled call increfs and decrefs each array argument with an atomic instruction (≈ 70 per
