@@ -136,7 +136,7 @@ if nb.config.USING_SVML:
     warnings.warn("numba is using Intel SVML: QuadFIBS's batch = loop bit-for-bit guarantee "
                   "needs NUMBA_DISABLE_INTEL_SVML=1 in the environment", stacklevel=2)
 
-COMPILE_SECONDS = 40
+COMPILE_SECONDS = 55
 """About how long the first run compiles the simulation kernels on 2 cores [s] (measured
 with ``python -m experiments.bench_compile``; docs/benchmarks.md)."""
 _announced = False
