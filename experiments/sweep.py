@@ -176,6 +176,22 @@ def _node() -> str:
         return socket.gethostname()
 
 
+def ray_init_kwargs(cfg: SweepConfig) -> dict[str, Any]:
+    """What :func:`sweep` passes to ``ray.init`` when Ray is not initialised yet.
+
+    A Ray already initialised by the caller (with these arguments, say, to run several sweeps
+    on one local cluster) is used as it is, and left running.
+    """
+    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
+                              "runtime_env": {"env_vars": {"NUMBA_NUM_THREADS": "1",
+                                                           "OMP_NUM_THREADS": "1"}}}
+    if cfg.address:
+        kwargs["address"] = cfg.address
+    else:
+        kwargs["num_cpus"] = cfg.workers or os_cpus()
+    return kwargs
+
+
 def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
     """Run every unfinished trial of ``cfg`` on Ray; returns one result per trial."""
     import ray  # lazy: the CLI starts without Ray
@@ -194,13 +210,7 @@ def sweep(cfg: SweepConfig, console=None) -> list[dict[str, Any]]:
     if todo:
         started = not ray.is_initialized()
         if started:
-            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-            if cfg.address:
-                kwargs["address"] = cfg.address
-            else:
-                kwargs["num_cpus"] = cfg.workers or os_cpus()
-            ray.init(runtime_env={"env_vars": {"NUMBA_NUM_THREADS": "1",
-                                               "OMP_NUM_THREADS": "1"}}, **kwargs)
+            ray.init(**ray_init_kwargs(cfg))
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_trial)
         check = write_node_check(cfg.out)
         pending = {remote.remote(t, check): t for t in todo}
