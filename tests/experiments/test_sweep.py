@@ -14,7 +14,55 @@ TOML = ('[train]\nscenario = "hover"\ntotal_timesteps = 256\nn_envs = 2\nn_steps
         'net_arch = [8]\n')
 
 
-def test_sweep_runs_skips_and_survives_a_failing_trial(tmp_path, capsys):
+@pytest.fixture(scope="module", autouse=True)
+def _ray_workers_at_normal_priority():
+    """Ray starts its workers at niceness 15: beside the other xdist worker's tests (nice 0)
+    on two cores they got a few per cent of a core, and a 4-trial sweep took minutes."""
+    import os
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("RAY_worker_niceness", os.environ.get("RAY_worker_niceness", "0"))
+        yield
+
+
+@pytest.fixture(scope="module")
+def _ray_down_after_this_module():
+    yield
+    import ray
+
+    ray.shutdown()
+
+
+@pytest.fixture
+def shared_ray(_ray_down_after_this_module, tiny_run):
+    """A local Ray cluster kept for the tests of this module that only run trials on one.
+
+    Started as :func:`experiments.sweep.sweep` would start it (two workers), so a sweep finds
+    Ray initialised and uses it; its idle worker processes, torch and the kernels loaded, are
+    reused by the next trial. The tests with ``own_ray`` check a sweep that starts and stops
+    its own cluster. ``tiny_run`` (a training run on hover, as the trials are) has compiled
+    the simulation kernels into numba's cache by then: with a cold cache, every new worker
+    process would compile them itself, two at once.
+    """
+    import ray
+
+    from experiments.sweep import SweepConfig, ray_init_kwargs
+
+    if not ray.is_initialized():
+        ray.init(**ray_init_kwargs(SweepConfig(workers=2)))
+    return ray
+
+
+@pytest.fixture
+def own_ray():
+    """No Ray running when the test starts: its sweep starts (or joins) and stops its own."""
+    import ray
+
+    ray.shutdown()
+    yield ray
+
+
+def test_sweep_runs_skips_and_survives_a_failing_trial(tmp_path, capsys, shared_ray):
     from agents.train import list_checkpoints
 
     config = tmp_path / "tiny.toml"
@@ -61,7 +109,7 @@ def test_sweep_bad_arguments_exit_2(tmp_path, capsys):
     assert "distinct" in capsys.readouterr().err
 
 
-def test_sweep_resumes_an_interrupted_trial(tmp_path, monkeypatch):
+def test_sweep_resumes_an_interrupted_trial(tmp_path, monkeypatch, shared_ray):
     from stable_baselines3 import PPO
 
     from agents.train import TrainConfig, list_checkpoints, load_toml, train
@@ -94,7 +142,7 @@ def test_sweep_resumes_an_interrupted_trial(tmp_path, monkeypatch):
     assert status(trial) == "done"
 
 
-def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path):
+def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path, shared_ray):
     from experiments import stats
     from experiments.sweep_scores import AggregateConfig, aggregate
 
@@ -215,7 +263,34 @@ def test_a_node_without_the_shared_folder_or_with_other_code_refuses(tmp_path, m
     assert not trial.folder.exists()          # refused before any training
 
 
-def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
+def test_a_trial_whose_worker_dies_is_reported_and_the_others_finish(tmp_path, monkeypatch,
+                                                                      shared_ray):
+    """A lost worker (os._exit here; an OOM kill or a lost node on a cluster) is one failed
+    trial with Ray's reason, not a crashed sweep."""
+    from agents.train import TrainConfig, load_toml
+    from experiments import sweep as sweep_module
+
+    real = sweep_module._run_trial
+
+    def dies_on_seed_1(trial, check=None):
+        if trial.seed == 1:
+            import os
+
+            os._exit(3)
+        return real(trial, check)
+
+    monkeypatch.setattr(sweep_module, "_run_trial", dies_on_seed_1)
+    config = tmp_path / "tiny.toml"
+    config.write_text(TOML)
+    cfg = sweep_module.SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0, 1),
+                                   variants=("full",), out=tmp_path / "sweep", workers=2)
+    results = {r["trial"]: r for r in sweep_module.sweep(cfg)}
+    assert results["full/seed-0"]["status"] == "done"
+    assert results["full/seed-1"]["status"] == "failed"
+    assert "Error" in results["full/seed-1"]["error"]
+
+
+def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys, own_ray):
     """Ctrl-C: each running Ray task is cancelled (KeyboardInterrupt inside it) and writes a
     checkpoint at its current step. The periodic checkpoint never comes in this run, so the
     checkpoint on disk is the interrupt's; sweep.json says where each trial stopped."""
@@ -254,6 +329,7 @@ def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
             sweep(cfg, make_console())
     finally:
         signal.signal(signal.SIGINT, previous)
+    assert not own_ray.is_initialized()  # the cluster the sweep started is stopped
     ckpts = list_checkpoints(trial.folder)
     assert len(ckpts) == 1 and 0 < ckpts[0][0] < 400_000
     recorded = json.loads((cfg.out / "sweep.json").read_text())["trials"][0]
@@ -264,7 +340,8 @@ def test_ctrl_c_on_the_driver_checkpoints_every_running_trial(tmp_path, capsys):
     assert f"checkpoint at {ckpts[0][0]:,} steps" in out and "rerun the same command" in out
 
 
-def test_a_two_node_cluster_runs_a_sweep_with_a_relative_folder(tmp_path, monkeypatch):
+def test_a_two_node_cluster_runs_a_sweep_with_a_relative_folder(tmp_path, monkeypatch,
+                                                                own_ray):
     """Two Ray nodes (ray.cluster_utils.Cluster, one CPU each) on this machine: the trials
     spread over both, the relative --out lands where the driver meant, and a rerun skips them."""
     from ray.cluster_utils import Cluster
@@ -291,29 +368,3 @@ def test_a_two_node_cluster_runs_a_sweep_with_a_relative_folder(tmp_path, monkey
 
         ray.shutdown()
         cluster.shutdown()
-
-
-def test_a_trial_whose_worker_dies_is_reported_and_the_others_finish(tmp_path, monkeypatch):
-    """A lost worker (os._exit here; an OOM kill or a lost node on a cluster) is one failed
-    trial with Ray's reason, not a crashed sweep."""
-    from agents.train import TrainConfig, load_toml
-    from experiments import sweep as sweep_module
-
-    real = sweep_module._run_trial
-
-    def dies_on_seed_1(trial, check=None):
-        if trial.seed == 1:
-            import os
-
-            os._exit(3)
-        return real(trial, check)
-
-    monkeypatch.setattr(sweep_module, "_run_trial", dies_on_seed_1)
-    config = tmp_path / "tiny.toml"
-    config.write_text(TOML)
-    cfg = sweep_module.SweepConfig(base=TrainConfig.from_dict(load_toml(config)), seeds=(0, 1),
-                                   variants=("full",), out=tmp_path / "sweep", workers=2)
-    results = {r["trial"]: r for r in sweep_module.sweep(cfg)}
-    assert results["full/seed-0"]["status"] == "done"
-    assert results["full/seed-1"]["status"] == "failed"
-    assert "Error" in results["full/seed-1"]["error"]
