@@ -314,9 +314,16 @@ def test_compare_unknown_scenario(tiny_run, tmp_path, capsys):
 # --------------------------------------------------------------------------- paper
 
 
-def test_paper_writes_summary_and_the_18_figures(tmp_path):
-    assert main(["paper", "--out", str(tmp_path)]) == 0
-    records = json.loads((tmp_path / "summary.json").read_text())
+@pytest.fixture(scope="module")
+def paper_out(tmp_path_factory) -> pathlib.Path:
+    """Folder of one ``quadfibs paper`` run, read (not modified) by the tests that use it."""
+    out = tmp_path_factory.mktemp("paper")
+    assert main(["paper", "--out", str(out)]) == 0
+    return out
+
+
+def test_paper_writes_summary_and_the_18_figures(paper_out):
+    records = json.loads((paper_out / "summary.json").read_text())
     assert len(records) == 6
     assert {(r["scenario"], r["compensator"]) for r in records} == {
         (s, c) for s in PAPER_SCENARIOS for c in ("zero", "fuzzy")}
@@ -325,14 +332,14 @@ def test_paper_writes_summary_and_the_18_figures(tmp_path):
             assert math.isfinite(r[key]) and r[key] >= 0, (r, key)
         assert r["crashed"] is False and r["termination_reason"] == ""  # the paper's runs fly
         assert r["max_abs_error_xyz"] >= max(r["rmse_x"], r["rmse_y"], r["rmse_z"])
-    pngs = sorted(tmp_path.rglob("*.png"))
+    pngs = sorted(paper_out.rglob("*.png"))
     assert len(pngs) == 18
     for scen in PAPER_SCENARIOS:
-        names = sorted(p.name for p in (tmp_path / scen).glob("fig*.png"))
+        names = sorted(p.name for p in (paper_out / scen).glob("fig*.png"))
         assert [n[:5] for n in names] == [f"fig{k:02d}" for k in range(6, 12)]
     assert all(p.stat().st_size > 1000 for p in pngs)
-    assert (tmp_path / "summary.csv").read_text().startswith("scenario,compensator,rmse_x")
-    _no_temp_files(tmp_path)
+    assert (paper_out / "summary.csv").read_text().startswith("scenario,compensator,rmse_x")
+    _no_temp_files(paper_out)
 
 
 def test_paper_bad_gains_choice(tmp_path):
@@ -473,7 +480,7 @@ def test_interrupted_evaluate_keeps_the_previous_summary(tmp_path, monkeypatch, 
     _no_temp_files(tmp_path)
 
 
-def test_every_result_file_is_strict_json(tiny_run, tmp_path, monkeypatch):
+def test_every_result_file_is_strict_json(tiny_run, paper_out, tmp_path, monkeypatch):
     """compare (with its robustness map), paper, evaluate and a training run: no NaN tokens."""
     from experiments import runner
 
@@ -481,9 +488,8 @@ def test_every_result_file_is_strict_json(tiny_run, tmp_path, monkeypatch):
     out = tmp_path / "cmp"
     assert main(["compare", "--scenarios", "hover", "--episodes", "1",
                  "--policy", str(tiny_run / "policy.pt"), "--out", str(out)]) == 0
-    assert main(["paper", "--out", str(tmp_path / "paper")]) == 0
     assert _evaluate(tmp_path / "ev") == 0
-    files = [*out.rglob("*.json"), *(tmp_path / "paper").rglob("*.json"),
+    files = [*out.rglob("*.json"), *paper_out.rglob("*.json"),
              *(tmp_path / "ev").rglob("*.json"), *tiny_run.glob("*.json")]
     names = {p.name for p in files}
     assert {"summary.json", "paired.json", "robustness_map.json", "manifest.json",
