@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -118,7 +119,12 @@ def test_the_first_run_says_it_compiles_once_and_a_warm_run_says_nothing(tmp_pat
     code = "from quad_env.simulator import ClosedLoop; ClosedLoop(1); ClosedLoop(2)"
     cold = _run(tmp_path, code, QUADFIBS_CACHE_BASE=str(tmp_path / "empty")).stderr
     assert cold.count("compiling the simulation kernels") == 1, cold
-    warm = _run(tmp_path, code, QUADFIBS_CACHE_BASE=str(jit.CACHE_DIR.parent)).stderr
+    # Warm: a copy of this process's cache folder in a base of its own, which another test
+    # process (pytest-xdist's other worker) writing to the shared cache cannot change.
+    warm_base = tmp_path / "warm"
+    shutil.copytree(jit.CACHE_DIR, warm_base / jit.CACHE_DIR.name,
+                    ignore=shutil.ignore_patterns("*.tmp.*"))  # numba's half-written files
+    warm = _run(tmp_path, code, QUADFIBS_CACHE_BASE=str(warm_base)).stderr
     assert "compiling" not in warm, warm
 
 
