@@ -322,6 +322,7 @@ def paper_out(tmp_path_factory) -> pathlib.Path:
     return out
 
 
+@pytest.mark.xdist_group("paper")  # one worker, one paper run for both tests of its output
 def test_paper_writes_summary_and_the_18_figures(paper_out):
     records = json.loads((paper_out / "summary.json").read_text())
     assert len(records) == 6
@@ -480,6 +481,7 @@ def test_interrupted_evaluate_keeps_the_previous_summary(tmp_path, monkeypatch, 
     _no_temp_files(tmp_path)
 
 
+@pytest.mark.xdist_group("paper")
 def test_every_result_file_is_strict_json(tiny_run, paper_out, tmp_path, monkeypatch):
     """compare (with its robustness map), paper, evaluate and a training run: no NaN tokens."""
     from experiments import runner

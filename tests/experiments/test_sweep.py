@@ -9,6 +9,9 @@ import pytest
 
 from experiments.cli import EXIT_USAGE, main
 
+# One local Ray cluster at a time: every test of this module runs on one xdist worker.
+pytestmark = pytest.mark.xdist_group("ray")
+
 TOML = ('[train]\nscenario = "hover"\ntotal_timesteps = 256\nn_envs = 2\nn_steps = 64\n'
         'batch_size = 64\nn_epochs = 1\neval_episodes = 1\ncheckpoint_every = 128\n'
         'net_arch = [8]\n')

@@ -32,6 +32,11 @@ from quad_env.ibs import (
 from quad_env.params import DESIGN_PARAMS, pack_nominal, pack_plant
 from quad_env.simulator import ClosedLoop, EpisodeSpec, Rates
 
+# The modules that call quad_env.dynamics's own entry points (rk4, derivative,
+# derivative_block, derivative_row) share one xdist worker: with a cold numba cache those
+# kernels (about a minute) compile there once, not on both workers.
+pytestmark = pytest.mark.xdist_group("dynamics-kernels")
+
 # State layout (docs/model.md / quad_env.dynamics docstring), written out rather than imported.
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
 OMEGA = slice(12, 16)

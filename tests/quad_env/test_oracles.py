@@ -24,6 +24,11 @@ import pytest
 from quad_env.dynamics import derivative_row, ground_effect
 from quad_env.params import DEFAULT_PARAMS, pack_plant
 
+# The modules that call quad_env.dynamics's own entry points (rk4, derivative,
+# derivative_block, derivative_row) share one xdist worker: with a cold numba cache those
+# kernels (about a minute) compile there once, not on both workers.
+pytestmark = pytest.mark.xdist_group("dynamics-kernels")
+
 # State layout from the module docstring / docs/model.md (written out, not imported).
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
 OMEGA = slice(12, 16)

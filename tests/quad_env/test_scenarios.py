@@ -206,6 +206,8 @@ def many_training_draws():
             for name in TRAIN_SCENARIOS}
 
 
+# The tests of many_training_draws on one xdist worker: the draws are made once, not per worker.
+@pytest.mark.xdist_group("training-draws")
 @pytest.mark.parametrize("training", TRAIN_SCENARIOS)
 @pytest.mark.parametrize("name", (*EVAL_SCENARIOS, *AIR_SCENARIOS))
 def test_evaluation_families_lie_outside_the_training_draws_on_their_axis(name, training,
@@ -225,6 +227,7 @@ def test_evaluation_families_lie_outside_the_training_draws_on_their_axis(name, 
             assert eval_v.max() < train_v.min(), axis
 
 
+@pytest.mark.xdist_group("training-draws")
 def test_train_air_meets_moving_air_and_train_does_not(many_training_draws):
     """The training family with air draws airspeeds and turbulence over its whole range."""
     air = many_training_draws["train-air"]
