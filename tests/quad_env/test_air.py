@@ -20,14 +20,6 @@ from quad_env.scenarios import Scenario, get_scenario
 from quad_env.simulator import ClosedLoop
 from quad_env.task import TrackingTask
 
-# With a cold numba cache, the kernels of quad_env.dynamics's own entry points (rk4,
-# derivative, derivative_block, derivative_row) and the closed loop's parallel build take
-# about a minute and a half to compile. The modules that need them first (test_dynamics,
-# test_ibs, test_oracles, test_air) share one xdist worker; the largest group, it starts
-# at once while the other worker compiles the serial closed loop for the Ray tests: each
-# kernel compiles on one worker, not on both.
-pytestmark = pytest.mark.xdist_group("compile-first")
-
 PLANT = pack_plant(DEFAULT_PARAMS)
 AERO_ROWS = [1, 3, 5, 7, 9, 11, *range(16, 20)]
 """Derivative rows the air acts on: angular and linear accelerations, inflow (not kinematics)."""

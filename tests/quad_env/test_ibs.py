@@ -32,14 +32,6 @@ from quad_env.ibs import (
 from quad_env.params import DESIGN_PARAMS, pack_nominal, pack_plant
 from quad_env.simulator import ClosedLoop, EpisodeSpec, Rates
 
-# With a cold numba cache, the kernels of quad_env.dynamics's own entry points (rk4,
-# derivative, derivative_block, derivative_row) and the closed loop's parallel build take
-# about a minute and a half to compile. The modules that need them first (test_dynamics,
-# test_ibs, test_oracles, test_air) share one xdist worker; the largest group, it starts
-# at once while the other worker compiles the serial closed loop for the Ray tests: each
-# kernel compiles on one worker, not on both.
-pytestmark = pytest.mark.xdist_group("compile-first")
-
 # State layout (docs/model.md / quad_env.dynamics docstring), written out rather than imported.
 PHI, DPHI, THETA, DTHETA, PSI, DPSI, Z, DZ, X, DX, Y, DY = range(12)
 OMEGA = slice(12, 16)
