@@ -21,11 +21,15 @@ from quad_env.ibs import W_SIZE, ibs_block
 from quad_env.references import reference_block
 
 N = 1024
+njit = nb.njit(error_model="numpy")
+"""As the kernels are built (quad_env.jit): the parts below are inlined into these wrappers, so
+with numba's default (Python) error model every division would check for zero, and the
+IBS's lane loops would not vectorise as they do in the kernel."""
 REPS = 50
 DT = 0.002
 
 
-@nb.njit
+@njit
 def _blocks(state, ref, integ):
     """The batch in structure-of-arrays blocks of LANES, as the kernel holds it."""
     nb_ = state.shape[0] // LANES
@@ -42,7 +46,7 @@ def _blocks(state, ref, integ):
     return s, r, ig
 
 
-@nb.njit
+@njit
 def _references(r, reps):
     t = np.empty(LANES)
     out = np.empty((3, 4, LANES))
@@ -55,7 +59,7 @@ def _references(r, reps):
     return total
 
 
-@nb.njit
+@njit
 def _ibs(s, r, nominal, gains, ig, reps):
     t = np.empty(LANES)
     active = np.ones(LANES, dtype=np.bool_)
