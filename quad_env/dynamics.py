@@ -158,8 +158,9 @@ LANES = 16
 
 (T_CF, T_SF, T_CT, T_ST, T_CP, T_SP, T_R00, T_R01, T_R02, T_R10, T_R11, T_R12, T_R20, T_R21,
  T_R22, T_VWX, T_VWY, T_VWZ, T_VBX, T_VBY, T_VBZ, T_RHO_A, T_K_T, T_DESCENT, T_K_GE,
- T_APPARENT, T_OMEGA_R, T_OMEGA_R_DOT, T_FBX, T_FBY, T_FBZ, T_TX, T_TY, T_TZ) = range(34)
-T_SIZE = 34
+ T_APPARENT, T_OMEGA_R, T_OMEGA_R_DOT, T_FBX, T_FBY, T_FBZ, T_TX, T_TY, T_TZ, T_HUB_PITCH,
+ T_RM_PITCH) = range(36)
+T_SIZE = 36
 """Rows of a block's scratch ``(T_SIZE, lanes)``: trigonometry, R, air-relative velocity in
 the world and body frames, per-vehicle rotor constants, Ω_r, Ω̇_r and the load sums."""
 
@@ -181,6 +182,35 @@ def derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, 
         tmp: scratch ``(T_SIZE, lanes)``.
         n: lanes in use.
     """
+    _vehicle_constants(p, tmp, n)
+    _derivative_stages(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, n)
+
+
+@inline
+def _vehicle_constants(p, tmp, n):
+    """Each lane's rotor constants: what the derivative reads from the plant vector alone.
+
+    Computed once per RK4 step (the plant vector does not change within it), not per stage.
+    """
+    for v in range(n):
+        radius = p[P_RADIUS, v]
+        rho = p[P_RHO, v]
+        area = math.pi * radius * radius
+        rho_a = rho * area
+        tmp[T_RHO_A, v] = rho_a
+        tmp[T_K_T, v] = p[P_SIGMA_A, v] * rho_a
+        # Vortex-ring clamp: the hover induced velocity of the nominal vehicle.
+        v_hover = math.sqrt(p[P_MASS, v] * p[P_G, v] / (8.0 * rho_a))
+        tmp[T_DESCENT, v] = -DESCENT_CLAMP * v_hover
+        tmp[T_APPARENT, v] = APPARENT_MASS * rho * radius**3
+        theta0, theta_tw = p[P_THETA0, v], p[P_THETA_TW, v]
+        tmp[T_HUB_PITCH, v] = (theta0 - 0.5 * theta_tw) / 4.0
+        tmp[T_RM_PITCH, v] = theta0 / 6.0 - theta_tw / 8.0
+
+
+@inline
+def _derivative_stages(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, n):
+    """:func:`derivative_block` once :func:`_vehicle_constants` has filled ``tmp``."""
     for v in range(n):
         tmp[T_SF, v], tmp[T_CF, v] = sincos(s[PHI, v])
         tmp[T_ST, v], tmp[T_CT, v] = sincos(s[THETA, v])
@@ -247,17 +277,8 @@ def _kinematics(s, cmd, p, air, ds, tmp, n):
         tmp[T_VBX, v] = r00 * vwx + r10 * vwy + r20 * vwz
         tmp[T_VBY, v] = r01 * vwx + r11 * vwy + r21 * vwz
         tmp[T_VBZ, v] = r02 * vwx + r12 * vwy + r22 * vwz
-        radius = p[P_RADIUS, v]
-        rho = p[P_RHO, v]
-        area = math.pi * radius * radius
-        rho_a = rho * area
-        tmp[T_RHO_A, v] = rho_a
-        tmp[T_K_T, v] = p[P_SIGMA_A, v] * rho_a
-        # Vortex-ring clamp: the hover induced velocity of the nominal vehicle.
-        v_hover = math.sqrt(p[P_MASS, v] * p[P_G, v] / (8.0 * rho_a))
-        tmp[T_DESCENT, v] = -DESCENT_CLAMP * v_hover
-        tmp[T_K_GE, v] = ground_effect_of(s[Z, v], p[P_GROUND, v], radius, p[P_HEIGHT, v])
-        tmp[T_APPARENT, v] = APPARENT_MASS * rho * radius**3
+        tmp[T_K_GE, v] = ground_effect_of(s[Z, v], p[P_GROUND, v], p[P_RADIUS, v],
+                                          p[P_HEIGHT, v])
         tmp[T_FBX, v] = 0.0
         tmp[T_FBY, v] = 0.0
         tmp[T_FBZ, v] = 0.0
@@ -301,7 +322,7 @@ def _rotor_loads(s, p, ds, tmp, i, n):
         # A thrust coefficient error scales the blade loads; the inflow follows the true thrust.
         thrust = max(thrust, 0.0) * p[P_THRUST_SCALE, v]
         # Eq. (3): hub force, opposite to the in-plane airspeed of the hub.
-        hub = k_t * (tip * cd / (4.0 * lift_slope) + lam_v * (theta0 - 0.5 * theta_tw) / 4.0)
+        hub = k_t * (tip * cd / (4.0 * lift_slope) + lam_v * tmp[T_HUB_PITCH, v])
         hx = -hub * vx
         hy = -hub * vy
         # Eq. (4): drag torque on the rotor; the body feels −sᵢQᵢ.
@@ -313,12 +334,12 @@ def _rotor_loads(s, p, ds, tmp, i, n):
             * p[P_TORQUE_SCALE, v]
         )
         # Eq. (5): rolling moment about the in-plane airspeed direction, sign set by the spin.
-        rm = -SPIN[i] * k_t * radius * (tip * (theta0 / 6.0 - theta_tw / 8.0) - lam_v / 8.0)
+        rm = -SPIN[i] * k_t * radius * (tip * tmp[T_RM_PITCH, v] - lam_v / 8.0)
         # Below OMEGA_AERO_MIN the blade loads are zero: only the induced flow decays. Written as
         # selects (each sum keeps its value) so that the lanes stay branch-free.
         idle = omega < OMEGA_AERO_MIN
         # Pitt–Peters apparent mass: the induced velocity relaxes to the momentum value.
-        ds[16 + i, v] = -momentum / apparent_mass if idle else (thrust - momentum) / apparent_mass
+        ds[16 + i, v] = (-momentum if idle else thrust - momentum) / apparent_mass
         fbx, fby, fbz = tmp[T_FBX, v], tmp[T_FBY, v], tmp[T_FBZ, v]
         tx, ty, tz = tmp[T_TX, v], tmp[T_TY, v], tmp[T_TZ, v]
         tmp[T_FBX, v] = fbx if idle else fbx + hx
@@ -400,10 +421,11 @@ def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k, xs, tmp, 
                 # No motor lag on this rotor: its speed follows the command at once.
                 s[12 + i, v] = min(max(cmd[i, v], p[P_OMEGA_MIN, v]), p[P_OMEGA_MAX, v])
     # The four stages share one call site: each inlined call is another copy to compile.
+    _vehicle_constants(p, tmp, n)
     x_stage = s
     for stage in range(4):
         slope = k[stage]
-        derivative_block(x_stage, cmd, p, force, air, mass_scale, inertia_scale, slope, tmp, n)
+        _derivative_stages(x_stage, cmd, p, force, air, mass_scale, inertia_scale, slope, tmp, n)
         if stage < 3:
             h = dt if stage == 2 else 0.5 * dt
             for j in range(STATE_SIZE):
