@@ -12,24 +12,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numba as nb
 import numpy as np
 
 from experiments.bench import best_of
 from quad_env.dynamics import LANES, _rk4_batch_serial
 from quad_env.ibs import W_SIZE, ibs_block
+from quad_env.jit import kernel as compiled
 from quad_env.references import reference_block
 
 N = 1024
-njit = nb.njit(error_model="numpy")
-"""As the kernels are built (quad_env.jit): the parts below are inlined into these wrappers, so
-with numba's default (Python) error model every division would check for zero, and the
-IBS's lane loops would not vectorise as they do in the kernel."""
 REPS = 50
 DT = 0.002
 
 
-@njit
+@compiled  # the kernels' flags: with numba's default error model the IBS would not vectorise
 def _blocks(state, ref, integ):
     """The batch in structure-of-arrays blocks of LANES, as the kernel holds it."""
     nb_ = state.shape[0] // LANES
@@ -46,7 +42,7 @@ def _blocks(state, ref, integ):
     return s, r, ig
 
 
-@njit
+@compiled
 def _references(r, reps):
     t = np.empty(LANES)
     out = np.empty((3, 4, LANES))
@@ -59,7 +55,7 @@ def _references(r, reps):
     return total
 
 
-@njit
+@compiled
 def _ibs(s, r, nominal, gains, ig, reps):
     t = np.empty(LANES)
     active = np.ones(LANES, dtype=np.bool_)
@@ -103,7 +99,7 @@ def profile() -> dict[str, float]:
             s, r, loop.nominal, loop._gains, ig, REPS)),
     }
     out = {k: v / (REPS * N) * 1e9 for k, v in out.items()}
-    # The plant alone: RK4 steps (four derivative_block calls each) through the block kernel.
+    # The plant alone: RK4 steps (four derivative stages each) through the block kernel.
     state, cmd = loop.state.copy(), np.ascontiguousarray(loop.state[:, 12:16])
     zeros, crashed = np.zeros((N, 3)), np.zeros(N, dtype=np.bool_)
     out["plant RK4 step (4 derivatives), one thread"] = _best(lambda: _rk4_batch_serial(

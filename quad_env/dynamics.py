@@ -162,7 +162,9 @@ LANES = 16
  T_RM_PITCH) = range(36)
 T_SIZE = 36
 """Rows of a block's scratch ``(T_SIZE, lanes)``: trigonometry, R, air-relative velocity in
-the world and body frames, per-vehicle rotor constants, Ω_r, Ω̇_r and the load sums."""
+the world and body frames, the vehicle constants (T_RHO_A, T_K_T, T_DESCENT, T_APPARENT,
+T_HUB_PITCH, T_RM_PITCH: :func:`_vehicle_constants`, once per RK4 step), the ground effect
+(T_K_GE, of the stage's z), Ω_r, Ω̇_r and the load sums."""
 
 
 @inline
@@ -188,7 +190,7 @@ def derivative_block(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp, 
 
 @inline
 def _vehicle_constants(p, tmp, n):
-    """Each lane's rotor constants: what the derivative reads from the plant vector alone.
+    """Each lane's vehicle constants: what the derivative reads from the plant vector alone.
 
     Computed once per RK4 step (the plant vector does not change within it), not per stage.
     """
@@ -204,6 +206,8 @@ def _vehicle_constants(p, tmp, n):
         tmp[T_DESCENT, v] = -DESCENT_CLAMP * v_hover
         tmp[T_APPARENT, v] = APPARENT_MASS * rho * radius**3
         theta0, theta_tw = p[P_THETA0, v], p[P_THETA_TW, v]
+        # The hub term was lam_v·(θ0 − θtw/2)/4; lam_v·((θ0 − θtw/2)/4) is the same number, a
+        # division by 4 being exact (short of subnormals and overflow).
         tmp[T_HUB_PITCH, v] = (theta0 - 0.5 * theta_tw) / 4.0
         tmp[T_RM_PITCH, v] = theta0 / 6.0 - theta_tw / 8.0
 
@@ -228,7 +232,7 @@ def _derivative_stages(s, cmd, p, force, air, mass_scale, inertia_scale, ds, tmp
 
 @inline
 def _kinematics(s, cmd, p, air, ds, tmp, n):
-    """R, the air-relative velocity, motor lag, kinematics and per-vehicle rotor constants."""
+    """R, the air-relative velocity, motor lag, kinematics and the ground effect (of z)."""
     for v in range(n):
         cf, sf, ct, st = tmp[T_CF, v], tmp[T_SF, v], tmp[T_CT, v], tmp[T_ST, v]
         cp, sp = tmp[T_CP, v], tmp[T_SP, v]
@@ -420,8 +424,8 @@ def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k, xs, tmp, 
             if p[P_TAU1 + i, v] <= 0.0:
                 # No motor lag on this rotor: its speed follows the command at once.
                 s[12 + i, v] = min(max(cmd[i, v], p[P_OMEGA_MIN, v]), p[P_OMEGA_MAX, v])
-    # The four stages share one call site: each inlined call is another copy to compile.
     _vehicle_constants(p, tmp, n)
+    # The four stages share one call site: each inlined call is another copy to compile.
     x_stage = s
     for stage in range(4):
         slope = k[stage]
