@@ -463,14 +463,14 @@ def test_bench_quick_runs(tmp_path):
     path = tmp_path / "bench.json"
     assert main(["bench", "--quick", "--repeats", "1", "--json", str(path)]) == 0
     rows = json.loads(path.read_text())["rows"]
-    assert {(r["what"], r["n"]) for r in rows} == {
+    assert [(r["what"], r["n"]) for r in rows] == [
         ("full plant + RK4", 1), ("full plant + RK4", 1024),
         ("closed loop (plant + IBS + RK4)", 1), ("closed loop (plant + IBS + RK4)", 1024),
         ("gym.make env + fuzzy", 1), ("vector env + fuzzy", 1024),
         ("vector env, zero action, airspeed wind", 1024),
         ("vector env, zero action, airspeed wind + Dryden turbulence", 1024),
         ("throughput with turbulence / without", 1024),
-        ("SB3 PPO training (default config)", 32)}
+        ("SB3 PPO training (default config)", 32)]
     assert all(math.isfinite(r["value"]) and r["value"] > 0 for r in rows)
 
 

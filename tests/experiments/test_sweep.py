@@ -77,6 +77,7 @@ def test_sweep_runs_skips_and_survives_a_failing_trial(tmp_path, capsys, shared_
     args = ["sweep", "--config", str(config), "--seeds", "0", "1", "--out", str(out),
             "--variants", "full", "errors", "--workers", "2", "--no-aggregate"]
     assert main(args) == 1
+    assert shared_ray.is_initialized()  # a Ray the caller started is used and left running
     report = json.loads((out / "sweep.json").read_text())
     status = {t["trial"]: t["status"] for t in report["trials"]}
     assert status == {"full/seed-0": "done", "full/seed-1": "done", "errors/seed-0": "done",

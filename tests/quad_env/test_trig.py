@@ -68,15 +68,15 @@ def test_shape_is_kept_and_scalars_work():
     assert s.shape == () and float(s) == float(trig.sin(1.0))
 
 
-def test_the_same_bits_with_generic_x86_64_code():
+def test_the_same_bits_with_generic_x86_64_code(tmp_path):
     """numba compiling for a CPU without SSE4, AVX or FMA gives the same bits as here: the
     arithmetic is in a fixed order, with no fused multiply-add and no call to the C library."""
-    np.save(Path(os.environ.get("TMPDIR", "/tmp")) / "quadfibs-trig-args.npy", ARGS)
+    path = str(tmp_path / "args.npy")
+    np.save(path, ARGS)
     code = ("import sys, numpy as np; from quad_env import trig; "
             "s, c = trig.sincos_array(np.load(sys.argv[1])); "
             "sys.stdout.write(np.stack([s, c]).tobytes().hex())")
     env = {**os.environ, "NUMBA_CPU_NAME": "generic"}
-    path = str(Path(os.environ.get("TMPDIR", "/tmp")) / "quadfibs-trig-args.npy")
     out = subprocess.run([sys.executable, "-c", code, path], cwd=ROOT, env=env,
                          capture_output=True, text=True, timeout=600, check=False)
     assert out.returncode == 0, out.stderr
