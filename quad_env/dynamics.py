@@ -37,7 +37,7 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_env.jit import inline, kernel, serial_and_parallel
+from quad_env.jit import inline, kernel, select, serial_and_parallel
 from quad_env.mixer import rotor_map
 from quad_env.params import (
     P_ARM,
@@ -340,19 +340,25 @@ def _rotor_loads(s, p, ds, tmp, i, n):
         # Eq. (5): rolling moment about the in-plane airspeed direction, sign set by the spin.
         rm = -SPIN[i] * k_t * radius * (tip * tmp[T_RM_PITCH, v] - lam_v / 8.0)
         # Below OMEGA_AERO_MIN the blade loads are zero: only the induced flow decays. Written as
-        # selects (each sum keeps its value) so that the lanes stay branch-free.
+        # selects (each sum keeps its value) so that the lanes stay branch-free: as ternaries,
+        # LLVM sank the loads into a branch and this loop, the derivative's largest, stayed
+        # scalar (1.8× slower plant).
         idle = omega < OMEGA_AERO_MIN
         # Pitt–Peters apparent mass: the induced velocity relaxes to the momentum value.
-        ds[16 + i, v] = (-momentum if idle else thrust - momentum) / apparent_mass
+        ds[16 + i, v] = select(idle, -momentum, thrust - momentum) / apparent_mass
         fbx, fby, fbz = tmp[T_FBX, v], tmp[T_FBY, v], tmp[T_FBZ, v]
         tx, ty, tz = tmp[T_TX, v], tmp[T_TY, v], tmp[T_TZ, v]
-        tmp[T_FBX, v] = fbx if idle else fbx + hx
-        tmp[T_FBY, v] = fby if idle else fby + hy
-        tmp[T_FBZ, v] = fbz if idle else fbz + thrust
         # Σ rᵢ × Fᵢ with Fᵢ = (hx, hy, T) (erratum 8) plus the rolling moments.
-        tmp[T_TX, v] = tx if idle else tx + (ry * thrust - h * hy + rm * vx)
-        tmp[T_TY, v] = ty if idle else ty + (h * hx - rx * thrust + rm * vy)
-        tmp[T_TZ, v] = tz if idle else tz + (rx * hy - ry * hx - SPIN[i] * q)
+        sum_fx, sum_fy, sum_fz = fbx + hx, fby + hy, fbz + thrust
+        sum_tx = tx + (ry * thrust - h * hy + rm * vx)
+        sum_ty = ty + (h * hx - rx * thrust + rm * vy)
+        sum_tz = tz + (rx * hy - ry * hx - SPIN[i] * q)
+        tmp[T_FBX, v] = select(idle, fbx, sum_fx)
+        tmp[T_FBY, v] = select(idle, fby, sum_fy)
+        tmp[T_FBZ, v] = select(idle, fbz, sum_fz)
+        tmp[T_TX, v] = select(idle, tx, sum_tx)
+        tmp[T_TY, v] = select(idle, ty, sum_ty)
+        tmp[T_TZ, v] = select(idle, tz, sum_tz)
 
 
 @inline

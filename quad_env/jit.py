@@ -17,6 +17,8 @@
   bit-identical. Each call site is a copy to compile, so large pieces called at several sites
   are kernels instead. An inlined function called from Python compiles on its own.
 * :func:`serial_and_parallel` — one batch loop built twice, on one core and on all.
+* :func:`select` — a branch-free choice between two floats, for the lane loops: a ternary
+  becomes a branch that LLVM may fill with the work of one arm, and the loop stays scalar.
 
 All roles use numpy's error model (division by zero gives inf/NaN, caught by the kernels'
 finiteness checks, instead of raising inside a compiled loop) and numba's on-disk cache.
@@ -48,6 +50,7 @@ from pathlib import Path
 
 import numba as nb
 from numba.core import config
+from numba.extending import intrinsic
 
 PACKAGE = Path(__file__).resolve().parent
 BASE_ENV = "QUADFIBS_CACHE_BASE"
@@ -165,6 +168,25 @@ kernel = nb.njit(cache=True, error_model="numpy")
 
 inline = nb.njit(cache=True, error_model="numpy", inline="always")
 """Decorator: a per-vehicle or per-block function inlined into the kernels that call it."""
+
+
+@intrinsic
+def select(typingctx, condition, if_true, if_false):
+    """``if_true if condition else if_false`` for floats, as one LLVM ``select``: no branch.
+
+    A ternary compiles to a branch, and LLVM sinks into it whatever only that arm uses; a loop
+    with such an arm stays scalar. Both values are computed either way, and the one chosen is
+    returned unchanged (bit for bit what the ternary gives).
+    """
+    if not (isinstance(condition, nb.types.Boolean) and isinstance(if_true, nb.types.Float)
+            and if_true == if_false):
+        return None
+    sig = if_true(condition, if_true, if_false)
+
+    def codegen(context, builder, signature, args):
+        return builder.select(*args)
+
+    return sig, codegen
 
 
 def serial_and_parallel(fn):

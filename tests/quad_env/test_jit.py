@@ -10,6 +10,8 @@ import textwrap
 from pathlib import Path
 
 import numba
+import numpy as np
+import pytest
 
 from quad_env import jit
 
@@ -133,3 +135,30 @@ def test_no_private_numba_names_in_the_package():
         text = path.read_text()
         for name in ("numba.core.caching", "_locator_classes", "CacheImpl", "config._"):
             assert name not in text, f"{path.name} uses numba's private {name}"
+
+
+@numba.njit
+def _select_all(cond, a, b, out):
+    for i in range(cond.shape[0]):
+        out[i] = jit.select(cond[i], a[i], b[i])
+
+
+def test_select_returns_the_chosen_value_bit_for_bit():
+    special = np.array([0.0, -0.0, 1.5, -2.25, np.inf, -np.inf, np.nan, 5e-324, 1e308])
+    a = np.repeat(special, special.size)
+    b = np.tile(special[::-1], special.size)
+    cond = np.arange(a.size) % 3 == 0
+    out = np.empty_like(a)
+    _select_all(cond, a, b, out)
+    expected = np.array([x if c else y for c, x, y in zip(cond, a, b, strict=True)])
+    assert out.view(np.uint64).tolist() == expected.view(np.uint64).tolist()
+
+
+def test_select_refuses_what_is_not_a_boolean_and_two_floats_of_one_type():
+    @numba.njit
+    def mixed(c, x, y):
+        return jit.select(c, x, y)
+
+    for args in ((1.0, 2.0, 3.0), (True, 2.0, np.float32(3.0)), (True, 2, 3)):
+        with pytest.raises(numba.errors.TypingError):
+            mixed(*args)
