@@ -115,7 +115,7 @@ def profile() -> dict[str, float]:
                 coef=coef, turb=turb):
             kernel(state, ig, steps, status, comp, loop.plant, loop.dist, loop.ref,
                    loop.nominal, loop._gains, loop.rates.physics_dt, substeps,
-                   loop.rates.rk4_substeps, u, sat, coef, turb)
+                   loop.rates.rk4_substeps, u, sat, coef, turb, loop.order)
 
         out[f"{name} (per physics step)"] = _best(run, 5) / (substeps * N) * 1e9
     return out

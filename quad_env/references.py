@@ -110,6 +110,15 @@ def evaluate(coeffs: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     return out
 
 
+def sines_used(coeffs: np.ndarray) -> np.ndarray:
+    """Which of its 4·N_SINES sinusoids (amplitude ≠ 0) each reference uses: a bit mask ``(n,)``.
+
+    ``coeffs``: ``(n, 4, REF_SIZE)``; bit ``N_SINES·axis + k`` is sinusoid ``k`` of ``axis``.
+    """
+    amps = coeffs[:, :, R_SINES:R_SINES + 3 * N_SINES:3] != 0.0
+    return amps.reshape(coeffs.shape[0], -1).astype(np.int64) @ (1 << np.arange(4 * N_SINES))
+
+
 def empty(n: int) -> np.ndarray:
     """Zero coefficients ``(n, 4, REF_SIZE)`` (a hover at the origin) with no step."""
     c = np.zeros((n, 4, REF_SIZE))

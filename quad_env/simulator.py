@@ -3,11 +3,12 @@
 One compiled kernel advances every vehicle by one control period: at each physics step the
 IBS computes U from the state, the reference and the held compensation, the mixer turns it
 into rotor commands, and RK4 integrates the plant under the disturbances. It works on blocks
-of up to ``dynamics.LANES`` running vehicles: the IBS per vehicle, the plant for the block at
-once (vectorised across vehicles, with each vehicle's arithmetic unchanged). The single env,
-the vector env, the evaluator and the paper reproduction all drive this one kernel through
-:class:`ClosedLoop`. The disturbances it reads (wind force, gusts, moving air, payload) are laid
-out in :mod:`quad_env.disturbance`.
+of up to ``dynamics.LANES`` running vehicles, rows grouped by their references' sinusoids
+(:func:`block_order`): the IBS and the plant for the block at once (vectorised across
+vehicles, with each vehicle's arithmetic unchanged). The single env, the vector env, the
+evaluator and the paper reproduction all drive this one kernel through :class:`ClosedLoop`.
+The disturbances it reads (wind force, gusts, moving air, payload) are laid out in
+:mod:`quad_env.disturbance`.
 """
 
 from __future__ import annotations
@@ -64,8 +65,8 @@ STATUS_OK, STATUS_CRASHED, STATUS_NONFINITE = 0, 1, 2
 
 @kernel
 def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
-                   n_sub, n_rk4, u_out, sat_out, turb_coef, turb):
-    """Advance block ``b`` (rows b·LANES … b·LANES + LANES − 1) by one control period.
+                   n_sub, n_rk4, u_out, sat_out, turb_coef, turb, order):
+    """Advance block ``b`` (rows order[b·LANES … b·LANES + LANES − 1]) by one control period.
 
     The body of :func:`_advance`, compiled once for its serial and parallel builds.
     """
@@ -74,7 +75,8 @@ def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nomina
     # (dynamics.rk4_block) for the block at once, in structure-of-arrays scratch.
     rows = np.empty(LANES, dtype=np.int64)
     lanes = 0
-    for r in range(b * LANES, min(n, (b + 1) * LANES)):
+    for q in range(b * LANES, min(n, (b + 1) * LANES)):
+        r = order[q]
         if status[r] == STATUS_OK:
             rows[lanes] = r
             lanes += 1
@@ -173,16 +175,28 @@ def _advance_block(b, state, integ, step, status, comp, plant, dist, ref, nomina
 
 
 def _advance(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt,
-             n_sub, n_rk4, u_out, sat_out, turb_coef, turb):
+             n_sub, n_rk4, u_out, sat_out, turb_coef, turb, order):
     for b in nb.prange((state.shape[0] + LANES - 1) // LANES):
         # int64: a parallel loop's index is uint64, which would compile the block again.
         _advance_block(np.int64(b), state, integ, step, status, comp, plant, dist, ref, nominal,
-                       gains, dt, n_sub, n_rk4, u_out, sat_out, turb_coef, turb)
+                       gains, dt, n_sub, n_rk4, u_out, sat_out, turb_coef, turb, order)
 
 
 advance_serial, advance_parallel = serial_and_parallel(_advance)
 """The closed loop's kernel on one core and on all (:meth:`ClosedLoop.advance` picks by batch size;
 its arguments in order: :meth:`ClosedLoop.kernel_args`)."""
+
+
+def block_order(ref: np.ndarray) -> np.ndarray:
+    """Rows ``(n,)`` int64 sorted by which sinusoids their references ``ref (n, 4, REF_SIZE)`` use.
+
+    A block evaluates a sinusoid for all its lanes if any lane has it: vehicles with the same
+    sinusoids side by side make blocks that skip the rest (a ``train`` batch's blocks use 4 of
+    their 16 slots instead of 14). Each vehicle's arithmetic does not depend on its block, so
+    the order changes no result, only the time.
+    """
+    return np.argsort(references.sines_used(ref), kind="stable").astype(np.int64)
+
 
 RK4_TAU_RATIO = 2.5
 """RK4 is stable on a first-order lag while step / τ < 2.78; we require step / τ <= 2.5."""
@@ -282,6 +296,9 @@ class ClosedLoop:
         """Exactly sampled Dryden filters per row (quad_env.turbulence), set at reset."""
         self.turb = np.zeros((n, turbulence.STATE_SIZE))
         """Dryden filter states per row."""
+        self.order = np.arange(n, dtype=np.int64)
+        """The rows in the order the kernel takes them into blocks of LANES: grouped by the
+        reference's sinusoids (:func:`block_order`), set at reset and updated in place."""
         self._kernel = advance_parallel if n >= PARALLEL_MIN_BATCH else advance_serial
         announce_compile("simulator._advance_block")
 
@@ -316,6 +333,7 @@ class ClosedLoop:
         self.saturation[idx] = 0.0
         self.turb_coef[idx] = turbulence_coef(self.dist[idx], self.rates.control_dt)
         init_turbulence(self.turb_coef, self.dist, idx.astype(np.int64), self.turb)
+        self.order[:] = block_order(self.ref)
 
     def advance(self, compensation: np.ndarray) -> None:
         """Advance every running vehicle by one control period under ``compensation (n, 4)``.
@@ -332,7 +350,7 @@ class ClosedLoop:
         return (self.state, self.integ, self.step_count, self.status, comp,
                 self.plant, self.dist, self.ref, self.nominal, self._gains,
                 self.rates.physics_dt, self.rates.substeps, self.rates.rk4_substeps,
-                self.u_applied, self.saturation, self.turb_coef, self.turb)
+                self.u_applied, self.saturation, self.turb_coef, self.turb, self.order)
 
     def reference(self) -> np.ndarray:
         """Reference at the current time ``(n, 3, 4)``: position, velocity, acceleration."""

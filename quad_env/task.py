@@ -197,7 +197,7 @@ def _take_action(raw, scale, prev, change, comp, elapsed):
 @kernel
 def _step_serial(raw, scale, prev, change, comp, elapsed, state, integ, step, status, plant,
                  dist, ref, nominal, gains, dt, n_sub, n_rk4, u_out, sat_out, turb_coef, turb,
-                 weight, cfg, obs, err, reward, terms, code):
+                 order, weight, cfg, obs, err, reward, terms, code):
     """One control step of a batch on one core, in one call from Python.
 
     Takes the action, advances the closed loop and observes with the same compiled functions
@@ -208,7 +208,7 @@ def _step_serial(raw, scale, prev, change, comp, elapsed, state, integ, step, st
     if not _take_action(raw, scale, prev, change, comp, elapsed):
         return False
     advance_serial(state, integ, step, status, comp, plant, dist, ref, nominal, gains, dt, n_sub,
-                    n_rk4, u_out, sat_out, turb_coef, turb)
+                    n_rk4, u_out, sat_out, turb_coef, turb, order)
     _observe_serial(state, ref, step, dt, u_out, prev, change, weight, status, cfg, obs, err,
                     reward, terms, code)
     return True

@@ -121,3 +121,14 @@ def test_smooth_random_is_seeded_and_bounded():
 def test_evaluate_rejects_bad_coefficient_shapes(shape):
     with pytest.raises(ValueError, match="reference coefficients must be shaped"):
         evaluate(np.zeros(shape), 0.0)
+
+
+def test_sines_used_sets_one_bit_per_nonzero_amplitude():
+    c = references.empty(3)
+    c[1, 2, references.R_SINES + 3 * 3] = 0.5  # z, sinusoid 3: bit 4·2 + 3
+    c[2, 0, references.R_SINES] = -1e-300  # x, sinusoid 0: any amplitude but 0
+    c[2, 3, references.R_SINES + 3 * 1 + 1] = 2.0  # a frequency alone uses no sinusoid
+    assert references.sines_used(c).tolist() == [0, 1 << 11, 1]
+    # The paper's circle: x, y and z each one sinusoid (bits 0, 4, 8); a hover none.
+    assert references.sines_used(references.paper(2)).tolist() == [273, 273]
+    assert references.sines_used(references.hover(1)).tolist() == [0]

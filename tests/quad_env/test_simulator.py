@@ -43,6 +43,7 @@ from quad_env.simulator import (
     ClosedLoop,
     EpisodeSpec,
     Rates,
+    block_order,
 )
 from quad_env.task import DEFAULT_ACTION_SCALE, TrackingTask
 
@@ -380,3 +381,42 @@ def test_block_kernel_matches_one_vehicle_at_a_time_with_stopped_neighbours(n, s
         for name in ("state", "integ", "step_count", "status", "u_applied", "saturation", "turb"):
             np.testing.assert_array_equal(getattr(single, name)[0], getattr(batch, name)[i],
                                           err_msg=f"row {i}: {name}")
+
+
+def test_block_order_groups_rows_by_their_sinusoids_stably():
+    spec = get_scenario("train").sample(np.random.default_rng(3), 200)
+    used = references.sines_used(spec.ref)
+    order = block_order(spec.ref)
+    assert sorted(order.tolist()) == list(range(200))
+    keys = used[order]
+    assert np.all(np.diff(keys) >= 0)
+    for key in np.unique(keys):  # rows of one kind keep their order
+        rows = order[keys == key]
+        assert np.all(np.diff(rows) > 0)
+    # Grouped, a block evaluates fewer sinusoids than the rows in their own order.
+    lanes = dynamics.LANES
+
+    def slots(rows):
+        return sum(bin(np.bitwise_or.reduce(used[rows[i:i + lanes]])).count("1")
+                   for i in range(0, 200, lanes))
+
+    assert slots(order) < slots(np.arange(200))
+
+
+def test_the_block_order_changes_no_result():
+    n = 2 * dynamics.LANES + 7
+    spec = get_scenario("train").sample(np.random.default_rng(5), n)
+    comp = np.random.default_rng(6).uniform(-2.0, 2.0, (n, 4)) * [1, 1, 1, 0.01]
+    loops = []
+    for order in (None, np.arange(n), np.random.default_rng(9).permutation(n)):
+        loop = ClosedLoop(n)
+        loop.reset(spec)
+        if order is not None:
+            loop.order[:] = order
+        for _ in range(15):
+            loop.advance(comp)
+        loops.append(loop)
+    for loop in loops[1:]:
+        for name in ("state", "integ", "step_count", "u_applied", "saturation", "turb"):
+            np.testing.assert_array_equal(getattr(loop, name), getattr(loops[0], name),
+                                          err_msg=name)
