@@ -333,7 +333,8 @@ class ClosedLoop:
         self.saturation[idx] = 0.0
         self.turb_coef[idx] = turbulence_coef(self.dist[idx], self.rates.control_dt)
         init_turbulence(self.turb_coef, self.dist, idx.astype(np.int64), self.turb)
-        self.order[:] = block_order(self.ref)
+        if self.n > LANES:  # else one block holds every row, in any order
+            self.order[:] = block_order(self.ref)
 
     def advance(self, compensation: np.ndarray) -> None:
         """Advance every running vehicle by one control period under ``compensation (n, 4)``.
