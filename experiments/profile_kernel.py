@@ -26,15 +26,15 @@ DT = 0.002
 
 
 @compiled  # the kernels' flags: with numba's default error model the IBS would not vectorise
-def _blocks(state, ref, integ):
-    """The batch in structure-of-arrays blocks of LANES, as the kernel holds it."""
+def _blocks(state, ref, integ, order):
+    """The batch in structure-of-arrays blocks of LANES, rows in the kernel's ``order``."""
     nb_ = state.shape[0] // LANES
     s = np.empty((nb_, state.shape[1], LANES))
     r = np.empty((nb_, 4, ref.shape[2], LANES))
     ig = np.empty((nb_, integ.shape[1], LANES))
     for b in range(nb_):
         for v in range(LANES):
-            row = b * LANES + v
+            row = order[b * LANES + v]
             s[b, :, v] = state[row]
             ig[b, :, v] = integ[row]
             for a in range(4):
@@ -92,7 +92,8 @@ def profile() -> dict[str, float]:
     for _ in range(5):
         loop.advance(np.zeros((N, 4)))
     comp = np.zeros((N, 4))
-    s, r, ig = _blocks(loop.state, loop.ref, loop.integ.copy())
+    *_, order = loop.kernel_args(comp)  # the rows as the kernel groups them into blocks
+    s, r, ig = _blocks(loop.state, loop.ref, loop.integ.copy(), order)
     out = {
         "reference (reference_block)": _best(lambda: _references(r, REPS)),
         "IBS (ibs_block, with its reference)": _best(lambda: _ibs(
@@ -115,7 +116,7 @@ def profile() -> dict[str, float]:
                 coef=coef, turb=turb):
             kernel(state, ig, steps, status, comp, loop.plant, loop.dist, loop.ref,
                    loop.nominal, loop._gains, loop.rates.physics_dt, substeps,
-                   loop.rates.rk4_substeps, u, sat, coef, turb, loop.order)
+                   loop.rates.rk4_substeps, u, sat, coef, turb, order)
 
         out[f"{name} (per physics step)"] = _best(run, 5) / (substeps * N) * 1e9
     return out

@@ -176,7 +176,8 @@ def select(typingctx, condition, if_true, if_false):
 
     A ternary compiles to a branch, and LLVM sinks into it whatever only that arm uses; a loop
     with such an arm stays scalar. Both values are computed either way, and the one chosen is
-    returned unchanged (bit for bit what the ternary gives).
+    returned unchanged (bit for bit what the ternary gives). Compiled code only; two floats of
+    one type (float32 or float64) and a boolean, else numba's TypingError.
     """
     if not (isinstance(condition, nb.types.Boolean) and isinstance(if_true, nb.types.Float)
             and if_true == if_false):

@@ -193,7 +193,8 @@ def block_order(ref: np.ndarray) -> np.ndarray:
     A block evaluates a sinusoid for all its lanes if any lane has it: vehicles with the same
     sinusoids side by side make blocks that skip the rest (a ``train`` batch's blocks use 4 of
     their 16 slots instead of 14). Each vehicle's arithmetic does not depend on its block, so
-    the order changes no result, only the time.
+    the order changes no finite result, only the time (a NaN's sign bit may depend on the lane,
+    see :mod:`quad_env.dynamics`).
     """
     return np.argsort(references.sines_used(ref), kind="stable").astype(np.int64)
 
@@ -296,9 +297,10 @@ class ClosedLoop:
         """Exactly sampled Dryden filters per row (quad_env.turbulence), set at reset."""
         self.turb = np.zeros((n, turbulence.STATE_SIZE))
         """Dryden filter states per row."""
-        self.order = np.arange(n, dtype=np.int64)
-        """The rows in the order the kernel takes them into blocks of LANES: grouped by the
-        reference's sinusoids (:func:`block_order`), set at reset and updated in place."""
+        self._order = np.arange(n, dtype=np.int64)
+        # The rows in the order the kernel takes them into blocks of LANES, grouped by their
+        # references' sinusoids (block_order): a permutation, set at reset and only ever
+        # updated in place (the serial step binds it once). The kernel trusts it unchecked.
         self._kernel = advance_parallel if n >= PARALLEL_MIN_BATCH else advance_serial
         announce_compile("simulator._advance_block")
 
@@ -334,7 +336,7 @@ class ClosedLoop:
         self.turb_coef[idx] = turbulence_coef(self.dist[idx], self.rates.control_dt)
         init_turbulence(self.turb_coef, self.dist, idx.astype(np.int64), self.turb)
         if self.n > LANES:  # else one block holds every row, in any order
-            self.order[:] = block_order(self.ref)
+            self._order[:] = block_order(self.ref)
 
     def advance(self, compensation: np.ndarray) -> None:
         """Advance every running vehicle by one control period under ``compensation (n, 4)``.
@@ -351,7 +353,7 @@ class ClosedLoop:
         return (self.state, self.integ, self.step_count, self.status, comp,
                 self.plant, self.dist, self.ref, self.nominal, self._gains,
                 self.rates.physics_dt, self.rates.substeps, self.rates.rk4_substeps,
-                self.u_applied, self.saturation, self.turb_coef, self.turb, self.order)
+                self.u_applied, self.saturation, self.turb_coef, self.turb, self._order)
 
     def reference(self) -> np.ndarray:
         """Reference at the current time ``(n, 3, 4)``: position, velocity, acceleration."""

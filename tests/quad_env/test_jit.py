@@ -143,15 +143,18 @@ def _select_all(cond, a, b, out):
         out[i] = jit.select(cond[i], a[i], b[i])
 
 
-def test_select_returns_the_chosen_value_bit_for_bit():
-    special = np.array([0.0, -0.0, 1.5, -2.25, np.inf, -np.inf, np.nan, 5e-324, 1e308])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_select_returns_the_chosen_value_bit_for_bit(dtype):
+    tiny, huge = np.finfo(dtype).smallest_subnormal, np.finfo(dtype).max
+    special = np.array([0.0, -0.0, 1.5, -2.25, np.inf, -np.inf, np.nan, tiny, huge], dtype=dtype)
     a = np.repeat(special, special.size)
     b = np.tile(special[::-1], special.size)
     cond = np.arange(a.size) % 3 == 0
     out = np.empty_like(a)
     _select_all(cond, a, b, out)
-    expected = np.array([x if c else y for c, x, y in zip(cond, a, b, strict=True)])
-    assert out.view(np.uint64).tolist() == expected.view(np.uint64).tolist()
+    expected = np.array([x if c else y for c, x, y in zip(cond, a, b, strict=True)], dtype=dtype)
+    bits = np.uint64 if dtype == np.float64 else np.uint32
+    assert out.view(bits).tolist() == expected.view(bits).tolist()
 
 
 def test_select_refuses_what_is_not_a_boolean_and_two_floats_of_one_type():

@@ -406,17 +406,27 @@ def test_block_order_groups_rows_by_their_sinusoids_stably():
 def test_the_block_order_changes_no_result():
     n = 2 * dynamics.LANES + 7
     spec = get_scenario("train").sample(np.random.default_rng(5), n)
-    comp = np.random.default_rng(6).uniform(-2.0, 2.0, (n, 4)) * [1, 1, 1, 0.01]
+    spec.state0[4, Z], spec.state0[4, DZ] = 0.05, -5.0  # crashes in its first period
+    comp = np.random.default_rng(6).uniform(-2.0, 2.0, (15, n, 4)) * [1, 1, 1, 0.01]
+    comp[6:, 9, 1] = np.nan  # row 9 goes non-finite in its seventh period
     loops = []
     for order in (None, np.arange(n), np.random.default_rng(9).permutation(n)):
         loop = ClosedLoop(n)
         loop.reset(spec)
-        if order is not None:
-            loop.order[:] = order
-        for _ in range(15):
-            loop.advance(comp)
+        kernel_order = loop.kernel_args(comp[0])[-1]
+        if order is None:  # reset grouped the rows
+            np.testing.assert_array_equal(kernel_order, block_order(spec.ref))
+            assert not np.array_equal(kernel_order, np.arange(n))
+        else:
+            kernel_order[:] = order
+        for k in range(15):
+            loop.advance(comp[k])
         loops.append(loop)
+    assert loops[0].status[4] == STATUS_CRASHED and loops[0].status[9] == STATUS_NONFINITE
+    finite = np.arange(n) != 9  # a NaN's sign bit may depend on the lane
     for loop in loops[1:]:
-        for name in ("state", "integ", "step_count", "u_applied", "saturation", "turb"):
-            np.testing.assert_array_equal(getattr(loop, name), getattr(loops[0], name),
-                                          err_msg=name)
+        for name in ("state", "integ", "step_count", "status", "u_applied", "saturation",
+                     "turb"):
+            np.testing.assert_array_equal(getattr(loop, name)[finite],
+                                          getattr(loops[0], name)[finite], err_msg=name)
+        assert loop.step_count[9] == loops[0].step_count[9]
