@@ -187,8 +187,10 @@ advance_serial, advance_parallel = serial_and_parallel(_advance)
 its arguments in order: :meth:`ClosedLoop.kernel_args`)."""
 
 
-def block_order(ref: np.ndarray) -> np.ndarray:
-    """Rows ``(n,)`` int64 sorted by which sinusoids their references ``ref (n, 4, REF_SIZE)`` use.
+def block_order(sines: np.ndarray) -> np.ndarray:
+    """Rows ``(n,)`` int64 sorted by which sinusoids their references use.
+
+    ``sines``: each row's :func:`quad_env.references.sines_used` mask ``(n,)``.
 
     A block evaluates a sinusoid for all its lanes if any lane has it: vehicles with the same
     sinusoids side by side make blocks that skip the rest (a ``train`` batch's blocks use 4 of
@@ -196,7 +198,7 @@ def block_order(ref: np.ndarray) -> np.ndarray:
     the order changes no finite result, only the time (a NaN's sign bit may depend on the lane,
     see :mod:`quad_env.dynamics`).
     """
-    return np.argsort(references.sines_used(ref), kind="stable").astype(np.int64)
+    return np.argsort(sines, kind="stable").astype(np.int64, copy=False)
 
 
 RK4_TAU_RATIO = 2.5
@@ -301,6 +303,8 @@ class ClosedLoop:
         # The rows in the order the kernel takes them into blocks of LANES, grouped by their
         # references' sinusoids (block_order): a permutation, set at reset and only ever
         # updated in place (the serial step binds it once). The kernel trusts it unchecked.
+        self._sines = references.sines_used(self.ref)
+        # Each row's sinusoid mask, updated for the rows a reset starts (not the whole batch).
         self._kernel = advance_parallel if n >= PARALLEL_MIN_BATCH else advance_serial
         announce_compile("simulator._advance_block")
 
@@ -336,7 +340,8 @@ class ClosedLoop:
         self.turb_coef[idx] = turbulence_coef(self.dist[idx], self.rates.control_dt)
         init_turbulence(self.turb_coef, self.dist, idx.astype(np.int64), self.turb)
         if self.n > LANES:  # else one block holds every row, in any order
-            self._order[:] = block_order(self.ref)
+            self._sines[idx] = references.sines_used(spec.ref)
+            self._order[:] = block_order(self._sines)
 
     def advance(self, compensation: np.ndarray) -> None:
         """Advance every running vehicle by one control period under ``compensation (n, 4)``.

@@ -386,7 +386,7 @@ def test_block_kernel_matches_one_vehicle_at_a_time_with_stopped_neighbours(n, s
 def test_block_order_groups_rows_by_their_sinusoids_stably():
     spec = get_scenario("train").sample(np.random.default_rng(3), 200)
     used = references.sines_used(spec.ref)
-    order = block_order(spec.ref)
+    order = block_order(used)
     assert sorted(order.tolist()) == list(range(200))
     keys = used[order]
     assert np.all(np.diff(keys) >= 0)
@@ -415,7 +415,8 @@ def test_the_block_order_changes_no_result():
         loop.reset(spec)
         kernel_order = loop.kernel_args(comp[0])[-1]
         if order is None:  # reset grouped the rows
-            np.testing.assert_array_equal(kernel_order, block_order(spec.ref))
+            np.testing.assert_array_equal(kernel_order,
+                                          block_order(references.sines_used(spec.ref)))
             assert not np.array_equal(kernel_order, np.arange(n))
         else:
             kernel_order[:] = order
@@ -430,3 +431,17 @@ def test_the_block_order_changes_no_result():
             np.testing.assert_array_equal(getattr(loop, name)[finite],
                                           getattr(loops[0], name)[finite], err_msg=name)
         assert loop.step_count[9] == loops[0].step_count[9]
+
+
+def test_a_partial_reset_regroups_with_the_new_references():
+    n = 3 * dynamics.LANES
+    loop = ClosedLoop(n)
+    loop.reset(get_scenario("train").sample(np.random.default_rng(1), n))
+    rows = np.array([0, 5, n - 1])
+    fresh = get_scenario("train").sample(np.random.default_rng(2), rows.size)
+    fresh.ref[:] = references.smooth_random(np.random.default_rng(4), rows.size)  # 16 sinusoids
+    loop.reset(fresh, rows)
+    kernel_order = loop.kernel_args(np.zeros((n, 4)))[-1]
+    np.testing.assert_array_equal(kernel_order, block_order(references.sines_used(loop.ref)))
+    busiest = np.count_nonzero(references.sines_used(loop.ref) == (1 << 16) - 1)
+    assert set(rows.tolist()) <= set(kernel_order[-busiest:].tolist())  # they go last
