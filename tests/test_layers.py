@@ -81,3 +81,27 @@ def test_the_inner_rule_would_see_an_upward_import(tmp_path):
     bad = tmp_path / "m.py"
     bad.write_text("from quad_env.envs.task import TrackingTask\n")
     assert _quad_env_imports(bad) == {"envs"}
+
+
+MAX_POSITIONAL = 10
+
+
+def _wide_functions(path: Path) -> list[tuple[str, int]]:
+    """Functions of a module that take more than MAX_POSITIONAL positional parameters."""
+    return [(node.name, len(node.args.posonlyargs) + len(node.args.args))
+            for node in ast.walk(ast.parse(path.read_text()))
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            and len(node.args.posonlyargs) + len(node.args.args) > MAX_POSITIONAL]
+
+
+def test_no_quad_env_function_takes_more_than_ten_positional_parameters():
+    wide = {str(p.relative_to(ROOT)): _wide_functions(p)
+            for p in sorted((ROOT / "quad_env").rglob("*.py")) if _wide_functions(p)}
+    assert not wide, wide
+
+
+def test_the_count_sees_a_wide_function_and_not_keyword_only_ones(tmp_path):
+    module = tmp_path / "m.py"
+    module.write_text("def wide(a, b, c, d, e, f, g, h, i, j, k):\n    pass\n"
+                      "def narrow(self, a, *, b, c, d, e, f, g, h, i, j, k):\n    pass\n")
+    assert _wide_functions(module) == [("wide", 11)]

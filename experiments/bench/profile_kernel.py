@@ -67,8 +67,8 @@ def _ibs(s, r, nominal, gains, ig, reps):
     for k in range(reps):
         t[:] = k * DT
         for b in range(s.shape[0]):
-            ibs_block(s[b], t, r[b], nominal, gains, ig[b], comp, DT, active, rb, w, u_cmd,
-                      omega, u_app, clipped, LANES)
+            ibs_block(s[b], t, r[b], (nominal, gains), ig[b], comp, DT, active,
+                      (rb, w, u_cmd, omega, u_app, clipped), LANES)
             total += omega[0, 0]
     return total
 

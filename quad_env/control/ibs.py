@@ -180,8 +180,7 @@ W_SIZE = WORK.size
 
 
 @inline
-def ibs_block(s, t, ref, nominal, gains, integ, comp, dt, active, rb, w, u_cmd, omega_cmd,
-              u_applied, clipped, n) -> None:
+def ibs_block(s, t, ref, design, integ, comp, dt, active, out, n) -> None:
     """One IBS evaluation for the ``n`` vehicles in the first lanes of a block.
 
     Two loops over the lanes are arithmetic and selects only, so that they vectorise; the
@@ -191,23 +190,24 @@ def ibs_block(s, t, ref, nominal, gains, integ, comp, dt, active, rb, w, u_cmd, 
         s: plant states ``(20, lanes)`` (see :mod:`quad_env.physics.dynamics`).
         t: times ``(lanes,)`` [s].
         ref: references ``(4, REF_SIZE, lanes)``.
-        nominal: nominal design-model vector ``(NOMINAL_SIZE,)``.
-        gains: :meth:`IBSGains.pack` vector.
+        design: ``(nominal, gains)``: the nominal design-model vector ``(NOMINAL_SIZE,)`` and
+            the :meth:`IBSGains.pack` vector.
         integ: integrators X1..X6 ``(6, lanes)``, advanced by forward Euler over ``dt`` unless
             saturated, in active lanes only.
         comp: compensation ``(4, lanes)`` (ΔFx, ΔFy, ΔFz [N, world], ΔMψ [N·m]).
         dt: the period the command is held for [s].
         active: lanes to evaluate ``(lanes,)`` bool; the others' outputs and integrators are
             left as they are.
-        rb: output: the reference ``(3, 4, lanes)`` (see
-            :func:`quad_env.control.references.reference_block`).
-        w: scratch ``(W_SIZE, lanes)``.
-        u_cmd: output U requested ``(4, lanes)``.
-        omega_cmd: output rotor speed commands ``(4, lanes)`` [rad/s].
-        u_applied: output U after rotor-speed clipping ``(4, lanes)``.
-        clipped: output ``(lanes,)`` bool: a rotor speed was clipped.
+        out: ``(rb, w, u_cmd, omega_cmd, u_applied, clipped)``, written in place: the
+            reference ``(3, 4, lanes)`` (see
+            :func:`quad_env.control.references.reference_block`), scratch
+            ``(W_SIZE, lanes)``, U requested ``(4, lanes)``, rotor speed commands
+            ``(4, lanes)`` [rad/s], U after rotor-speed clipping ``(4, lanes)``, and
+            ``(lanes,)`` bool: a rotor speed was clipped.
         n: lanes in use.
     """
+    nominal, gains = design
+    rb, w, u_cmd, omega_cmd, u_applied, clipped = out
     c1, c2, c3, c4, c5, c6 = (gains[G.C1], gains[G.C2], gains[G.C3], gains[G.C4], gains[G.C5],
                               gains[G.C6])
     c7, c8, c9, c10, c11, c12 = (gains[G.C7], gains[G.C8], gains[G.C9], gains[G.C10],
@@ -314,10 +314,7 @@ def ibs_row(
     integ: np.ndarray,
     comp: np.ndarray,
     dt: float,
-    ref_buf: np.ndarray,
-    u_cmd: np.ndarray,
-    omega_cmd: np.ndarray,
-    u_applied: np.ndarray,
+    out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> bool:
     """:func:`ibs_block` for one vehicle; updates the integrators ``integ (6,)`` in place.
 
@@ -330,14 +327,14 @@ def ibs_row(
         integ: integrators X1..X6, advanced by forward Euler over ``dt`` unless saturated.
         comp: compensation (ΔFx, ΔFy, ΔFz [N, world], ΔMψ [N·m]).
         dt: the period the command is held for [s].
-        ref_buf: output: the reference at ``t`` ``(3, 4)``.
-        u_cmd: output U requested ``(4,)``.
-        omega_cmd: output rotor speed commands ``(4,)`` [rad/s].
-        u_applied: output U after rotor-speed clipping ``(4,)``.
+        out: ``(ref_buf, u_cmd, omega_cmd, u_applied)``, written in place: the reference at
+            ``t`` ``(3, 4)``, U requested ``(4,)``, rotor speed commands ``(4,)`` [rad/s] and
+            U after rotor-speed clipping ``(4,)``.
 
     Returns:
         True if any rotor speed was clipped.
     """
+    ref_buf, u_cmd, omega_cmd, u_applied = out
     s = np.empty((x.shape[0], 1))
     load_column(x, s, 0)
     ref = np.empty((4, ref_coeffs.shape[1], 1))
@@ -351,8 +348,8 @@ def ibs_row(
     rb = np.empty((3, 4, 1))
     uc, om, ua = np.empty((4, 1)), np.empty((4, 1)), np.empty((4, 1))
     clipped = np.empty(1, dtype=np.bool_)
-    ibs_block(s, np.full(1, t), ref, nominal, gains, ig, cp, dt, np.ones(1, dtype=np.bool_), rb,
-              np.empty((W_SIZE, 1)), uc, om, ua, clipped, 1)
+    ibs_block(s, np.full(1, t), ref, (nominal, gains), ig, cp, dt, np.ones(1, dtype=np.bool_),
+              (rb, np.empty((W_SIZE, 1)), uc, om, ua, clipped), 1)
     store_column(ig, 0, integ)
     store_column(uc, 0, u_cmd)
     store_column(om, 0, omega_cmd)

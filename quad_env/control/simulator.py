@@ -162,7 +162,8 @@ def _advance_block(b, lp):
     air = np.empty((3, LANES))
     ms = np.ones(LANES)
     js = np.ones(LANES)
-    k, xs, tmp = rk4_scratch(LANES)
+    rk4_work = rk4_scratch(LANES)
+    loads = (force, air, ms, js)
     crashed = np.zeros(LANES, dtype=np.bool_)
     steps = np.empty(LANES, dtype=np.int64)
     n_sat = np.zeros(LANES, dtype=np.int64)
@@ -177,6 +178,8 @@ def _advance_block(b, lp):
     scratch = np.empty((W_SIZE, LANES))
     u_cmd = np.zeros((4, LANES))
     clipped = np.zeros(LANES, dtype=np.bool_)
+    design = (nominal, gains)
+    ibs_out = (rb, scratch, u_cmd, cmd, u_app, clipped)
     t1 = np.empty(1)
     f = np.empty((3, 1))
     w = np.empty(3)
@@ -219,11 +222,9 @@ def _advance_block(b, lp):
             t[v] = steps[v] * dt
         if sensed:
             _measured_block(s, rows, sense, hist, steps, running, sm, zs, sample, lanes)
-            ibs_block(sm, t, refs, nominal, gains, ig, cp, dt, running, rb, scratch, u_cmd, cmd,
-                      u_app, clipped, lanes)
+            ibs_block(sm, t, refs, design, ig, cp, dt, running, ibs_out, lanes)
         else:
-            ibs_block(s, t, refs, nominal, gains, ig, cp, dt, running, rb, scratch, u_cmd, cmd,
-                      u_app, clipped, lanes)
+            ibs_block(s, t, refs, design, ig, cp, dt, running, ibs_out, lanes)
         for v in range(lanes):
             if not running[v]:
                 continue
@@ -236,8 +237,7 @@ def _advance_block(b, lp):
             vel_before[0, v], vel_before[1, v], vel_before[2, v] = s[S.DX, v], s[S.DY, v], \
                 s[S.DZ, v]
         for _ in range(n_rk4):
-            rk4_block(s, cmd, p, force, air, ms, js, dt / n_rk4, k, xs, tmp,
-                      lanes, crashed)
+            rk4_block(s, cmd, p, loads, dt / n_rk4, rk4_work, lanes, crashed)
         for v in range(lanes):
             if not running[v]:
                 continue

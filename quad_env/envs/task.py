@@ -246,6 +246,7 @@ class TrackingTask:
         scenario: str | Scenario = "train",
         observation: str = "full",
         action_scale=DEFAULT_ACTION_SCALE,
+        *,
         params: QuadParams = DEFAULT_PARAMS,
         gains: IBSGains = PAPER_GAINS,
         rates: Rates | None = None,

@@ -423,15 +423,18 @@ def _design_lane(s, p, force, mass_scale, inertia_scale, ds, tmp, v):
 
 
 @inline
-def rk4_block(s, cmd, p, force, air, mass_scale, inertia_scale, dt, k, xs, tmp, n, crashed):
+def rk4_block(s, cmd, p, loads, dt, scratch, n, crashed):
     """Advance the ``n`` vehicles of a block by one RK4 step of ``dt`` seconds in place.
 
-    Arrays as :func:`derivative_block`; ``k`` is scratch ``(4, 20, lanes)`` for the four slopes
-    and ``xs`` scratch ``(20, lanes)``; ``crashed (lanes,)`` is set True for a vehicle that
-    crashes (never reset here). The rotor command is held over the step. Ground contact is
-    handled after the step: below z = 0 the vehicle rests on the floor; touching it faster than
-    :data:`CRASH_SPEED` is a crash.
+    Arrays as :func:`derivative_block`, with ``loads = (force, air, mass_scale,
+    inertia_scale)``; ``scratch = (k, xs, tmp)`` from :func:`rk4_scratch`: ``k (4, 20, lanes)``
+    for the four slopes, ``xs (20, lanes)`` and ``tmp``; ``crashed (lanes,)`` is set True for a
+    vehicle that crashes (never reset here). The rotor command is held over the step. Ground
+    contact is handled after the step: below z = 0 the vehicle rests on the floor; touching it
+    faster than :data:`CRASH_SPEED` is a crash.
     """
+    force, air, mass_scale, inertia_scale = loads
+    k, xs, tmp = scratch
     for v in range(n):
         for i in range(4):
             if p[P.TAU + i, v] <= 0.0:
@@ -549,7 +552,7 @@ def _rk4_batch(state, omega_cmd, plant, force_ext, air, dt, n_steps, crashed):
             load_column(force_ext[r], f, v)
             load_column(air[r], w, v)
         for _ in range(n_steps):
-            rk4_block(s, cmd, p, f, w, ones, ones, dt, k, xs, tmp, lanes, hit)
+            rk4_block(s, cmd, p, (f, w, ones, ones), dt, (k, xs, tmp), lanes, hit)
         for v in range(lanes):
             store_column(s, v, state[lo + v])
             crashed[lo + v] = hit[v]

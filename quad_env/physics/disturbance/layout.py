@@ -50,6 +50,7 @@ def no_disturbance(n: int) -> np.ndarray:
 
 
 def pack_disturbance(
+    *,
     wind: np.ndarray,
     wind_on: np.ndarray,
     wind_off: np.ndarray,

@@ -89,8 +89,8 @@ class _Ibs:
         integ = np.array(integ, dtype=np.float64)
         comp = np.zeros(4) if comp is None else np.asarray(comp, dtype=np.float64)
         clipped = ibs_row(np.ascontiguousarray(x, dtype=np.float64), t, ref, self.nominal,
-                          self.gains, integ, comp, dt, self.ref_buf, self.u_cmd, self.omega,
-                          self.u_app)
+                          self.gains, integ, comp, dt,
+                          (self.ref_buf, self.u_cmd, self.omega, self.u_app))
         return clipped, self.u_cmd.copy(), self.omega.copy(), integ
 
     def closed_derivative(self, x, ref, integ, t=0.0, iterations=30):
@@ -272,8 +272,8 @@ def test_lyapunov_function_does_not_increase_along_roll_step():
         e1, e2 = _roll_errors(x, integ)
         values.append(0.5 * lam1 * integ[0] ** 2 + 0.5 * e1 ** 2 + 0.5 * e2 ** 2)
         x[6:12] = hover[6:12]
-        clipped = ibs_row(x, k * dt, ref, ibs.nominal, ibs.gains, integ, np.zeros(4), dt, buf,
-                          u, om, ua)
+        clipped = ibs_row(x, k * dt, ref, ibs.nominal, ibs.gains, integ, np.zeros(4), dt,
+                          (buf, u, om, ua))
         assert not clipped, f"rotor clipped at step {k}"
         x[:] = dynamics.rk4(x[None], om, PLANT, dt)[0][0]
     v = np.array(values)
