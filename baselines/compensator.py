@@ -84,3 +84,21 @@ def check_obs(obs: np.ndarray, min_dim: int = ERROR_OBS_DIM) -> tuple[np.ndarray
     if not np.all(np.isfinite(arr)):
         raise ValueError("observations contain NaN or infinite values")
     return arr, single
+
+
+def observation_rows(obs: Any, dim: int, owner: str, mode: str) -> tuple[np.ndarray, bool]:
+    """``obs`` as contiguous float64 rows ``(n, dim)`` plus a 'was 1-D' flag.
+
+    Raises:
+        ValueError: for a non-numeric array or one not shaped ``(dim,)`` or ``(n, dim)``,
+            naming ``owner`` and the observation ``mode`` it reads.
+    """
+    arr = np.asarray(obs)
+    single = arr.ndim == 1
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"observations must be numeric; got dtype {arr.dtype}")
+    arr = np.ascontiguousarray(arr.reshape(1, -1) if single else arr, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != dim:
+        raise ValueError(f"{owner} needs the {mode} observation: shaped ({dim},) or (n, {dim}) "
+                         f"(observation={mode!r}); got shape {np.shape(obs)}")
+    return arr, single

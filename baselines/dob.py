@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.compensator import ACTION_DIM, resolve_action_scale
+from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_scale
 from quad_env.envs.observer import (
     DEFAULT_DOB_GAINS,
     MODEL,
@@ -128,16 +128,7 @@ class DisturbanceObserver:
             ValueError: for a wrong shape, NaN/inf entries, or a batch size that changed
                 without :meth:`reset`.
         """
-        arr = np.asarray(obs)
-        single = arr.ndim == 1
-        if arr.dtype.kind not in "fiu":
-            raise ValueError(f"observations must be numeric; got dtype {arr.dtype}")
-        arr = np.ascontiguousarray(arr.reshape(1, -1) if single else arr, dtype=np.float64)
-        if arr.ndim != 2 or arr.shape[1] != OBS_DIM:
-            raise ValueError(
-                f"DisturbanceObserver needs the extended observation: shaped ({OBS_DIM},) or "
-                f"(n, {OBS_DIM}) (observation='extended'); got shape {np.shape(obs)}"
-            )
+        arr, single = observation_rows(obs, OBS_DIM, "DisturbanceObserver", self.observation)
         n = arr.shape[0]
         if self._state is None:
             self._state = ObserverState(n, self.model, self.gains, self.action_scale)

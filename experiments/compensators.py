@@ -23,6 +23,7 @@ import numpy as np
 
 import agents
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
+from baselines.adaptive import adaptive_observer
 from baselines.compensator import ACTION_DIM, Compensator
 from baselines.dob import default_observer
 from baselines.tuned_gains import load_tuned
@@ -53,6 +54,12 @@ def load_policy(path: str | Path):
     from agents.policy import PPOCompensator
 
     return PPOCompensator.load(Path(path))
+
+
+def _shipped_basis(action_scale):
+    from agents.basis import shipped_basis
+
+    return shipped_basis(action_scale)
 
 
 def _named(comp, name: str):
@@ -104,15 +111,22 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("ppo-dob", lambda s: _named(load_policy(shipped_policy("ppo-dob")), "ppo-dob"),
               "PPO on dob", "C6", True, ("dob", "zero", "ppo"),
               "the shipped PPO residual on the disturbance observer (issue 33)"),
+    Contender("dob-imu", lambda s: adaptive_observer(s), "dob-imu", "C8", False,
+              ("dob", "zero"), "the observer's filter on the accelerometer (baselines.adaptive, "
+              "constant basis)"),
+    Contender("basis", lambda s: _shipped_basis(s), "learned basis", "C9", True,
+              ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
+              "(agents.basis, issue 34)"),
 )}
 """The built-in contenders by name: a new one is one entry here."""
-REPORT_ORDER = (("ppo-dob", "dob"), ("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero"),
-                ("dob", "zero"), ("dob", "fuzzy-tuned"), ("ppo", "dob"), ("ppo-dob", "zero"),
-                ("ppo-dob", "ppo"))
+REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("dob-imu", "dob"), ("ppo", "fuzzy"),
+                ("ppo", "zero"), ("fuzzy", "zero"), ("dob", "zero"), ("dob", "fuzzy-tuned"),
+                ("ppo", "dob"), ("ppo-dob", "zero"), ("ppo-dob", "ppo"))
 """The order in which the report's per-family conclusion sets pairs against each other
 (pairs of the registry not listed follow in registry order)."""
 CHOICES = (*REGISTRY, "ppo:PATH", "sb3:PATH", "MODULE:ATTR")
-DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo-dob")
+DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo-dob",
+                      "dob-imu", "basis")
 """``quadfibs compare``'s contenders, in order: each is paired with every one before it."""
 _SPARE_COLOURS = [f"C{k}" for k in range(10)
                   if f"C{k}" not in {c.colour for c in REGISTRY.values()}]

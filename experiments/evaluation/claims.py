@@ -32,7 +32,7 @@ REPLICATION = Path("results/compare-replication")
 FAMILIES = ("train", "train-air", "eval-storm", "eval-heavy", "eval-mismatch", "air-breeze",
             "air-turbulent", "sense-onboard", "sense-latency")
 """The randomised families of the head-to-head (beyond-authority is reported apart)."""
-LEARNED_PAIRS = (("ppo-dob", "dob"), ("ppo", "dob"))
+LEARNED_PAIRS = (("basis", "dob"), ("ppo-dob", "dob"), ("ppo", "dob"))
 """(learned, hand-designed) pairs the ``learned`` table states: learning on top of the observer,
 and learning on bare IBS, each against the observer."""
 BLOCK = re.compile(r"<!-- claims:(?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- /claims -->", re.S)

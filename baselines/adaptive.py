@@ -1,0 +1,273 @@
+"""An adaptive compensator: a basis φ(x) whose coefficients adapt online (Neural-Fly's form).
+
+The horizontal and vertical disturbance force is modelled as d(x) = Aᵀφ(x), φ(x) ∈ R^h a basis
+of the measured state and command with a constant entry (so that the plain observer is the
+special case φ ≡ 1), A ∈ R^{h×3} coefficients that a Kalman filter adapts at every control
+step from one measurement of the force,
+
+    y = R(φ, θ, ψ)(m a_spec − U1 e_z)                    [N, world frame, z up]
+
+— the accelerometer's specific force ``a_spec`` (body frame) times the nominal mass, less the
+applied thrust, rotated by the measured attitude: everything the nominal model m p̈ =
+U1 R e_z − m g e_z misses. The attitude error only rotates the residual, and the noise is the
+accelerometer's (≈ 0.05 N), not a differentiated velocity's (≈ 1 N: what the observer of
+:mod:`baselines.dob` averages away with its τ).
+
+The filter runs in units of the slot's action scale, with measurement variance 1 and a random
+walk of variance q per step on every coefficient, where q = α²/(1 − α), α = 1 − e^{−Δt/τ}:
+for φ ≡ 1 its gain is α at every step, i.e. it *is* the observer's first-order filter with
+time constant τ (tested). The yaw moment is the observer's own channel. The compensation is
+ΔF = −k d̂ with the observer's thrust floor. ``φ ≡ 1`` is a hand-designed contender
+(``dob-imu``); a learned φ (:mod:`agents.basis`, trained by regression on the disturbances of
+training-family episodes) is a learned one (``basis``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_scale
+from quad_env.envs.observation import OBS_IMU, OBS_INDEX
+from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains, NominalModel, ObserverState
+from quad_env.io import atomic_write_text
+from quad_env.physics.dynamics import rotation_matrix
+
+FEATURES = ("ref_ddx", "ref_ddy", "ref_ddz")
+"""The observation entries a learned basis reads: the reference acceleration, which the
+disturbance does not move. Not the measured state: in closed loop the tracking error and the
+tilt are the disturbance's *effects* (the vehicle tilts against a force), so a basis of them,
+fitted on logged episodes, predicts the force well offline and feeds the loop's own response
+back in flight (validation: split error 0.041 → 0.023, flown 1.0–4.0 m against the plain
+observer's 0.69 m). Not the accelerometer (the measurement), not the command (it holds the
+compensation itself: 1.24–1.9 m)."""
+_FEATURE_INDEX = np.array([OBS_INDEX[f] for f in FEATURES])
+_PHI, _THETA, _PSI = OBS_INDEX["phi"], OBS_INDEX["theta"], OBS_INDEX["psi"]
+_U1, _ACCEL = OBS_INDEX["ibs_thrust_minus_weight"], OBS_INDEX["accel_x"]
+_PREV_Z = OBS_INDEX["prev_action_z"]
+
+
+@dataclass(frozen=True)
+class Basis:
+    """φ(x) ``(n, h)``: an MLP (tanh layers) of the standardised features, then a constant 1.
+
+    Attributes:
+        mean, std: feature standardisation ``(len(FEATURES),)``.
+        layers: ``(W (in, out), b (out,))`` pairs; empty: φ ≡ 1 (h = 1).
+        prior: the coefficients' starting value ``(h, 3)`` in action-scale units (the mean of
+            the per-window fits on the training data; zeros for φ ≡ 1).
+        meta: how it was trained (budget, data, seed), recorded with it.
+    """
+
+    mean: np.ndarray = field(default_factory=lambda: np.zeros(len(FEATURES)))
+    std: np.ndarray = field(default_factory=lambda: np.ones(len(FEATURES)))
+    layers: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    prior: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        width = len(FEATURES)
+        for k, (w, b) in enumerate(self.layers):
+            if w.ndim != 2 or w.shape[0] != width or b.shape != (w.shape[1],):
+                raise ValueError(f"basis layer {k}: weights {w.shape}, bias {b.shape} do not "
+                                 f"follow a layer of width {width}")
+            width = w.shape[1]
+        if self.prior.shape != (self.size, 3):
+            raise ValueError(f"basis prior must be shaped ({self.size}, 3); got "
+                             f"{self.prior.shape}")
+        arrays = [self.mean, self.std, self.prior, *(a for layer in self.layers for a in layer)]
+        if not all(np.all(np.isfinite(a)) for a in arrays) or np.any(self.std <= 0):
+            raise ValueError("basis weights must be finite and the feature std > 0")
+
+    @property
+    def size(self) -> int:
+        """h: basis functions, the constant included."""
+        return 1 + (self.layers[-1][0].shape[1] if self.layers else 0)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """φ of observations ``(n, ≥ 31)`` → ``(n, h)``, last column 1."""
+        return self.of_features(obs[:, _FEATURE_INDEX])
+
+    def of_features(self, features: np.ndarray) -> np.ndarray:
+        """φ of the :data:`FEATURES` entries ``(..., len(FEATURES))`` → ``(..., h)``."""
+        x = (features - self.mean) / self.std
+        for w, b in self.layers:
+            x = np.tanh(x @ w + b)
+        ones = np.ones(x.shape[:-1] + (1,))
+        return np.concatenate([x, ones], axis=-1) if self.layers else ones
+
+    def save(self, path: str | Path) -> Path:
+        """Write the basis as one JSON file (atomically)."""
+        data = {"mean": self.mean.tolist(), "std": self.std.tolist(),
+                "layers": [[w.tolist(), b.tolist()] for w, b in self.layers],
+                "prior": self.prior.tolist(), "features": list(FEATURES), "meta": self.meta}
+        return atomic_write_text(Path(path), json.dumps(data) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Basis:
+        """Read a basis :meth:`save` wrote.
+
+        Raises:
+            ValueError: for a file of other features or malformed weights.
+        """
+        data = json.loads(Path(path).read_text())
+        if tuple(data.get("features", ())) != FEATURES:
+            raise ValueError(f"{path}: a basis of features {data.get('features')}; this "
+                             f"version reads {list(FEATURES)}")
+        return cls(mean=np.asarray(data["mean"], dtype=np.float64),
+                   std=np.asarray(data["std"], dtype=np.float64),
+                   layers=tuple((np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
+                                for w, b in data["layers"]),
+                   prior=np.asarray(data["prior"], dtype=np.float64), meta=data.get("meta", {}))
+
+
+CONSTANT = Basis()
+"""φ ≡ 1: the adaptive filter is the observer's first-order filter on the accelerometer."""
+
+
+def random_walk_variance(alpha):
+    """The coefficients' random walk q = α²/(1 − α): its steady gain on φ ≡ 1 is α."""
+    return alpha * alpha / (1.0 - alpha)
+
+
+class AdaptiveCompensator:
+    """The adaptive-basis compensator as a :class:`~baselines.compensator.Compensator`.
+
+    Reads the ``imu`` observation (31 entries) and keeps, per row, coefficients ``(h, 3)``
+    and their covariance ``(h, h)`` between calls: call :meth:`reset` at the start of every
+    batch of episodes. The first call of an episode returns 0 (no applied command yet).
+
+    Args:
+        action_scale: the slot's scale (4,) [N, N, N, N·m] (or an env with it).
+        model: the IBS's nominal model (mass; the yaw channel's observer).
+        basis: φ (default :data:`CONSTANT`).
+        gains: the observer's gains: the adaptation's time constants τ per channel (x, y, z;
+            the gain on φ ≡ 1 is 1 − e^{−Δt/τ}), its yaw channel, the shares k and the thrust
+            floor.
+        name: the contender's name.
+
+    Raises:
+        ValueError: for a bad scale, model, basis or gains.
+    """
+
+    observation = "imu"
+
+    def __init__(self, action_scale: Any, model: NominalModel, basis: Basis = CONSTANT,
+                 gains: DOBGains = DEFAULT_DOB_GAINS, shape_rate: float = 1.0,
+                 name: str = "adaptive") -> None:
+        if not isinstance(model, NominalModel):
+            raise ValueError("AdaptiveCompensator needs model=NominalModel.of(params.vehicle, "
+                             "control_period)")
+        if not isinstance(basis, Basis):
+            raise ValueError(f"basis must be a Basis; got {type(basis).__name__}")
+        if not isinstance(gains, DOBGains):
+            raise ValueError(f"gains must be a DOBGains; got {type(gains).__name__}")
+        self.action_scale = resolve_action_scale(action_scale)
+        self.model, self.basis, self.gains, self.name = model, basis, gains, name
+        self.alpha = np.array([-math.expm1(-model.control_period / tau)
+                               for tau in gains.time_constants[:3]])
+        """Steady gain on φ ≡ 1 per channel (x, y, z)."""
+        self.q = random_walk_variance(self.alpha)
+        if not (isinstance(shape_rate, int | float) and 0.0 <= shape_rate <= 1.0):
+            raise ValueError(f"shape_rate = {shape_rate!r} is invalid; valid: [0, 1]")
+        self.shape_rate = float(shape_rate)
+        walk = np.full(basis.size, self.shape_rate)
+        walk[-1] = 1.0
+        self._walk = self.q[:, None, None] * np.diag(walk)
+        """Per channel, the coefficients' random-walk covariance ``(3, h, h)``: q on the
+        constant, ``shape_rate``·q on the learned functions."""
+        self._coef: np.ndarray | None = None
+        self._cov: np.ndarray | None = None
+        self._count = 0
+        self._yaw: ObserverState | None = None
+
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """d̂ ``(n, 3)`` [N, world frame] at the last call's state (None before one)."""
+        return None if self._last is None else self._last.copy()
+
+    _last: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Start new episodes: coefficients at the prior, covariances at their steady value."""
+        self._coef = self._cov = self._yaw = self._last = None
+        self._count = 0
+
+    def measurement(self, obs: np.ndarray) -> np.ndarray:
+        """The measurement y ``(n, 3)`` [N, world]: R(m a_spec − U1 e_z) of ``imu`` rows."""
+        m = self.model.mass
+        body = m * obs[:, _ACCEL:_ACCEL + 3]
+        body[:, 2] -= obs[:, _U1] + self.model.weight
+        rot = rotation_matrix(obs[:, _PHI], obs[:, _THETA], obs[:, _PSI])
+        return np.einsum("nij,nj->ni", rot, body)
+
+    def _start(self, n: int) -> None:
+        h = self.basis.size
+        self._coef = np.repeat(self.basis.prior[None], n, axis=0)
+        # Per channel, the covariance after an update at the steady gain (α for φ ≡ 1): the
+        # first step's gain is the steady one, as the observer's filter's.
+        start = np.diag(np.r_[np.full(h - 1, self.shape_rate), 1.0])
+        self._cov = np.repeat((self.alpha[:, None, None] * start)[None], n, axis=0)
+        self._yaw = ObserverState(n, self.model, self.gains, self.action_scale)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(n, 4)`` (or ``(4,)``) for ``imu`` observations ``(n, 31)`` (or ``(31,)``).
+
+        Raises:
+            ValueError: for a wrong shape, NaN/inf, or a batch size changed without reset().
+        """
+        arr, single = observation_rows(obs, OBS_IMU, type(self).__name__, self.observation)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("observations contain NaN or infinite values")
+        n = arr.shape[0]
+        if self._coef is None:
+            self._start(n)
+        elif self._coef.shape[0] != n:
+            raise ValueError(f"{type(self).__name__} got {n} observation row(s) after "
+                             f"{self._coef.shape[0]}; call reset() before a new batch")
+        out = np.zeros((n, ACTION_DIM))
+        yaw_out = np.empty((n, ACTION_DIM))
+        self._yaw.update(arr, yaw_out)
+        phi = self.basis(arr)
+        scale = self.action_scale[:3]
+        if self._count > 0:
+            y = self.measurement(arr) / scale
+            # One Kalman step per channel c: covariance (n, 3, h, h), coefficients (n, h, 3).
+            cov = self._cov + self._walk
+            p_phi = np.einsum("ncij,nj->nci", cov, phi)
+            gain = p_phi / (1.0 + np.einsum("ni,nci->nc", phi, p_phi))[:, :, None]
+            innovation = y - np.einsum("ni,nic->nc", phi, self._coef)
+            self._coef += np.swapaxes(gain, 1, 2) * innovation[:, None, :]
+            self._cov = cov - gain[:, :, :, None] * p_phi[:, :, None, :]
+            estimate = np.einsum("ni,nic->nc", phi, self._coef)
+            self._last = estimate * scale
+            shares = np.array(self.gains.shares[:3])
+            out[:, :3] = np.clip(-shares * estimate, -1.0, 1.0)
+            out[:, 3] = yaw_out[:, 3]
+            # The observer's thrust floor: the IBS's own thrust plus this ΔFz keeps the floor.
+            own = arr[:, _U1] + self.model.weight - arr[:, _PREV_Z] * self.action_scale[2]
+            floor = self.gains.thrust_floor * self.model.weight
+            out[:, 2] = np.maximum(out[:, 2], np.minimum(0.0, (floor - own) /
+                                                         self.action_scale[2]))
+        self._count += 1
+        action = out.astype(np.float32)
+        return action[0] if single else action
+
+
+def adaptive_observer(action_scale: Sequence[float] | np.ndarray | None = None,
+                      basis: Basis = CONSTANT, gains: DOBGains = DEFAULT_DOB_GAINS,
+                      shape_rate: float = 1.0, name: str = "dob-imu") -> AdaptiveCompensator:
+    """The adaptive compensator on the IBS's nominal model at the default control period."""
+    from quad_env.control.simulator import Rates
+    from quad_env.envs.task import DEFAULT_ACTION_SCALE
+    from quad_env.physics.params import DEFAULT_PARAMS
+
+    model = NominalModel.of(DEFAULT_PARAMS.vehicle, Rates().control_dt)
+    scale = DEFAULT_ACTION_SCALE if action_scale is None else action_scale
+    return AdaptiveCompensator(scale, model, basis, gains, shape_rate, name=name)
