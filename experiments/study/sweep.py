@@ -37,6 +37,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
                        "action_rate_weight": 10.0},
     "air-dob": {"scenario": "train-air", "observation": "base", "base": "dob",
                 "action_rate_weight": 10.0},
+    "air-teacher": {"scenario": "train-air", "observation": "privileged", "base": "dob",
+                    "action_rate_weight": 10.0},
 }
 """Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs;
 ``full-smooth``: the full observation with an action-rate penalty w_Δ = 10, the do-no-harm
@@ -44,7 +46,8 @@ variant; ``air-ext``: trained in moving air (``train-air``) on the disturbance o
 inputs (the extended observation) with that penalty, memoryless; ``air-ext-stack4``: the same
 with the last four observations, from which a disturbance can be estimated; ``air-dob``: a
 residual on the disturbance observer, which runs inside the env, seeing its estimate and
-action (observation ``base``), issue 33)."""
+action (observation ``base``), issue 33; ``air-teacher``: the same residual reading also what
+the episode drew and the true state (observation ``privileged``), the teacher of issue 34)."""
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,16 @@ OBS = Layout("OB", (
           ("base_estimate_x", "base_estimate_y", "base_estimate_z", "base_estimate_psi")),
     Field("base_action", "-", "the base's action, which the residual is added to (base)", 4,
           tuple(f"base_action_{a}" for a in AXES)),
+    Field("true_error", "m, m, m, rad, m/s, m/s, m/s, rad/s", "the true tracking error e, ė "
+          "(privileged)", 8, tuple(f"true_{n}" for n in
+                                   (*(f"e_{a}" for a in AXES), *(f"de_{a}" for a in AXES)))),
+    Field("true_force", "N", "the wind and gust force over the coming period (privileged)", 3,
+          ("true_force_x", "true_force_y", "true_force_z")),
+    Field("true_air", "m/s", "the air velocity over the coming period: mean + turbulence "
+          "(privileged)", 3, ("true_air_x", "true_air_y", "true_air_z")),
+    Field("true_scales", "-", "the mass and inertia scales now, the thrust and torque "
+          "coefficient scales (privileged)", 4,
+          ("true_mass_scale", "true_inertia_scale", "true_thrust_scale", "true_torque_scale")),
 ))
 """Every observation entry, in order (the modes are prefixes)."""
 OB = OBS.index
@@ -56,16 +66,19 @@ OBS_ERRORS = OBS.slice("de").stop
 OBS_FULL = OBS.slice("prev_action").stop
 OBS_EXTENDED = OBS.slice("rotor_force").stop
 OBS_IMU = OBS.slice("accel").stop
-OBS_BASE = OBS.size
+OBS_BASE = OBS.slice("base_action").stop
+OBS_PRIVILEGED = OBS.size
 OBSERVATION_MODES = {"full": OBS_FULL, "errors": OBS_ERRORS, "extended": OBS_EXTENDED,
-                     "imu": OBS_IMU, "base": OBS_BASE}
+                     "imu": OBS_IMU, "base": OBS_BASE, "privileged": OBS_PRIVILEGED}
 """``full``: the entries up to the previous action (24); ``errors``: only e and ė (8) — the
 fuzzy compensator's inputs; ``extended``: ``full`` plus ψ and the world-frame rotor force
 (28) — what a disturbance observer needs, offered to every contender; ``imu``: ``extended``
 plus the accelerometer's specific force (31), what an INDI-style observer reads; ``base``:
 ``imu`` plus the base observer's estimate and action (39), what a residual on the observer
-reads (zeros where the task runs no base). Every entry is measured
-(quad_env.physics.sensing) where the episode has sensing."""
+reads (zeros where the task runs no base); ``privileged``: ``base`` plus what the episode drew
+and the true state (57), a teacher's input (never a contender's in the slot's comparisons).
+Every entry up to ``base`` is measured (quad_env.physics.sensing) where the episode has
+sensing."""
 
 
 @dataclass(frozen=True)
@@ -73,7 +86,8 @@ class ObservationConfig:
     """What the observation holds: its mode (a prefix of :data:`OBS`)."""
 
     mode: str = "full"
-    """``errors`` (8), ``full`` (24), ``extended`` (28), ``imu`` (31) or ``base`` (39)."""
+    """``errors`` (8), ``full`` (24), ``extended`` (28), ``imu`` (31), ``base`` (39) or
+    ``privileged`` (57)."""
 
     def __post_init__(self) -> None:
         if self.mode not in OBSERVATION_MODES:

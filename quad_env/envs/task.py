@@ -36,6 +36,7 @@ from quad_env.envs.observation import (
 )
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains, NominalModel, ObserverState
 from quad_env.envs.observer import _observe as observer_step
+from quad_env.envs.privileged import fill_privileged
 from quad_env.envs.reward import TERMS, RewardConfig, pack_config, step_reward
 from quad_env.envs.termination import (
     END,
@@ -329,6 +330,7 @@ class TrackingTask:
             pack_limits(self.termination_config, self.scenario.max_error), self.obs,
             self.error, self.reward, self.reward_terms, self.code)
         """The task's arrays as one kernel argument (only ever updated in place)."""
+        self._privileged = self.obs_dim > OBS_BASE
         self.observer = None
         """The base observer's rows (:class:`~quad_env.envs.observer.ObserverState`), if any."""
         if base is not None:
@@ -376,6 +378,8 @@ class TrackingTask:
             based = rows[self.base_on[rows]]
             self.observer.reset(based)
             self._step_base(based)
+        if self._privileged:
+            self._fill_privileged(rows)
 
     def sample(self, rng: np.random.Generator) -> EpisodeSpec:
         """One episode of the scenario drawn from ``rng``, inside this IBS's tilt authority."""
@@ -435,6 +439,13 @@ class TrackingTask:
             raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
         if self.observer is not None:
             self._step_base(self._base_rows)
+        if self._privileged:
+            self._fill_privileged(np.arange(self.n, dtype=np.int64))
+
+    def _fill_privileged(self, rows: np.ndarray) -> None:
+        lp = self.loop
+        fill_privileged(rows, self.obs, self.error, self.code, lp.dist, lp.turb_coef, lp.turb,
+                        lp.plant, lp.step_count, self.rates.physics_dt)
 
     def _evaluate(self) -> None:
         evaluate = _evaluate_serial if self._serial else _evaluate_parallel
