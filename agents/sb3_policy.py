@@ -22,6 +22,7 @@ from agents.policy import (
     EXPORTABLE,
     CheckpointError,
     PPOCompensator,
+    _base_of,
     _DummyVec,
     _read_run_meta,
     export_config,
@@ -54,12 +55,14 @@ class SB3Compensator:
     """A deterministic SB3 policy (any algorithm) in the compensation slot.
 
     Attributes: ``observation`` (inferred from the input size, or the run's manifest),
-    ``obs_dim``, ``algorithm``. A recurrent policy keeps its hidden state per row between
-    calls: call :meth:`reset` at the start of every batch of episodes.
+    ``obs_dim``, ``algorithm``, and ``base``/``base_gains`` where the run's manifest names a
+    base (a residual on the observer, flown in a task that runs it). A recurrent policy keeps
+    its hidden state per row between calls: call :meth:`reset` at the start of every batch of
+    episodes.
     """
 
     def __init__(self, model, norm, observation: str, algorithm: str,
-                 action_scale=DEFAULT_ACTION_SCALE) -> None:
+                 action_scale=DEFAULT_ACTION_SCALE, base: dict | None = None) -> None:
         self.model, self.norm, self.algorithm = model, norm, algorithm
         self.observation = observation
         self.obs_dim = OBSERVATION_MODES[observation]
@@ -67,6 +70,7 @@ class SB3Compensator:
         self.action_scale = np.asarray(action_scale, dtype=np.float64)
         self._state: Any = None
         self._start: np.ndarray | None = None
+        self.base, self.base_gains = _base_of(base)
 
     def reset(self) -> None:
         """Start new episodes: a recurrent policy's hidden state back at zero."""
@@ -138,4 +142,4 @@ def load_sb3(path: str | Path):
     if algorithm in EXPORTABLE:  # the weights-only actor, in memory: one forward pass for all
         return PPOCompensator(policy_layers(model), export_config(model, norm, observation, scale,
                                                                   base=run_base(meta)))
-    return SB3Compensator(model, norm, observation, algorithm, scale)
+    return SB3Compensator(model, norm, observation, algorithm, scale, base=run_base(meta))
