@@ -25,27 +25,29 @@ from gymnasium.utils import seeding
 
 from baselines.adaptive import FEATURES, AdaptiveCompensator, Basis, adaptive_observer
 from baselines.dob import DEFAULT_DOB_GAINS, DOBGains
-from quad_env.envs.observation import OBS_INDEX
+from quad_env.envs.observation import OBS_IMU, OBS_INDEX
 from quad_env.envs.task import TrackingTask
 from quad_env.physics.dynamics import S, rotation_matrix
-
-_FEATURE_INDEX = np.array([OBS_INDEX[f] for f in FEATURES])
 
 
 @dataclass(frozen=True)
 class Logged:
-    """Logged episodes: measured features, true disturbance, which samples count.
+    """Logged episodes: the measured observation, the true disturbance, which samples count.
 
     Attributes:
-        features: ``(episodes, steps, len(FEATURES))`` measured, as the compensator reads them.
+        obs: ``(episodes, steps, 31)`` the ``imu`` observation, as the compensator reads it.
         labels: ``(episodes, steps, 3)`` the true disturbance force in action-scale units.
         valid: ``(episodes, steps)`` the vehicle was flying (episode not ended) and the
             sample has a predecessor.
     """
 
-    features: np.ndarray
+    obs: np.ndarray
     labels: np.ndarray
     valid: np.ndarray
+
+    def columns(self, features) -> np.ndarray:
+        """The entries ``features`` (names) of every sample ``(episodes, steps, k)``."""
+        return self.obs[..., [OBS_INDEX[f] for f in features]]
 
 
 def collect(scenario: str, seeds, batch: int = 256) -> Logged:
@@ -55,7 +57,7 @@ def collect(scenario: str, seeds, batch: int = 256) -> Logged:
     for start in range(0, len(seeds), batch):
         parts.append(_collect_batch(scenario, seeds[start:start + batch]))
     return Logged(*(np.concatenate([getattr(p, f) for p in parts])
-                    for f in ("features", "labels", "valid")))
+                    for f in ("obs", "labels", "valid")))
 
 
 def _collect_batch(scenario: str, seeds: list[int]) -> Logged:
@@ -65,7 +67,7 @@ def _collect_batch(scenario: str, seeds: list[int]) -> Logged:
     comp = adaptive_observer(task.action_scale)
     m, g, dt = comp.model.mass, comp.model.gravity, task.dt
     steps = task.max_episode_steps
-    feats = np.zeros((n, steps, len(FEATURES)), dtype=np.float32)
+    feats = np.zeros((n, steps, OBS_IMU), dtype=np.float32)
     labels = np.zeros((n, steps, 3), dtype=np.float32)
     valid = np.zeros((n, steps), dtype=bool)
     alive = np.ones(n, dtype=bool)
@@ -82,7 +84,7 @@ def _collect_batch(scenario: str, seeds: list[int]) -> Logged:
             d[:, 2] += m * g
             labels[:, k] = d / task.action_scale[:3]
             valid[:, k] = alive
-        feats[:, k] = obs[:, _FEATURE_INDEX]
+        feats[:, k] = obs[:, :OBS_IMU]
         prev_v, prev_f = v, f
         task.step(action)
         alive &= ~task.terminated
@@ -124,17 +126,18 @@ def split_error(basis: Basis, data: Logged, window: int = 64, ridge: float = 0.1
         raise ValueError(f"no window of {window} valid samples in the data")
     rows = idx[:, :1]
     cols = idx[:, 1:] + np.arange(window)
-    phi = torch.as_tensor(basis.of_features(data.features[rows, cols].astype(np.float64)))
+    x = data.columns(basis.features)[rows, cols].astype(np.float64)
+    phi = torch.as_tensor(basis.of_features(x))
     y = torch.as_tensor(data.labels[rows, cols].astype(np.float64))
     half = window // 2
     coef = _fit(phi[:, :half], y[:, :half], ridge)
     return float(((phi[:, half:] @ coef - y[:, half:]) ** 2).mean())
 
 
-def train_basis(data: Logged, seed: int = 0, size: int = 4, hidden: int = 64,
+def train_basis(data: Logged, seed: int = 0, features=FEATURES, size: int = 4, hidden: int = 64,
                 iterations: int = 1500, window: int = 64, batch: int = 256,
                 ridge: float = 0.1, learning_rate: float = 1e-3, log=None) -> Basis:
-    """Learn φ with ``size`` functions (the constant included) from ``data``.
+    """Learn φ of ``features`` with ``size`` functions (the constant included) from ``data``.
 
     Adam on the split error of random batches of ``batch`` windows of ``window`` steps.
     ``seed`` fixes torch's initialisation and the batches.
@@ -152,11 +155,12 @@ def train_basis(data: Logged, seed: int = 0, size: int = 4, hidden: int = 64,
     idx = _windows(data.valid, window)
     if idx.size == 0:
         raise ValueError(f"no window of {window} valid samples in the data")
-    flat = data.features[data.valid].astype(np.float64)
+    x = data.columns(features)
+    flat = x[data.valid].astype(np.float64)
     mean, std = flat.mean(axis=0), flat.std(axis=0) + 1e-6
-    feats = torch.as_tensor(((data.features - mean) / std).astype(np.float32))
+    feats = torch.as_tensor(((x - mean) / std).astype(np.float32))
     labels = torch.as_tensor(data.labels)
-    width = len(FEATURES)
+    width = len(features)
     net = torch.nn.Sequential(torch.nn.Linear(width, hidden), torch.nn.Tanh(),
                               torch.nn.Linear(hidden, hidden), torch.nn.Tanh(),
                               torch.nn.Linear(hidden, size - 1), torch.nn.Tanh())
@@ -197,7 +201,8 @@ def train_basis(data: Logged, seed: int = 0, size: int = 4, hidden: int = 64,
             "window": window, "batch": batch, "ridge": ridge, "learning_rate": learning_rate,
             "windows": int(len(idx)), "samples": int(data.valid.sum()),
             "final_split_error": loss_value, "wall_s": time.perf_counter() - t0}
-    return Basis(mean=mean, std=std, layers=layers, prior=prior, meta=meta)
+    return Basis(features=tuple(features), mean=mean, std=std, layers=layers, prior=prior,
+                 meta=meta)
 
 
 SHIPPED = Path(__file__).resolve().parent / "shipped" / "basis" / "basis.json"

@@ -10,8 +10,8 @@ step from one measurement of the force,
 — the accelerometer's specific force ``a_spec`` (body frame) times the nominal mass, less the
 applied thrust, rotated by the measured attitude: everything the nominal model m p̈ =
 U1 R e_z − m g e_z misses. The attitude error only rotates the residual, and the noise is the
-accelerometer's (≈ 0.05 N), not a differentiated velocity's (≈ 1 N: what the observer of
-:mod:`baselines.dob` averages away with its τ).
+accelerometer's, not a differenced velocity's (what the observer of :mod:`baselines.dob`
+averages away with its τ).
 
 The filter runs in units of the slot's action scale, with measurement variance 1 and a random
 walk of variance q per step on every coefficient, where q = α²/(1 − α), α = 1 − e^{−Δt/τ}:
@@ -40,14 +40,15 @@ from quad_env.io import atomic_write_text
 from quad_env.physics.dynamics import rotation_matrix
 
 FEATURES = ("ref_ddx", "ref_ddy", "ref_ddz")
-"""The observation entries a learned basis reads: the reference acceleration, which the
-disturbance does not move. Not the measured state: in closed loop the tracking error and the
-tilt are the disturbance's *effects* (the vehicle tilts against a force), so a basis of them,
-fitted on logged episodes, predicts the force well offline and feeds the loop's own response
-back in flight (validation: split error 0.041 → 0.023, flown 1.0–4.0 m against the plain
-observer's 0.69 m). Not the accelerometer (the measurement), not the command (it holds the
-compensation itself: 1.24–1.9 m)."""
-_FEATURE_INDEX = np.array([OBS_INDEX[f] for f in FEATURES])
+"""The observation entries the shipped basis reads: the reference acceleration, which the
+disturbance does not move. Not the measured state (:data:`STATE_FEATURES`): in closed loop
+the tracking error and the tilt are the disturbance's *effects* (the vehicle tilts against a
+force), so a basis of them predicts the force well offline and feeds the loop's own response
+back in flight; not the command (:data:`COMMAND_FEATURES`: it holds the compensation itself);
+never the accelerometer (the measurement). ``results/basis/study.md`` flies all three."""
+STATE_FEATURES = ("de_x", "de_y", "de_z", "de_psi", "phi", "theta", "dphi", "dtheta", "dpsi")
+COMMAND_FEATURES = (*STATE_FEATURES, "ibs_thrust_minus_weight", "rotor_force_x",
+                    "rotor_force_y", "rotor_force_z")
 _PHI, _THETA, _PSI = OBS_INDEX["phi"], OBS_INDEX["theta"], OBS_INDEX["psi"]
 _U1, _ACCEL = OBS_INDEX["ibs_thrust_minus_weight"], OBS_INDEX["accel_x"]
 _PREV_Z = OBS_INDEX["prev_action_z"]
@@ -58,13 +59,15 @@ class Basis:
     """φ(x) ``(n, h)``: an MLP (tanh layers) of the standardised features, then a constant 1.
 
     Attributes:
-        mean, std: feature standardisation ``(len(FEATURES),)``.
+        features: the observation entries it reads (names of ``OBS_INDEX``).
+        mean, std: feature standardisation ``(len(features),)``.
         layers: ``(W (in, out), b (out,))`` pairs; empty: φ ≡ 1 (h = 1).
         prior: the coefficients' starting value ``(h, 3)`` in action-scale units (the mean of
             the per-window fits on the training data; zeros for φ ≡ 1).
         meta: how it was trained (budget, data, seed), recorded with it.
     """
 
+    features: tuple[str, ...] = FEATURES
     mean: np.ndarray = field(default_factory=lambda: np.zeros(len(FEATURES)))
     std: np.ndarray = field(default_factory=lambda: np.ones(len(FEATURES)))
     layers: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
@@ -72,7 +75,14 @@ class Basis:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        width = len(FEATURES)
+        unknown = [f for f in self.features if f not in OBS_INDEX or OBS_INDEX[f] >= OBS_IMU]
+        if unknown or not self.features:
+            raise ValueError(f"basis features {unknown or '()'} are not entries of the imu "
+                             "observation (quad_env.envs.observation.OBS_INDEX)")
+        width = len(self.features)
+        if self.mean.shape != (width,) or self.std.shape != (width,):
+            raise ValueError(f"basis mean and std must be shaped ({width},) for features "
+                             f"{list(self.features)}")
         for k, (w, b) in enumerate(self.layers):
             if w.ndim != 2 or w.shape[0] != width or b.shape != (w.shape[1],):
                 raise ValueError(f"basis layer {k}: weights {w.shape}, bias {b.shape} do not "
@@ -92,10 +102,10 @@ class Basis:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """φ of observations ``(n, ≥ 31)`` → ``(n, h)``, last column 1."""
-        return self.of_features(obs[:, _FEATURE_INDEX])
+        return self.of_features(obs[:, [OBS_INDEX[f] for f in self.features]])
 
     def of_features(self, features: np.ndarray) -> np.ndarray:
-        """φ of the :data:`FEATURES` entries ``(..., len(FEATURES))`` → ``(..., h)``."""
+        """φ of the :attr:`features` entries ``(..., len(features))`` → ``(..., h)``."""
         x = (features - self.mean) / self.std
         for w, b in self.layers:
             x = np.tanh(x @ w + b)
@@ -106,7 +116,7 @@ class Basis:
         """Write the basis as one JSON file (atomically)."""
         data = {"mean": self.mean.tolist(), "std": self.std.tolist(),
                 "layers": [[w.tolist(), b.tolist()] for w, b in self.layers],
-                "prior": self.prior.tolist(), "features": list(FEATURES), "meta": self.meta}
+                "prior": self.prior.tolist(), "features": list(self.features), "meta": self.meta}
         return atomic_write_text(Path(path), json.dumps(data) + "\n")
 
     @classmethod
@@ -114,13 +124,11 @@ class Basis:
         """Read a basis :meth:`save` wrote.
 
         Raises:
-            ValueError: for a file of other features or malformed weights.
+            ValueError: for unknown features or malformed weights.
         """
         data = json.loads(Path(path).read_text())
-        if tuple(data.get("features", ())) != FEATURES:
-            raise ValueError(f"{path}: a basis of features {data.get('features')}; this "
-                             f"version reads {list(FEATURES)}")
-        return cls(mean=np.asarray(data["mean"], dtype=np.float64),
+        return cls(features=tuple(data["features"]),
+                   mean=np.asarray(data["mean"], dtype=np.float64),
                    std=np.asarray(data["std"], dtype=np.float64),
                    layers=tuple((np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
                                 for w, b in data["layers"]),

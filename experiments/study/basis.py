@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from agents.basis import SHIPPED, collect, split_error, train_basis
-from baselines.adaptive import CONSTANT, adaptive_observer
+from baselines.adaptive import COMMAND_FEATURES, CONSTANT, STATE_FEATURES, adaptive_observer
 from experiments.compensators import make_compensator
 from experiments.evaluation.stats import run_level_iqm_difference
 from experiments.study.tune import guarded_best
@@ -35,6 +35,8 @@ from quad_env.runs.rollout import rollout_many
 
 SHAPE_RATES = (0.0, 0.001, 0.01)
 """The grid of shape rates: 0 holds the learned functions' coefficients at their prior."""
+ABLATIONS = {"state": STATE_FEATURES, "state+command": COMMAND_FEATURES}
+"""Bases of other inputs, trained with seed 0 and 8 functions, flown beside (never chosen)."""
 
 
 def run(out: Path, seeds=range(5), episodes: int = 256, train_episodes: int = 256,
@@ -55,8 +57,21 @@ def run(out: Path, seeds=range(5), episodes: int = 256, train_episodes: int = 25
                      "wall_s": basis.meta["wall_s"]})
         log(f"seed {seed}: split error {fits[-1]['split_error_held_out']:.4f} (constant "
             f"{split_error(CONSTANT, held):.4f}), {basis.meta['wall_s']:.0f} s")
+    ablations = []
+    for name, features in ABLATIONS.items():
+        basis = train_basis(train, seed=0, features=features, size=8, iterations=iterations)
+        ablations.append((name, basis))
+        fits.append({"ablation": name, "seed": 0, "features": list(features),
+                     "split_error_train": split_error(basis, train),
+                     "split_error_held_out": split_error(basis, held),
+                     "wall_s": basis.meta["wall_s"]})
+        log(f"ablation {name}: split error {fits[-1]['split_error_held_out']:.4f}")
     comps: dict[str, Any] = {"zero": make_compensator("zero"), "dob": make_compensator("dob"),
                              "dob-imu": adaptive_observer()}
+    for name, basis in ablations:
+        for rate in SHAPE_RATES:
+            label = f"ablation {name} shape_rate={rate:g}"
+            comps[label] = adaptive_observer(basis=basis, shape_rate=rate, name=label)
     settings = {}
     for seed, basis in bases.items():
         for rate in SHAPE_RATES:
@@ -82,7 +97,7 @@ def run(out: Path, seeds=range(5), episodes: int = 256, train_episodes: int = 25
         "scenario": scenario, "validation_seeds": [val[0], val[-1]],
         "training_episodes": train_episodes, "training_samples": int(train.valid.sum()),
         "budget": {"iterations": iterations, "seeds": list(seeds),
-                   "wall_s_per_seed": [f["wall_s"] for f in fits]},
+                   "wall_s_per_seed": [f["wall_s"] for f in fits if "ablation" not in f]},
         "constant_split_error_held_out": split_error(CONSTANT, held),
         "fits": fits,
         "rows": [{k: v for k, v in r.items() if k != "scores"} for r in rows],
@@ -114,8 +129,11 @@ def markdown(result: dict[str, Any]) -> str:
              f"{max(b['wall_s_per_seed']):.0f} s). Chosen: **{result['chosen']['setting']}**.",
              "", f"Split error on held-out validation windows (predict a window's second half "
              f"from a fit on its first, action-scale units): constant basis "
-             f"{result['constant_split_error_held_out']:.4f}; learned "
-             + ", ".join(f"{f['split_error_held_out']:.4f}" for f in result["fits"]) + ".", "",
+             f"{result['constant_split_error_held_out']:.4f}; learned (seeds) "
+             + ", ".join(f"{f['split_error_held_out']:.4f}" for f in result["fits"]
+                         if "ablation" not in f) + "; ablations (8 functions, seed 0, never "
+             "chosen) " + ", ".join(f"{f['ablation']} {f['split_error_held_out']:.4f}"
+                                    for f in result["fits"] if "ablation" in f) + ".", "",
              f"The five seeds at shape rate {d['shape_rate']:g} minus `dob-imu` (IQM over "
              f"seeds, crossed bootstrap over seeds and episodes): {d['estimate']:+.4f} m "
              f"[{d['ci95'][0]:+.4f}, {d['ci95'][1]:+.4f}].", "",

@@ -17,8 +17,10 @@ def test_a_tiny_study_trains_flies_and_chooses(tmp_path):
                        log=lambda s: None)
     settings = {r["setting"] for r in result["rows"]}
     assert {"zero", "dob", "dob-imu"} <= settings
-    assert result["chosen"]["setting"] in settings - {"zero", "dob", "dob-imu"}
-    assert len(result["fits"]) == 2 and result["budget"]["iterations"] == 3
+    assert result["chosen"]["setting"] in settings and result["chosen"]["setting"].startswith(
+        "basis seed=")
+    assert {f.get("ablation") for f in result["fits"]} == {None, "state", "state+command"}
+    assert len(result["budget"]["wall_s_per_seed"]) == 2 and result["budget"]["iterations"] == 3
     assert (tmp_path / "study.md").read_text().startswith("# Learned basis")
     assert json.loads((tmp_path / "study.json").read_text())["chosen"] == result["chosen"]
 
