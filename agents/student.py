@@ -23,14 +23,21 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import seeding
 
-from baselines.compensator import observation_rows
+from baselines.compensator import observation_rows, resolve_action_scale
 from quad_env.envs.observation import OBS_BASE
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
-from quad_env.envs.task import TrackingTask
+from quad_env.envs.task import DEFAULT_ACTION_SCALE, TrackingTask
 from quad_env.episodes.seeds import training_seeds
 from quad_env.io import atomic_write_text
 
 FORMAT = "quadfibs-gru-student-1"
+SHIPPED = Path(__file__).resolve().parent / "shipped" / "student" / "student.json"
+"""The shipped student (``python -m experiments.study.student`` chose it)."""
+
+
+def shipped_student(action_scale=None, path: str | Path = SHIPPED) -> StudentCompensator:
+    """The shipped student; ``action_scale`` is unused (the evaluator checks its own)."""
+    return StudentCompensator.load(path, name="student")
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -92,12 +99,15 @@ class StudentCompensator:
     base = "dob"
 
     def __init__(self, weights: GRUWeights, base_gains: DOBGains = DEFAULT_DOB_GAINS,
-                 meta: dict | None = None, name: str = "student") -> None:
+                 meta: dict | None = None, name: str = "student",
+                 action_scale=DEFAULT_ACTION_SCALE) -> None:
         if weights.mean.shape != (OBS_BASE,) or weights.head_w.shape[0] != 4:
             raise ValueError(f"student weights read {weights.mean.shape} inputs and give "
                              f"{weights.head_w.shape[0]} actions; valid: ({OBS_BASE},) and 4")
         self.weights, self.base_gains, self.meta, self.name = weights, base_gains, meta or {}, \
             name
+        self.action_scale = resolve_action_scale(action_scale)
+        """The slot scale it was trained at (the evaluator checks it against the env's)."""
         self._h: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -121,7 +131,7 @@ class StudentCompensator:
                 "base_gains": dict(zip(DOBGains.__dataclass_fields__,
                                        (getattr(self.base_gains, f)
                                         for f in DOBGains.__dataclass_fields__), strict=True)),
-                "meta": self.meta}
+                "action_scale": self.action_scale.tolist(), "meta": self.meta}
         return atomic_write_text(Path(path), json.dumps(data) + "\n")
 
     @classmethod
@@ -135,7 +145,7 @@ class StudentCompensator:
         if data.get("format") != FORMAT:
             raise ValueError(f"{path}: format {data.get('format')!r}; valid: {FORMAT!r}")
         return cls(GRUWeights.from_json(data["weights"]), DOBGains(**data["base_gains"]),
-                   data.get("meta", {}), name)
+                   data.get("meta", {}), name, data.get("action_scale", DEFAULT_ACTION_SCALE))
 
 
 @dataclass(frozen=True)

@@ -194,13 +194,12 @@ class AdaptiveCompensator:
         self._cov: np.ndarray | None = None
         self._count = 0
         self._yaw: ObserverState | None = None
+        self._last: np.ndarray | None = None
 
     @property
     def estimate(self) -> np.ndarray | None:
         """d̂ ``(n, 3)`` [N, world frame] at the last call's state (None before one)."""
         return None if self._last is None else self._last.copy()
-
-    _last: np.ndarray | None = None
 
     def reset(self) -> None:
         """Start new episodes: coefficients at the prior, covariances at their steady value."""

@@ -62,6 +62,12 @@ def _shipped_basis(action_scale):
     return shipped_basis(action_scale)
 
 
+def _shipped_student(action_scale):
+    from agents.student import shipped_student
+
+    return shipped_student(action_scale)
+
+
 def _named(comp, name: str):
     comp.name = name
     return comp
@@ -117,19 +123,23 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("basis", lambda s: _shipped_basis(s), "learned basis", "C9", True,
               ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
               "(agents.basis, issue 34)"),
+    Contender("student", lambda s: _shipped_student(s), "history student", "black", True,
+              ("dob", "dob-imu", "zero"), "the shipped GRU student of a privileged teacher, a "
+              "residual on the observer (agents.student, issue 34)"),
 )}
 """The built-in contenders by name: a new one is one entry here."""
-REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("dob-imu", "dob"), ("ppo", "fuzzy"),
-                ("ppo", "zero"), ("fuzzy", "zero"), ("dob", "zero"), ("dob", "fuzzy-tuned"),
-                ("ppo", "dob"), ("ppo-dob", "zero"), ("ppo-dob", "ppo"))
+REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("dob-imu", "dob"), ("student", "dob"),
+                ("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero"), ("dob", "zero"),
+                ("dob", "fuzzy-tuned"), ("ppo", "dob"), ("ppo-dob", "zero"), ("ppo-dob", "ppo"))
 """The order in which the report's per-family conclusion sets pairs against each other
 (pairs of the registry not listed follow in registry order)."""
 CHOICES = (*REGISTRY, "ppo:PATH", "sb3:PATH", "MODULE:ATTR")
 DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo-dob",
-                      "dob-imu", "basis")
+                      "dob-imu", "basis", "student")
 """``quadfibs compare``'s contenders, in order: each is paired with every one before it."""
-_SPARE_COLOURS = [f"C{k}" for k in range(10)
-                  if f"C{k}" not in {c.colour for c in REGISTRY.values()}]
+_SPARE_COLOURS = [c for c in (*(f"C{k}" for k in range(10)), "gold", "navy", "teal", "salmon",
+                              "olive", "orchid")
+                  if c not in {e.colour for e in REGISTRY.values()}]
 
 
 def label(name: str) -> str:

@@ -32,9 +32,9 @@ REPLICATION = Path("results/compare-replication")
 FAMILIES = ("train", "train-air", "eval-storm", "eval-heavy", "eval-mismatch", "air-breeze",
             "air-turbulent", "sense-onboard", "sense-latency")
 """The randomised families of the head-to-head (beyond-authority is reported apart)."""
-LEARNED_PAIRS = (("basis", "dob"), ("ppo-dob", "dob"), ("ppo", "dob"))
-"""(learned, hand-designed) pairs the ``learned`` table states: learning on top of the observer,
-and learning on bare IBS, each against the observer."""
+LEARNED_PAIRS = (("student", "dob-imu"), ("basis", "dob-imu"), ("ppo-dob", "dob-imu"))
+"""(learned, hand-designed) pairs the ``learned`` table states: each learned contender of this
+release against the best hand-designed one, the observer on the accelerometer."""
 BLOCK = re.compile(r"<!-- claims:(?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- /claims -->", re.S)
 
 

@@ -87,7 +87,7 @@ def train_run(seed: int, steps: int, every: int, runs: Path, val_seeds, referenc
     return rows
 
 
-def run(out: Path, runs: Path, seeds=range(5), steps: int = 393_216, every: int = 131_072,
+def run(out: Path, runs: Path, seeds=range(5), steps: int = 1_572_864, every: int = 262_144,
         episodes: int = 256, n_envs: int = 64, n_steps: int = 128,
         log=print) -> dict[str, Any]:
     """The study; writes ``study.json``, ``study.md`` and ``seed-N/eval.csv`` under ``out``."""
@@ -156,8 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/recurrent"))
     p.add_argument("--runs", type=Path, default=Path("runs/recurrent"))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    p.add_argument("--steps", type=int, default=393_216)
-    p.add_argument("--every", type=int, default=131_072)
+    p.add_argument("--steps", type=int, default=1_572_864)
+    p.add_argument("--every", type=int, default=262_144)
     p.add_argument("--episodes", type=int, default=256)
     p.add_argument("--n-envs", type=int, default=64)
     args = p.parse_args(argv)

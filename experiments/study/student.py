@@ -1,0 +1,153 @@
+"""The history student (issue 34): distil one per privileged teacher, choose, ship, report.
+
+``python -m experiments.study.student runs/sweep-teacher/air-teacher --out results/student
+--ship`` takes each teacher run's selected checkpoint (``seed-N/selected_policy.pt``, the
+residual on the observer that reads the privileged observation, trained by
+``experiments/configs/sweep-teacher.toml``), distils a GRU student from it with
+:func:`agents.student.distil` (DAgger on training-stream episodes of ``train-air``), and flies
+teachers and students on 256 validation episodes beside bare IBS and the observer. It measures
+how closely each student reproduces its teacher on the teacher's own episodes (the action RMSE
+against the teacher's action RMS), picks a student by the learned side's rule (success ≥ bare
+IBS's, then the lowest score), ships it to ``agents/shipped/student/student.json`` and writes
+``study.json``/``study.md`` with the crossed-bootstrap interval of the students against the
+observer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.policy import PPOCompensator
+from agents.student import SHIPPED, distil, fly_round
+from experiments.compensators import make_compensator
+from experiments.evaluation.stats import run_level_iqm_difference
+from experiments.study.tune import guarded_best
+from quad_env.episodes.seeds import VALIDATION_SEED
+from quad_env.io import atomic_write_json, atomic_write_text
+from quad_env.runs.metrics import PAPER_T_SKIP
+from quad_env.runs.rollout import rollout_many
+
+
+def reproduction(teacher, student, seeds) -> dict[str, float]:
+    """The student's action error on episodes its teacher flies (RMSE and the teacher's RMS)."""
+    data, _ = fly_round(teacher, None, "train-air", seeds, teacher_flies=True)
+    student.reset()
+    pred = np.stack([student(data.obs[:, k]) for k in range(data.obs.shape[1])], axis=1)
+    v = data.valid
+    return {"action_rmse": float(np.sqrt(((pred - data.actions) ** 2)[v].mean())),
+            "teacher_action_rms": float(np.sqrt((data.actions ** 2)[v].mean()))}
+
+
+def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: int = 128,
+        epochs: int = 3, validation: int = 256, ship: bool = False,
+        log=print) -> dict[str, Any]:
+    """Distil, fly, choose; write ``study.json`` and ``study.md`` under ``out``."""
+    t0 = time.perf_counter()
+    comps: dict[str, Any] = {"zero": make_compensator("zero"), "dob": make_compensator("dob")}
+    students, fits = {}, []
+    held = range(VALIDATION_SEED + 600_000, VALIDATION_SEED + 600_032)
+    for seed in seeds:
+        teacher = PPOCompensator.load(Path(teachers) / f"seed-{seed}" / "selected_policy.pt")
+        student = distil(teacher, seed=seed, rounds=rounds, episodes=episodes, epochs=epochs,
+                         log=log)
+        student.name = f"student-{seed}"
+        students[seed] = student
+        fits.append({"seed": seed, **reproduction(teacher, student, held),
+                     "history": student.meta["history"], "wall_s": student.meta["wall_s"]})
+        log(f"seed {seed}: action RMSE {fits[-1]['action_rmse']:.4f} against the teacher's "
+            f"RMS {fits[-1]['teacher_action_rms']:.4f}, {student.meta['wall_s']:.0f} s")
+        comps[f"teacher-{seed}"] = teacher
+        comps[f"student-{seed}"] = student
+    val = range(VALIDATION_SEED, VALIDATION_SEED + validation)
+    rolls = rollout_many(comps, "train-air", val)
+    rows = {k: {"setting": k, "score_3d": v.mean_score(PAPER_T_SKIP),
+                "success_rate": float(v.completed.mean()),
+                "scores": v.score(PAPER_T_SKIP).tolist()} for k, v in rolls.items()}
+    for k, r in rows.items():
+        log(f"{k}: {r['score_3d']:.4f} m, success {100 * r['success_rate']:.1f} %")
+    chosen = guarded_best([rows[f"student-{s}"] for s in seeds], rows["zero"]["success_rate"],
+                          score="score_3d")
+    seed = int(chosen["setting"].split("-")[1])
+
+    def vs(prefix, other):
+        return run_level_iqm_difference(np.array([rows[f"{prefix}-{s}"]["scores"]
+                                                  for s in seeds]),
+                                        np.array([rows[other]["scores"]]))
+
+    result = {"scenario": "train-air", "validation_seeds": [val[0], val[-1]],
+              "budget": {"rounds": rounds, "episodes_per_round": episodes, "epochs": epochs,
+                         "seeds": list(seeds), "wall_s": [f["wall_s"] for f in fits]},
+              "fits": fits,
+              "rows": [{k: v for k, v in r.items() if k != "scores"} for r in rows.values()],
+              "chosen": {"setting": chosen["setting"], "seed": seed},
+              "students_minus_dob": vs("student", "dob"),
+              "teachers_minus_dob": vs("teacher", "dob"),
+              "rule": "success >= bare IBS's on the same validation episodes, then the lowest "
+                      "mean failure-aware score",
+              "wall_s": time.perf_counter() - t0}
+    out = Path(out)
+    atomic_write_json(out / "study.json", result)
+    atomic_write_text(out / "study.md", markdown(result))
+    if ship:
+        student = students[seed]
+        student.meta = {**student.meta, "chosen_by": "experiments.study.student",
+                        "teacher": str(Path(teachers) / f"seed-{seed}" / "selected_policy.pt")}
+        student.save(SHIPPED)
+    return result
+
+
+def markdown(result: dict[str, Any]) -> str:
+    b = result["budget"]
+    s, t = result["students_minus_dob"], result["teachers_minus_dob"]
+    lines = ["# History students of privileged teachers (`train-air` validation)", "",
+             f"Seeds {result['validation_seeds'][0]}–{result['validation_seeds'][1]}; rule: "
+             f"{result['rule']}. Distillation per seed: {b['rounds']} DAgger rounds of "
+             f"{b['episodes_per_round']} training episodes, {b['epochs']} epochs per round "
+             f"({min(b['wall_s']):.0f}–{max(b['wall_s']):.0f} s). Chosen: "
+             f"**{result['chosen']['setting']}**.", "",
+             f"Students minus `dob` (IQM over seeds, crossed bootstrap): {s['estimate']:+.4f} m "
+             f"[{s['ci95'][0]:+.4f}, {s['ci95'][1]:+.4f}]; their teachers minus `dob`: "
+             f"{t['estimate']:+.4f} m [{t['ci95'][0]:+.4f}, {t['ci95'][1]:+.4f}].", "",
+             "Reproduction on 32 held-out episodes each teacher flies (student action RMSE / "
+             "the teacher's action RMS): "
+             + ", ".join(f"seed {f['seed']} {f['action_rmse']:.4f} / "
+                         f"{f['teacher_action_rms']:.4f}" for f in result["fits"]) + ".", "",
+             "| setting | score [m] | success [%] |", "|---|---|---|"]
+    for r in sorted(result["rows"], key=lambda r: r["score_3d"]):
+        mark = " **(chosen)**" if r["setting"] == result["chosen"]["setting"] else ""
+        lines.append(f"| {r['setting']}{mark} | {r['score_3d']:.4f} | "
+                     f"{100 * r['success_rate']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m experiments.study.student",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("teachers", type=Path, help="folder of seed-N teacher runs")
+    p.add_argument("--out", type=Path, default=Path("results/student"))
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    p.add_argument("--rounds", type=int, default=4)
+    p.add_argument("--episodes", type=int, default=128)
+    p.add_argument("--epochs", type=int, default=3)
+    p.add_argument("--ship", action="store_true")
+    args = p.parse_args(argv)
+    for name in ("rounds", "episodes", "epochs"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name} {getattr(args, name)} is invalid; valid: >= 1")
+    missing = [s for s in args.seeds
+               if not (args.teachers / f"seed-{s}" / "selected_policy.pt").exists()]
+    if missing:
+        p.error(f"no selected_policy.pt for seed(s) {missing} under {args.teachers}")
+    run(args.teachers, args.out, args.seeds, args.rounds, args.episodes, args.epochs,
+        ship=args.ship, log=lambda s: print(s, file=sys.stderr, flush=True))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
