@@ -74,9 +74,10 @@ def _expected_reward(err: np.ndarray, action: np.ndarray, scale=3.0, w_psi=0.1, 
 
 
 def test_observation_tables_are_consistent():
-    assert len(OBS_NAMES) == len(OBS_UNITS) == 39
+    assert len(OBS_NAMES) == len(OBS_UNITS) == 57
     assert OBS_UNITS[16:20] == ("N", "N·m", "N·m", "N·m")
-    assert OBSERVATION_MODES == {"full": 24, "errors": 8, "extended": 28, "imu": 31, "base": 39}
+    assert OBSERVATION_MODES == {"full": 24, "errors": 8, "extended": 28, "imu": 31, "base": 39,
+                                 "privileged": 57}
     assert OBS_NAMES[:8] == ("e_x", "e_y", "e_z", "e_psi", "de_x", "de_y", "de_z", "de_psi")
     assert TrackingTask(1, observation="errors").obs_dim == 8
     assert TrackingTask(1, observation="full").obs_dim == 24
@@ -494,3 +495,33 @@ def test_reward_terms_in_info_sum_to_the_reward_and_follow_the_formula():
     assert terminated and info["termination_reason"] == "tracking_error"
     assert info["reward_termination"] == -10.0
     assert sum(info[f"reward_{t}"] for t in TERMS) == pytest.approx(reward, abs=0)
+
+
+def test_the_privileged_entries_are_the_true_state_and_what_the_episode_drew():
+    from gymnasium.utils import seeding
+
+    from quad_env.envs.observation import OBS_INDEX
+    from quad_env.physics.disturbance import D, external_force
+    from quad_env.physics.params import P
+
+    task = TrackingTask(3, "train-air", "privileged", base="dob")
+    task.reset_rows(np.arange(3), task.sample_many([seeding.np_random(s)[0] for s in (1, 2, 3)]))
+    for _ in range(400):  # past the wind's onset and most payload times
+        task.step(np.zeros((3, 4)))
+    o, i = task.obs, OBS_INDEX
+    t = task.loop.step_count * task.rates.physics_dt
+    np.testing.assert_array_equal(o[:, i["true_e_x"]:i["true_e_x"] + 8], task.error)
+    force = np.stack([external_force(task.loop.dist[r:r + 1], t[r:r + 1])[0, 0]
+                      for r in range(3)])
+    np.testing.assert_allclose(o[:, i["true_force_x"]:i["true_force_x"] + 3], force, atol=1e-12)
+    dist, plant = task.loop.dist, task.loop.plant
+    late = t >= dist[:, D.MASS_TIME]
+    np.testing.assert_array_equal(o[:, i["true_mass_scale"]],
+                                  np.where(late, dist[:, D.MASS_SCALE], 1.0))
+    np.testing.assert_array_equal(o[:, i["true_thrust_scale"]], plant[:, P.THRUST_SCALE])
+    # The measured part is what the base mode shows, on the same episodes.
+    base = TrackingTask(3, "train-air", "base", base="dob")
+    base.reset_rows(np.arange(3), base.sample_many([seeding.np_random(s)[0] for s in (1, 2, 3)]))
+    for _ in range(400):
+        base.step(np.zeros((3, 4)))
+    np.testing.assert_array_equal(o[:, :39], base.obs)
