@@ -41,7 +41,8 @@ def shipped_student(action_scale=None, path: str | Path = SHIPPED) -> StudentCom
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
+    with np.errstate(over="ignore"):  # exp(−x) = inf for x ≪ 0 gives the right 0
+        return 1.0 / (1.0 + np.exp(-x))
 
 
 @dataclass(frozen=True)
