@@ -94,7 +94,7 @@ def _collect_batch(scenario: str, seeds: list[int]) -> Logged:
 
 
 def _windows(valid: np.ndarray, window: int) -> np.ndarray:
-    """(episode, start) of every window of ``window`` valid samples (starts a window apart)."""
+    """(episode, start) of every window of ``window`` valid samples, half a window apart."""
     out = []
     for e in range(valid.shape[0]):
         run = np.flatnonzero(valid[e])

@@ -34,10 +34,10 @@ import numpy as np
 from agents.action_filter import filter_alpha, filter_step
 from agents.checkpoints import vecnormalize_path
 from baselines.compensator import check_obs
+from baselines.dense import ACTIVATIONS, forward
 from quad_env.control.simulator import Rates
 from quad_env.envs.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
 from quad_env.io import atomic_write_bytes, atomic_write_text
-from quad_env.jit import kernel
 from quad_env.physics import portable
 
 WEIGHTS_FORMAT = "quadfibs-ppo-weights/1"
@@ -56,8 +56,7 @@ def _first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}"
 
 
-ACTIVATIONS = {"tanh": 1, "relu": 2}
-"""Hidden-layer activations the forward pass knows, with their kernel codes."""
+
 OUTPUTS = ("clip", "tanh")
 """What follows the last layer before the clip to [-1, 1]: nothing (PPO, A2C: a Gaussian's
 mean) or tanh (SAC, TD3: a squashed actor)."""
@@ -69,43 +68,6 @@ def _activation(name: str) -> int:
     if name not in ACTIVATIONS:
         raise CheckpointError(f"unsupported activation {name!r}; valid: tanh, relu")
     return ACTIVATIONS[name]
-
-
-@kernel
-def _dense(h_t, w, b, act, out_t):
-    """out_t = act(w @ h_t + b) on transposed batches: ``h_t (k, n)`` → ``out_t (m, n)``.
-
-    Each output is b_j + w_j0·h_0 + w_j1·h_1 + … summed in that order (no BLAS kernel, whose
-    summation order and FMA use depend on the CPU), vectorised across the batch; tanh is the
-    C library's. The same bits on every x86-64 CPU.
-    """
-    n = h_t.shape[1]
-    for j in range(w.shape[0]):
-        for r in range(n):
-            out_t[j, r] = b[j]
-        for k in range(w.shape[1]):
-            wjk = w[j, k]
-            for r in range(n):
-                out_t[j, r] += wjk * h_t[k, r]
-        if act == 1:
-            for r in range(n):
-                out_t[j, r] = math.tanh(out_t[j, r])
-        elif act == 2:
-            for r in range(n):
-                out_t[j, r] = max(out_t[j, r], 0.0)
-
-
-def forward(layers: list[tuple[np.ndarray, np.ndarray]], act: int, h: np.ndarray) -> np.ndarray:
-    """The MLP ``layers`` [(w (m, k), b (m,)), …] on normalised inputs ``h (n, k)`` → ``(n, m)``.
-
-    Hidden layers use activation code ``act`` (:data:`ACTIVATIONS`), the last none.
-    """
-    h_t = np.ascontiguousarray(np.asarray(h, dtype=np.float64).T)
-    for i, (w, b) in enumerate(layers):
-        out_t = np.empty((w.shape[0], h_t.shape[1]))
-        _dense(h_t, w, b, act if i < len(layers) - 1 else 0, out_t)
-        h_t = out_t
-    return h_t.T
 
 
 class PPOCompensator:

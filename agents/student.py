@@ -15,6 +15,7 @@ tested against torch); torch only trains.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,11 +25,13 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from baselines.compensator import observation_rows, resolve_action_scale
+from baselines.dense import _dense
 from quad_env.envs.observation import OBS_BASE
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
 from quad_env.envs.task import DEFAULT_ACTION_SCALE, TrackingTask
 from quad_env.episodes.seeds import training_seeds
 from quad_env.io import atomic_write_text
+from quad_env.jit import kernel
 
 FORMAT = "quadfibs-gru-student-1"
 SHIPPED = Path(__file__).resolve().parent / "shipped" / "student" / "student.json"
@@ -40,9 +43,20 @@ def shipped_student(action_scale=None, path: str | Path = SHIPPED) -> StudentCom
     return StudentCompensator.load(path, name="student")
 
 
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    with np.errstate(over="ignore"):  # exp(−x) = inf for x ≪ 0 gives the right 0
-        return 1.0 / (1.0 + np.exp(-x))
+@kernel
+def _gru_gates(gi_t, gh_t, h_t, out_t):
+    """Torch's GRU update from the gate pre-activations ``(3H, n)``: ``out_t (H, n)``.
+
+    r = σ(i_r + h_r), z = σ(i_z + h_z), n = tanh(i_n + r·h_n), h' = (1 − z)·n + z·h, with
+    the C library's exp and tanh (the same bits on every x86-64 CPU).
+    """
+    size = h_t.shape[0]
+    for j in range(size):
+        for c in range(h_t.shape[1]):
+            r = 1.0 / (1.0 + math.exp(-(gi_t[j, c] + gh_t[j, c])))
+            z = 1.0 / (1.0 + math.exp(-(gi_t[size + j, c] + gh_t[size + j, c])))
+            n = math.tanh(gi_t[2 * size + j, c] + r * gh_t[2 * size + j, c])
+            out_t[j, c] = (1.0 - z) * n + z * h_t[j, c]
 
 
 @dataclass(frozen=True)
@@ -69,23 +83,29 @@ class GRUWeights:
         return self.w_hh.shape[1]
 
     def step(self, x: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One step: inputs ``(n, D)``, state ``(n, H)`` → (action ``(n, 4)``, new state)."""
-        x = (x - self.mean) / self.std
-        gi = x @ self.w_ih.T + self.b_ih
-        gh = h @ self.w_hh.T + self.b_hh
-        H = self.hidden
-        r = _sigmoid(gi[:, :H] + gh[:, :H])
-        z = _sigmoid(gi[:, H:2 * H] + gh[:, H:2 * H])
-        n = np.tanh(gi[:, 2 * H:] + r * gh[:, 2 * H:])
-        h = (1.0 - z) * n + z * h
-        return h @ self.head_w.T + self.head_b, h
+        """One step: inputs ``(n, D)``, state ``(n, H)`` → (action ``(n, 4)``, new state).
+
+        Compiled (:mod:`baselines.dense`'s kernel for the products, no BLAS).
+        """
+        x_t = np.ascontiguousarray(((x - self.mean) / self.std).T)
+        h_t = np.ascontiguousarray(h.T)
+        gi_t = np.empty((self.w_ih.shape[0], x_t.shape[1]))
+        gh_t = np.empty_like(gi_t)
+        _dense(x_t, self.w_ih, self.b_ih, 0, gi_t)
+        _dense(h_t, self.w_hh, self.b_hh, 0, gh_t)
+        new_t = np.empty_like(h_t)
+        _gru_gates(gi_t, gh_t, h_t, new_t)
+        out_t = np.empty((self.head_w.shape[0], x_t.shape[1]))
+        _dense(new_t, self.head_w, self.head_b, 0, out_t)
+        return out_t.T, new_t.T
 
     def to_json(self) -> dict[str, Any]:
         return {k: getattr(self, k).tolist() for k in self.__dataclass_fields__}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> GRUWeights:
-        return cls(**{k: np.asarray(data[k], dtype=np.float64) for k in cls.__dataclass_fields__})
+        return cls(**{k: np.ascontiguousarray(data[k], dtype=np.float64)
+                      for k in cls.__dataclass_fields__})
 
 
 class StudentCompensator:

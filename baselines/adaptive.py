@@ -34,9 +34,11 @@ from typing import Any
 import numpy as np
 
 from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_scale
+from baselines.dense import forward
 from quad_env.envs.observation import OBS_IMU, OBS_INDEX
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains, NominalModel, ObserverState
 from quad_env.io import atomic_write_text
+from quad_env.physics import portable
 from quad_env.physics.dynamics import rotation_matrix
 
 FEATURES = ("ref_ddx", "ref_ddy", "ref_ddz")
@@ -94,6 +96,10 @@ class Basis:
         arrays = [self.mean, self.std, self.prior, *(a for layer in self.layers for a in layer)]
         if not all(np.all(np.isfinite(a)) for a in arrays) or np.any(self.std <= 0):
             raise ValueError("basis weights must be finite and the feature std > 0")
+        # The layers as the dense kernel takes them: w (out, in), contiguous.
+        object.__setattr__(self, "_dense", tuple((np.ascontiguousarray(w.T, dtype=np.float64),
+                                                  np.ascontiguousarray(b, dtype=np.float64))
+                                                 for w, b in self.layers))
 
     @property
     def size(self) -> int:
@@ -105,12 +111,19 @@ class Basis:
         return self.of_features(obs[:, [OBS_INDEX[f] for f in self.features]])
 
     def of_features(self, features: np.ndarray) -> np.ndarray:
-        """φ of the :attr:`features` entries ``(..., len(features))`` → ``(..., h)``."""
-        x = (features - self.mean) / self.std
-        for w, b in self.layers:
-            x = np.tanh(x @ w + b)
-        ones = np.ones(x.shape[:-1] + (1,))
-        return np.concatenate([x, ones], axis=-1) if self.layers else ones
+        """φ of the :attr:`features` entries ``(..., len(features))`` → ``(..., h)``.
+
+        Through :func:`baselines.dense.forward` (no BLAS; the same bits on every x86-64 CPU),
+        tanh after every layer.
+        """
+        lead = features.shape[:-1]
+        ones = np.ones(lead + (1,))
+        if not self.layers:
+            return ones
+        x = ((features - self.mean) / self.std).reshape(-1, features.shape[-1])
+        for layer in self._dense:
+            x = portable.tanh(forward([layer], 0, x))
+        return np.concatenate([x.reshape(lead + (-1,)), ones], axis=-1)
 
     def save(self, path: str | Path) -> Path:
         """Write the basis as one JSON file (atomically)."""
