@@ -19,24 +19,15 @@ import json
 import textwrap
 from pathlib import Path
 
+from experiments.arguments import positive_int
 from quad_env.episodes.seeds import TEST_SEED
 from quad_env.io import atomic_write_json
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is invalid; valid: an integer >= 1")
-    return value
 
 
 def add_bench(sub) -> None:
     p = sub.add_parser("bench", help="measure physics, env and training throughput")
     p.add_argument("--quick", action="store_true", help="short runs (a smoke test)")
-    p.add_argument("--repeats", type=_positive_int, default=3, help="timings per figure (best)")
+    p.add_argument("--repeats", type=positive_int, default=3, help="timings per figure (best)")
     p.add_argument("--json", type=Path, help="also write the rows to this JSON file")
     p.set_defaults(func=cmd_bench)
 
@@ -138,7 +129,7 @@ def add_evaluate(sub) -> None:
     p.add_argument("--scenario-file", type=Path, default=None,
                    help="a scenario of your own from a TOML file (Scenario's field names; "
                         "replaces --scenario)")
-    p.add_argument("--episodes", type=_positive_int, default=256, help="episodes (seeds)")
+    p.add_argument("--episodes", type=positive_int, default=256, help="episodes (seeds)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
     p.add_argument("--out", type=Path, default=Path("results/evaluate"), help="output directory")
@@ -173,7 +164,7 @@ def add_compare(sub) -> None:
     p.add_argument("--scenario-file", type=Path, nargs="+", default=[],
                    help="scenarios of your own from TOML files (Scenario's field names), "
                         "added to the suite (alone unless --scenarios is given)")
-    p.add_argument("--episodes", type=_positive_int, default=256,
+    p.add_argument("--episodes", type=positive_int, default=256,
                    help="episodes per randomised scenario (deterministic ones run once)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
@@ -244,10 +235,10 @@ def _suite(args) -> tuple:
 
 def _tune_arguments(p) -> None:
     p.add_argument("--budget-s", type=float, default=600.0, help="wall-time budget [s]")
-    p.add_argument("--max-trials", type=_positive_int, default=None, help="trial limit")
-    p.add_argument("--episodes", type=_positive_int, default=64,
+    p.add_argument("--max-trials", type=positive_int, default=None, help="trial limit")
+    p.add_argument("--episodes", type=positive_int, default=64,
                    help="validation episodes per trial")
-    p.add_argument("--patience", type=_positive_int, default=200,
+    p.add_argument("--patience", type=positive_int, default=200,
                    help="stop after this many trials without a 0.1 %% better guarded best")
     p.add_argument("--out", type=Path, default=None,
                    help="result file (default results/NAME-tuned/NAME_tuned.json; copy it "
@@ -301,9 +292,9 @@ def add_sweep(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/sweep"), help="sweep folder")
     p.add_argument("--address", default=None,
                    help="Ray cluster address to join (default: start a local one)")
-    p.add_argument("--workers", type=_positive_int, default=None,
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="trials at once on a local cluster (default: the cores)")
-    p.add_argument("--episodes", type=_positive_int, default=256,
+    p.add_argument("--episodes", type=positive_int, default=256,
                    help="test episodes per scenario when scoring the finished trials")
     p.add_argument("--scenarios", nargs="+", default=None,
                    help="scenarios the trials are scored on (default: train and eval-*)")

@@ -25,9 +25,10 @@ import numpy as np
 
 from agents.basis import SHIPPED, collect, split_error, train_basis
 from baselines.adaptive import COMMAND_FEATURES, CONSTANT, STATE_FEATURES, adaptive_observer
+from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
 from experiments.evaluation.stats import run_level_iqm_difference
-from experiments.study.tune import guarded_best
+from experiments.study.tune import guarded_best, settings_table
 from quad_env.episodes.seeds import VALIDATION_SEED, training_seeds
 from quad_env.io import atomic_write_json, atomic_write_text
 from quad_env.runs.metrics import PAPER_T_SKIP
@@ -137,11 +138,7 @@ def markdown(result: dict[str, Any]) -> str:
              f"The five seeds at shape rate {d['shape_rate']:g} minus `dob-imu` (IQM over "
              f"seeds, crossed bootstrap over seeds and episodes): {d['estimate']:+.4f} m "
              f"[{d['ci95'][0]:+.4f}, {d['ci95'][1]:+.4f}].", "",
-             "| setting | score [m] | success [%] |", "|---|---|---|"]
-    for r in sorted(result["rows"], key=lambda r: r["score_3d"]):
-        mark = " **(chosen)**" if r["setting"] == result["chosen"]["setting"] else ""
-        lines.append(f"| {r['setting']}{mark} | {r['score_3d']:.4f} | "
-                     f"{100 * r['success_rate']:.1f} |")
+             *settings_table(result["rows"], result["chosen"]["setting"])]
     return "\n".join(lines) + "\n"
 
 
@@ -149,16 +146,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.study.basis",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("results/basis"))
-    p.add_argument("--episodes", type=int, default=256, help="validation episodes")
-    p.add_argument("--train-episodes", type=int, default=256)
-    p.add_argument("--iterations", type=int, default=1500)
+    p.add_argument("--episodes", type=positive_int, default=256, help="validation episodes")
+    p.add_argument("--train-episodes", type=positive_int, default=256)
+    p.add_argument("--iterations", type=positive_int, default=1500)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     p.add_argument("--ship", action="store_true",
                    help=f"write the chosen basis to {SHIPPED.relative_to(SHIPPED.parents[3])}")
     args = p.parse_args(argv)
-    for name in ("episodes", "train_episodes", "iterations"):
-        if getattr(args, name) < 1:
-            p.error(f"--{name.replace('_', '-')} {getattr(args, name)} is invalid; valid: >= 1")
     run(args.out, args.seeds, args.episodes, args.train_episodes, args.iterations,
         ship=args.ship, log=lambda s: print(s, file=sys.stderr, flush=True))
     return 0

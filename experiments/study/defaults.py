@@ -24,8 +24,9 @@ from typing import Any
 from baselines.dob import DEFAULT_DOB_GAINS, default_observer
 from baselines.fuzzy import PAPER_RUN_FUZZY_GAINS, FuzzyCompensator, FuzzyGains
 from baselines.tuned_gains import fuzzy_to_json
+from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
-from experiments.study.tune import guarded_best
+from experiments.study.tune import guarded_best, settings_table
 from quad_env.envs.task import DEFAULT_ACTION_SCALE
 from quad_env.episodes.seeds import VALIDATION_SEED
 from quad_env.io import atomic_write_json, atomic_write_text
@@ -114,24 +115,17 @@ def markdown(result: dict[str, Any]) -> str:
              f"rule: {result['rule']}. Bare IBS: {z['score_3d']:.4f} m, success "
              f"{100 * z['success_rate']:.1f} %.", ""]
     for name in ("dob", "fuzzy"):
-        chosen = result[name]["chosen"]["setting"]
-        lines += [f"## {name}", "", "| setting | score [m] | success [%] |", "|---|---|---|"]
-        for r in sorted(result[name]["rows"], key=lambda r: r["score_3d"]):
-            mark = " **(chosen)**" if r["setting"] == chosen else ""
-            lines.append(f"| {r['setting']}{mark} | {r['score_3d']:.4f} | "
-                         f"{100 * r['success_rate']:.1f} |")
-        lines.append("")
+        lines += [f"## {name}", "",
+                  *settings_table(result[name]["rows"], result[name]["chosen"]["setting"]), ""]
     return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.study.defaults",
                                 description=__doc__.splitlines()[0])
-    p.add_argument("--episodes", type=int, default=256)
+    p.add_argument("--episodes", type=positive_int, default=256)
     p.add_argument("--out", type=Path, default=Path("results/defaults"))
     args = p.parse_args(argv)
-    if args.episodes < 1:
-        p.error(f"--episodes {args.episodes} is invalid; valid: >= 1")
     run(DefaultsConfig(episodes=args.episodes, out=args.out),
         log=lambda s: print(s, file=sys.stderr, flush=True))
     return 0

@@ -27,6 +27,7 @@ import numpy as np
 from agents.config import TrainConfig
 from agents.sb3_policy import load_sb3
 from agents.vec_env import make_env
+from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
 from experiments.evaluation.stats import run_level_iqm_difference
 from experiments.study.tune import guarded_best
@@ -156,14 +157,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/recurrent"))
     p.add_argument("--runs", type=Path, default=Path("runs/recurrent"))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    p.add_argument("--steps", type=int, default=1_572_864)
-    p.add_argument("--every", type=int, default=262_144)
-    p.add_argument("--episodes", type=int, default=256)
-    p.add_argument("--n-envs", type=int, default=64)
+    p.add_argument("--steps", type=positive_int, default=1_572_864)
+    p.add_argument("--every", type=positive_int, default=262_144)
+    p.add_argument("--episodes", type=positive_int, default=256)
+    p.add_argument("--n-envs", type=positive_int, default=64)
     args = p.parse_args(argv)
-    for name in ("steps", "every", "episodes", "n_envs"):
-        if getattr(args, name) < 1:
-            p.error(f"--{name.replace('_', '-')} {getattr(args, name)} is invalid; valid: >= 1")
     if args.every > args.steps:
         p.error(f"--every {args.every} is above --steps {args.steps}; valid: every <= steps")
     run(args.out, args.runs, args.seeds, args.steps, args.every, args.episodes, args.n_envs,

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
 from quad_env.episodes.scenarios import get_scenario
 from quad_env.episodes.seeds import TEST_SEED
@@ -84,11 +85,9 @@ def main(argv: list[str] | None = None) -> int:
                                 description=__doc__.splitlines()[0])
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     p.add_argument("--compensators", nargs="+", default=["zero", "dob"])
-    p.add_argument("--episodes", type=int, default=128)
+    p.add_argument("--episodes", type=positive_int, default=128)
     p.add_argument("--out", type=Path, default=Path("results/sensing-ablation"))
     args = p.parse_args(argv)
-    if args.episodes < 1:
-        p.error(f"--episodes {args.episodes} is invalid; valid: >= 1")
     records = ablate(args.scenarios, args.compensators, args.episodes)
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(args.out / "ablation.json", records)

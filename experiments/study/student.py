@@ -25,9 +25,10 @@ import numpy as np
 
 from agents.policy import PPOCompensator
 from agents.student import SHIPPED, distil, fly_round
+from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
 from experiments.evaluation.stats import run_level_iqm_difference
-from experiments.study.tune import guarded_best
+from experiments.study.tune import guarded_best, settings_table
 from quad_env.episodes.seeds import VALIDATION_SEED
 from quad_env.io import atomic_write_json, atomic_write_text
 from quad_env.runs.metrics import PAPER_T_SKIP
@@ -118,11 +119,7 @@ def markdown(result: dict[str, Any]) -> str:
              "the teacher's action RMS): "
              + ", ".join(f"seed {f['seed']} {f['action_rmse']:.4f} / "
                          f"{f['teacher_action_rms']:.4f}" for f in result["fits"]) + ".", "",
-             "| setting | score [m] | success [%] |", "|---|---|---|"]
-    for r in sorted(result["rows"], key=lambda r: r["score_3d"]):
-        mark = " **(chosen)**" if r["setting"] == result["chosen"]["setting"] else ""
-        lines.append(f"| {r['setting']}{mark} | {r['score_3d']:.4f} | "
-                     f"{100 * r['success_rate']:.1f} |")
+             *settings_table(result["rows"], result["chosen"]["setting"])]
     return "\n".join(lines) + "\n"
 
 
@@ -132,14 +129,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("teachers", type=Path, help="folder of seed-N teacher runs")
     p.add_argument("--out", type=Path, default=Path("results/student"))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    p.add_argument("--rounds", type=int, default=4)
-    p.add_argument("--episodes", type=int, default=128)
-    p.add_argument("--epochs", type=int, default=3)
+    p.add_argument("--rounds", type=positive_int, default=4)
+    p.add_argument("--episodes", type=positive_int, default=128)
+    p.add_argument("--epochs", type=positive_int, default=3)
     p.add_argument("--ship", action="store_true")
     args = p.parse_args(argv)
-    for name in ("rounds", "episodes", "epochs"):
-        if getattr(args, name) < 1:
-            p.error(f"--{name} {getattr(args, name)} is invalid; valid: >= 1")
     missing = [s for s in args.seeds
                if not (args.teachers / f"seed-{s}" / "selected_policy.pt").exists()]
     if missing:

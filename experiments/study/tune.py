@@ -193,6 +193,16 @@ def guarded_best(trials: list[dict[str, Any]], reference_success: float,
     return min(eligible, key=lambda t: t[score])
 
 
+def settings_table(rows: list[dict[str, Any]], chosen: str) -> list[str]:
+    """Markdown lines of a study's settings by mean score, the guard's ``chosen`` marked."""
+    lines = ["| setting | score [m] | success [%] |", "|---|---|---|"]
+    for r in sorted(rows, key=lambda r: r["score_3d"]):
+        mark = " **(chosen)**" if r["setting"] == chosen else ""
+        lines.append(f"| {r['setting']}{mark} | {r['score_3d']:.4f} | "
+                     f"{100 * r['success_rate']:.1f} |")
+    return lines
+
+
 def best_so_far(trials: list[dict[str, Any]], reference_success: float) -> list[float]:
     """The guarded best's value after each trial (NaN until a trial passes the guard)."""
     out, best = [], math.inf
