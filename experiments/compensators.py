@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 
 import agents
+from agents.basis import shipped_basis
+from agents.student import shipped_student
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from baselines.adaptive import adaptive_observer
 from baselines.compensator import ACTION_DIM, Compensator
@@ -54,18 +56,6 @@ def load_policy(path: str | Path):
     from agents.policy import PPOCompensator
 
     return PPOCompensator.load(Path(path))
-
-
-def _shipped_basis(action_scale):
-    from agents.basis import shipped_basis
-
-    return shipped_basis(action_scale)
-
-
-def _shipped_student(action_scale):
-    from agents.student import shipped_student
-
-    return shipped_student(action_scale)
 
 
 def _named(comp, name: str):
@@ -120,10 +110,10 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("dob-imu", lambda s: adaptive_observer(s), "dob-imu", "C8", False,
               ("dob", "zero"), "the observer's filter on the accelerometer (baselines.adaptive, "
               "constant basis)"),
-    Contender("basis", lambda s: _shipped_basis(s), "learned basis", "C9", True,
+    Contender("basis", shipped_basis, "learned basis", "C9", True,
               ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
               "(agents.basis, issue 34)"),
-    Contender("student", lambda s: _shipped_student(s), "history student", "black", True,
+    Contender("student", shipped_student, "history student", "black", True,
               ("dob", "dob-imu", "zero"), "the shipped GRU student of a privileged teacher, a "
               "residual on the observer (agents.student, issue 34)"),
 )}
