@@ -113,7 +113,7 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("basis", shipped_basis, "learned basis", "C9", True,
               ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
               "(agents.basis, issue 34)"),
-    Contender("student", shipped_student, "history student", "black", True,
+    Contender("student", shipped_student, "history student", "gold", True,
               ("dob", "dob-imu", "zero"), "the shipped GRU student of a privileged teacher, a "
               "residual on the observer (agents.student, issue 34)"),
 )}
@@ -127,8 +127,8 @@ CHOICES = (*REGISTRY, "ppo:PATH", "sb3:PATH", "MODULE:ATTR")
 DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo-dob",
                       "dob-imu", "basis", "student")
 """``quadfibs compare``'s contenders, in order: each is paired with every one before it."""
-_SPARE_COLOURS = [c for c in (*(f"C{k}" for k in range(10)), "gold", "navy", "teal", "salmon",
-                              "olive", "orchid")
+_SPARE_COLOURS = [c for c in (*(f"C{k}" for k in range(10)), "navy", "teal", "salmon",
+                              "orchid", "black")
                   if c not in {e.colour for e in REGISTRY.values()}]
 
 
