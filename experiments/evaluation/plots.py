@@ -439,9 +439,17 @@ def learning_curve(scores: Mapping[str, np.ndarray], success: Mapping[str, np.nd
     return save(fig, out / name)
 
 
-def sweep_curves(curves: Mapping[str, Sequence[Mapping[int, float]]], out: Path) -> Path:
-    """Validation score against steps per variant: median over seeds, min–max band."""
+def sweep_curves(curves: Mapping[str, Sequence[Mapping[int, float]]], out: Path,
+                 references: Mapping[str, float] | None = None) -> Path:
+    """Validation score against steps per variant: median over seeds, min–max band.
+
+    ``references``: fixed contenders' scores on the same validation episodes [m], each a
+    dashed line in its colour.
+    """
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    for k, (name, value) in enumerate((references or {}).items()):
+        ax.axhline(value, color=_colour(name, k), ls="--", lw=1,
+                   label=f"{_label(name)} (same episodes)")
     for k, (variant, runs) in enumerate(curves.items()):
         steps = sorted(set.intersection(*(set(r) for r in runs)))
         values = np.array([[r[s] for s in steps] for r in runs])

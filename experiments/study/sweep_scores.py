@@ -267,9 +267,13 @@ def _learning_curves(trials: list[dict], out: Path) -> Path:
     from experiments.evaluation import plots  # lazy: matplotlib only where a figure is drawn
 
     curves: dict[str, list[dict[int, float]]] = {}
+    references: dict[str, float] = {}
     for t in trials:
         rows = read_eval_rows(Path(t["folder"]) / "eval.csv")
         if rows:
             curves.setdefault(t["trial"].split("/")[0], []).append(
                 {int(r["steps"]): float(r["score_3d"]) for r in rows})
-    return plots.sweep_curves(curves, out)
+            # The observer on the same validation episodes (every run's rows carry it).
+            if rows[0].get("dob_score_3d"):
+                references.setdefault("dob", float(rows[0]["dob_score_3d"]))
+    return plots.sweep_curves(curves, out, references)

@@ -278,3 +278,20 @@ def test_gust_response_titles_the_seed_and_its_y_limits_hold_every_curve(tmp_pat
         if ax.get_legend() is not None:
             assert _overlaps(fig, ax.get_legend()) == []
     plt.close("all")
+
+
+def test_sweep_curves_draw_the_fixed_contenders_on_the_same_episodes(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    made = []
+    real_save = plots.save
+    monkeypatch.setattr(plots, "save", lambda fig, path: made.append(fig) or real_save(fig, path))
+    runs = [{1: 0.9, 2: 0.7}, {1: 0.8, 2: 0.72}]
+    assert plots.sweep_curves({"air-dob": runs}, tmp_path, {"dob": 0.687}).exists()
+    ax = made[0].axes[0]
+    dashed = [line for line in ax.get_lines() if line.get_linestyle() == "--"]
+    assert [line.get_ydata()[0] for line in dashed] == [0.687]
+    assert dashed[0].get_color() == plots._colour("dob", 0)
+    labels = ax.get_legend_handles_labels()[1]
+    assert labels == ["dob (same episodes)", "PPO air-dob (median of 2 seeds)"]
+    plt.close("all")
