@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from agents.action_filter import filter_alpha
-from quad_env.envs.observer import DEFAULT_DOB_GAINS
-from quad_env.envs.task import BASES, OBS_EXTENDED, OBSERVATION_MODES
+from quad_env.envs.observer import DEFAULT_DOB_GAINS, SOURCES
+from quad_env.envs.task import BASE_SOURCES, BASES, OBSERVATION_MODES
 from quad_env.episodes.scenarios import get_scenario
 from quad_env.episodes.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE, VALIDATION_SEED
 
@@ -29,10 +29,11 @@ class TrainConfig:
     ψ + the world-frame rotor force, what the disturbance observer reads), imu (31: + the
     accelerometer) or base (39: + the base observer's estimate and action)."""
     base: str = "none"
-    """``none``: the policy's action is the compensation; ``dob``: it is a residual on the
-    disturbance observer run inside the env (``TrackingTask(base="dob")``, at the observer's
-    shipped gains, which the manifest and the exported policy record). Needs observation
-    ``extended`` or wider; ``base`` (39) shows the observer's estimate and action."""
+    """``none``: the policy's action is the compensation; ``dob`` (``dob-imu``): it is a
+    residual on the disturbance observer (its filter on the accelerometer) run inside the env
+    (``TrackingTask(base="dob")``, at the observer's shipped gains, which the manifest and the
+    exported policy record). Needs observation ``extended`` or wider (``imu`` for
+    ``dob-imu``); ``base`` (39) shows the observer's estimate and action."""
     history: int = 1
     """Observations the policy sees at once: the last ``history`` control steps' observations,
     oldest first (SB3's VecFrameStack; zeros before the episode's first). 1: memoryless."""
@@ -111,10 +112,13 @@ class TrainConfig:
             )
         if self.base not in ("none", *BASES):
             raise ValueError(f"TrainConfig.base = {self.base!r}; valid: none, {', '.join(BASES)}")
-        if self.base != "none" and OBSERVATION_MODES[self.observation] < OBS_EXTENDED:
-            raise ValueError(f"TrainConfig.base = {self.base!r} reads the extended observation; "
-                             f"observation = {self.observation!r} is narrower — valid: "
-                             "extended, imu, base")
+        if self.base != "none":
+            width = SOURCES[BASE_SOURCES[self.base]]
+            if OBSERVATION_MODES[self.observation] < width:
+                wide = [m for m, size in OBSERVATION_MODES.items() if size >= width]
+                raise ValueError(f"TrainConfig.base = {self.base!r} reads {width} observation "
+                                 f"entries; observation = {self.observation!r} is narrower — "
+                                 f"valid: {', '.join(wide)}")
         if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
             raise ValueError(f"TrainConfig.net_arch = {self.net_arch!r}; valid: positive sizes")
         rollout = self.n_steps * self.n_envs

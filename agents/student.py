@@ -28,7 +28,7 @@ from baselines.compensator import observation_rows, resolve_action_scale
 from baselines.dense import _dense
 from quad_env.envs.observation import OBS_BASE
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
-from quad_env.envs.task import DEFAULT_ACTION_SCALE, TrackingTask
+from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, TrackingTask
 from quad_env.episodes.seeds import training_seeds
 from quad_env.io import atomic_write_text
 from quad_env.jit import kernel
@@ -111,17 +111,20 @@ class GRUWeights:
 class StudentCompensator:
     """The distilled student in the slot: a residual on the observer, from measurements only.
 
-    Reads the ``base`` observation (39) and flies as a residual on the observer
-    (``base = "dob"``: the evaluator runs the observer in the task and adds this action to
-    it). Keeps one GRU state per row: call :meth:`reset` at the start of every batch.
+    Reads the ``base`` observation (39) and flies as a residual on its teacher's base
+    (``base``: ``"dob"`` or ``"dob-imu"``, quad_env.envs.task.BASES; the evaluator runs that
+    observer in the task and adds this action to it). Keeps one GRU state per row: call
+    :meth:`reset` at the start of every batch.
     """
 
     observation = "base"
-    base = "dob"
 
     def __init__(self, weights: GRUWeights, base_gains: DOBGains = DEFAULT_DOB_GAINS,
                  meta: dict | None = None, name: str = "student",
-                 action_scale=DEFAULT_ACTION_SCALE) -> None:
+                 action_scale=DEFAULT_ACTION_SCALE, base: str = "dob") -> None:
+        if base not in BASES:
+            raise ValueError(f"student base {base!r} is unknown; valid: {', '.join(BASES)}")
+        self.base = base
         if weights.mean.shape != (OBS_BASE,) or weights.head_w.shape[0] != 4:
             raise ValueError(f"student weights read {weights.mean.shape} inputs and give "
                              f"{weights.head_w.shape[0]} actions; valid: ({OBS_BASE},) and 4")
@@ -152,7 +155,8 @@ class StudentCompensator:
                 "base_gains": dict(zip(DOBGains.__dataclass_fields__,
                                        (getattr(self.base_gains, f)
                                         for f in DOBGains.__dataclass_fields__), strict=True)),
-                "action_scale": self.action_scale.tolist(), "meta": self.meta}
+                "action_scale": self.action_scale.tolist(), "base": self.base,
+                "meta": self.meta}
         return atomic_write_text(Path(path), json.dumps(data) + "\n")
 
     @classmethod
@@ -166,7 +170,8 @@ class StudentCompensator:
         if data.get("format") != FORMAT:
             raise ValueError(f"{path}: format {data.get('format')!r}; valid: {FORMAT!r}")
         return cls(GRUWeights.from_json(data["weights"]), DOBGains(**data["base_gains"]),
-                   data.get("meta", {}), name, data.get("action_scale", DEFAULT_ACTION_SCALE))
+                   data.get("meta", {}), name, data.get("action_scale", DEFAULT_ACTION_SCALE),
+                   data.get("base", "dob"))
 
 
 @dataclass(frozen=True)
@@ -182,12 +187,13 @@ def fly_round(teacher, student: StudentCompensator | None, scenario: str, seeds,
               teacher_flies: bool) -> tuple[Rounds, dict[str, float]]:
     """One DAgger round: fly ``seeds`` with the teacher or the student, label with the teacher.
 
-    ``teacher`` is any compensator reading the ``privileged`` observation with
-    ``base = "dob"``. Returns the round's data and its mean |student − teacher| action gap.
+    ``teacher`` is any compensator reading the ``privileged`` observation, a residual on a
+    base (its ``base``, ``"dob"`` or ``"dob-imu"``); the student flies on the same one.
+    Returns the round's data and its mean |student − teacher| action gap.
     """
     seeds = [int(s) for s in seeds]
     n = len(seeds)
-    task = TrackingTask(n, scenario, "privileged", base="dob",
+    task = TrackingTask(n, scenario, "privileged", base=teacher.base,
                         base_gains=getattr(teacher, "base_gains", None) or DEFAULT_DOB_GAINS)
     task.reset_rows(np.arange(n), task.sample_many([seeding.np_random(s)[0] for s in seeds]))
     steps = task.max_episode_steps
@@ -288,7 +294,7 @@ def distil(teacher, scenario: str = "train-air", seed: int = 0, rounds: int = 4,
             mean, std = flat.mean(axis=0), flat.std(axis=0) + 1e-6
         opt, loss = _train(model, head, every, mean, std, epochs, rng, opt=opt)
         student = StudentCompensator(_weights(model, head, mean, std), getattr(
-            teacher, "base_gains", None) or DEFAULT_DOB_GAINS)
+            teacher, "base_gains", None) or DEFAULT_DOB_GAINS, base=teacher.base)
         history.append({"round": r, "flown_by": "teacher" if r == 0 else "student",
                         "action_gap": stats["action_gap"], "success": stats["success"],
                         "train_loss": loss, "samples": int(every.valid.sum())})

@@ -48,9 +48,9 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
 
 
-REFERENCES = ("zero", "fuzzy", "dob")
-"""The hand-designed lines of a learning curve: bare IBS, the paper's fuzzy, the observer (the
-score a residual on the observer starts at)."""
+REFERENCES = ("zero", "fuzzy", "dob", "dob-imu")
+"""The hand-designed lines of a learning curve: bare IBS, the paper's fuzzy, the observers
+(the score a residual on either starts at)."""
 
 
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
@@ -59,7 +59,8 @@ def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     out = {}
     for name, comp in (("zero", ZeroCompensator()),
                        ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE)),
-                       ("dob", default_observer())):
+                       ("dob", default_observer()),
+                       ("dob-imu", default_observer(source="accelerometer"))):
         roll = rollout(comp, cfg.scenario, seeds)
         out[f"{name}_score_3d"] = roll.mean_score(PAPER_T_SKIP)
         out[f"{name}_success_rate"] = float(roll.completed.mean())

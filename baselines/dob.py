@@ -18,7 +18,7 @@ from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_s
 from quad_env.envs.observer import (
     DEFAULT_DOB_GAINS,
     MODEL,
-    OBS_DIM,
+    SOURCES,
     DOBGains,
     NominalModel,
     ObserverState,
@@ -41,9 +41,10 @@ def _model_of_env(env: Any) -> NominalModel | None:
 class DisturbanceObserver:
     """A disturbance observer as a :class:`~baselines.compensator.Compensator`.
 
-    Reads the ``extended`` observation (28 entries; ``observation`` attribute) and keeps one
-    estimate per row between calls: call :meth:`reset` at the start of every batch of
-    episodes (``quad_env.runs.rollout.rollout`` does). The first call of an episode returns 0.
+    Reads the ``extended`` observation (28 entries; ``observation`` attribute) — the ``imu``
+    observation (31) with ``source="accelerometer"`` — and keeps one estimate per row between
+    calls: call :meth:`reset` at the start of every batch of episodes
+    (``quad_env.runs.rollout.rollout`` does). The first call of an episode returns 0.
 
     Args:
         env_or_scale: An env with ``action_scale`` (its nominal model is read from it too), or
@@ -51,14 +52,15 @@ class DisturbanceObserver:
         gains: The observer's gains (default :data:`DEFAULT_DOB_GAINS`).
         model: The nominal model; required unless ``env_or_scale`` is an env.
         action_scale: Explicit scale (4,) [N, N, N, N·m], instead of ``env_or_scale``.
+        source: the force sample's source: ``"velocity"`` (the differenced velocity; name
+            ``dob``) or ``"accelerometer"`` (the observer's filter on the accelerometer; name
+            ``dob-imu``), :data:`quad_env.envs.observer.SOURCES`.
 
     Raises:
-        ValueError: for a missing or invalid scale or model.
+        ValueError: for a missing or invalid scale, model or source.
         TypeError: if ``gains`` is not a :class:`DOBGains`.
     """
 
-    name = "dob"
-    observation = "extended"
 
     def __init__(
         self,
@@ -67,7 +69,15 @@ class DisturbanceObserver:
         *,
         model: NominalModel | None = None,
         action_scale: Sequence[float] | np.ndarray | None = None,
+        source: str = "velocity",
     ) -> None:
+        if source not in SOURCES:
+            raise ValueError(f"observer source {source!r} is unknown; valid: "
+                             f"{', '.join(SOURCES)}")
+        self.source = source
+        self.name = "dob" if source == "velocity" else "dob-imu"
+        self.observation = "extended" if source == "velocity" else "imu"
+        self._width = SOURCES[source]
         gains = DEFAULT_DOB_GAINS if gains is None else gains
         if not isinstance(gains, DOBGains):
             raise TypeError(f"gains must be a DOBGains; got {type(gains).__name__}")
@@ -116,10 +126,11 @@ class DisturbanceObserver:
         self._state = None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Actions for ``extended`` observations.
+        """Actions for ``extended`` (or, from the accelerometer, ``imu``) observations.
 
         Args:
-            obs: ``(n, 28)`` or ``(28,)`` in physical units (``observation="extended"``).
+            obs: ``(n, 28)`` or ``(28,)`` in physical units (``observation="extended"``);
+                ``(n, 31)`` or ``(31,)`` from the accelerometer (``observation="imu"``).
 
         Returns:
             float32 actions in [−1, 1], shaped ``(n, 4)`` or ``(4,)``.
@@ -128,10 +139,12 @@ class DisturbanceObserver:
             ValueError: for a wrong shape, NaN/inf entries, or a batch size that changed
                 without :meth:`reset`.
         """
-        arr, single = observation_rows(obs, OBS_DIM, "DisturbanceObserver", self.observation)
+        arr, single = observation_rows(obs, self._width, "DisturbanceObserver",
+                                       self.observation)
         n = arr.shape[0]
         if self._state is None:
-            self._state = ObserverState(n, self.model, self.gains, self.action_scale)
+            self._state = ObserverState(n, self.model, self.gains, self.action_scale,
+                                        self.source)
         elif self._state.count.shape[0] != n:
             raise ValueError(
                 f"DisturbanceObserver got {n} observation row(s) after "
@@ -146,10 +159,12 @@ class DisturbanceObserver:
 
 
 def default_observer(action_scale: Sequence[float] | np.ndarray | None = None,
-                     gains: DOBGains | None = None) -> DisturbanceObserver:
+                     gains: DOBGains | None = None,
+                     source: str = "velocity") -> DisturbanceObserver:
     """The observer on the IBS's nominal model at the default control period.
 
-    ``action_scale`` defaults to the env's (:data:`quad_env.envs.task.DEFAULT_ACTION_SCALE`).
+    ``action_scale`` defaults to the env's (:data:`quad_env.envs.task.DEFAULT_ACTION_SCALE`);
+    ``source="accelerometer"`` is ``dob-imu``.
     """
     from quad_env.control.simulator import Rates
     from quad_env.envs.task import DEFAULT_ACTION_SCALE
@@ -157,4 +172,4 @@ def default_observer(action_scale: Sequence[float] | np.ndarray | None = None,
 
     model = NominalModel.of(DEFAULT_PARAMS.vehicle, Rates().control_dt)
     scale = DEFAULT_ACTION_SCALE if action_scale is None else action_scale
-    return DisturbanceObserver(action_scale=scale, gains=gains, model=model)
+    return DisturbanceObserver(action_scale=scale, gains=gains, model=model, source=source)

@@ -25,7 +25,6 @@ import agents
 from agents.basis import shipped_basis
 from agents.student import shipped_student
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
-from baselines.adaptive import adaptive_observer
 from baselines.compensator import ACTION_DIM, Compensator
 from baselines.dob import default_observer
 from baselines.tuned_gains import load_tuned
@@ -107,9 +106,10 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("ppo-dob", lambda s: _named(load_policy(shipped_policy("ppo-dob")), "ppo-dob"),
               "PPO on dob", "C6", True, ("dob", "zero", "ppo"),
               "the shipped PPO residual on the disturbance observer (issue 33)"),
-    Contender("dob-imu", lambda s: adaptive_observer(s), "dob-imu", "C8", False,
-              ("dob", "zero"), "the observer's filter on the accelerometer (baselines.adaptive, "
-              "constant basis)"),
+    Contender("dob-imu", lambda s: default_observer(s, source="accelerometer"), "dob-imu", "C8",
+              False, ("dob", "zero"), "the observer's filter on the accelerometer "
+              "(quad_env.envs.observer, source accelerometer; baselines.adaptive's constant "
+              "basis)"),
     Contender("basis", shipped_basis, "learned basis", "C9", True,
               ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
               "(agents.basis, issue 34)"),

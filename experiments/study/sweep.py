@@ -39,6 +39,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
                 "action_rate_weight": 10.0},
     "air-teacher": {"scenario": "train-air", "observation": "privileged", "base": "dob",
                     "action_rate_weight": 10.0},
+    "air-teacher-imu": {"scenario": "train-air", "observation": "privileged",
+                        "base": "dob-imu", "action_rate_weight": 10.0},
 }
 """Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs;
 ``full-smooth``: the full observation with an action-rate penalty w_Δ = 10, the do-no-harm
@@ -47,7 +49,9 @@ inputs (the extended observation) with that penalty, memoryless; ``air-ext-stack
 with the last four observations, from which a disturbance can be estimated; ``air-dob``: a
 residual on the disturbance observer, which runs inside the env, seeing its estimate and
 action (observation ``base``), issue 33; ``air-teacher``: the same residual reading also what
-the episode drew and the true state (observation ``privileged``), the teacher of issue 34)."""
+the episode drew and the true state (observation ``privileged``), the teacher of issue 34;
+``air-teacher-imu``: that teacher on the observer's filter on the accelerometer, ``dob-imu``,
+the best hand-designed contender)."""
 
 
 @dataclass(frozen=True)

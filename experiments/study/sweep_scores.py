@@ -9,6 +9,7 @@ and the learning curves. The runs themselves are made by :mod:`experiments.study
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,7 +47,7 @@ class AggregateConfig:
     """Test episodes per scenario, the same for every run and for the references."""
     seed: int = TEST_SEED
     """First test seed."""
-    references: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned")
+    references: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "dob-imu")
     """Fixed compensators every variant is paired with (zero: the bare IBS)."""
 
 
@@ -273,7 +274,10 @@ def _learning_curves(trials: list[dict], out: Path) -> Path:
         if rows:
             curves.setdefault(t["trial"].split("/")[0], []).append(
                 {int(r["steps"]): float(r["score_3d"]) for r in rows})
-            # The observer on the same validation episodes (every run's rows carry it).
-            if rows[0].get("dob_score_3d"):
-                references.setdefault("dob", float(rows[0]["dob_score_3d"]))
+            # The observers on the same validation episodes (every run's rows carry them;
+            # rows written before dob-imu was a reference hold nan for it).
+            for name in ("dob", "dob-imu"):
+                value = float(rows[0].get(f"{name}_score_3d") or "nan")
+                if math.isfinite(value):
+                    references.setdefault(name, value)
     return plots.sweep_curves(curves, out, references)

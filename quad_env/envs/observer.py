@@ -19,6 +19,13 @@ period Δt it forms one raw sample from the ``extended`` observation alone,
     d_k = m Δv/Δt − ½ (F_k + F_k−1) + m g e_z      (the mean applied rotor force)
     d_ψ,k = Δ(Izz ψ̇ + J_TP Ω_r)/Δt − ½ (U4,k + U4,k−1) − ½ (Ixx − Iyy)(φ̇θ̇_k + φ̇θ̇_k−1),
 
+or — the observer's filter on the accelerometer (``source="accelerometer"``; the env's base
+``"dob-imu"``, the contender of the same name) — the force sample from the ``imu`` observation,
+
+    d_k = R(φ, θ, ψ)(m a_spec,k − U1,k e_z)          (a_spec: the accelerometer, body frame)
+
+— everything the nominal model m p̈ = U1 R e_z − m g e_z misses, with the accelerometer's
+noise rather than a differenced velocity's; the yaw channel is the same in both. It then
 filters each channel with d̂_k = d̂_k−1 + (1 − e^{−Δt/τ})(d_k − d̂_k−1) and cancels a share k
 of the estimate through the slot: ΔF = −k d̂, ΔMψ = −k d̂_ψ, clipped to the action range; a
 downward ΔFz is further limited so that the commanded thrust keeps a floor
@@ -41,12 +48,21 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.envs.observation import OBS_EXTENDED, OBS_INDEX
+from quad_env.envs.observation import OBS_EXTENDED, OBS_IMU, OBS_INDEX
 from quad_env.jit import kernel
 from quad_env.layout import Field, Layout
+from quad_env.physics.dynamics import rotation_row
 
 OBS_DIM = OBS_EXTENDED
-"""Entries of the ``extended`` observation the observer reads (quad_env.envs.observation)."""
+"""Entries of the ``extended`` observation the velocity observer reads
+(quad_env.envs.observation)."""
+SOURCES = {"velocity": OBS_EXTENDED, "accelerometer": OBS_IMU}
+"""Where the force sample comes from, and the observation entries each reads: the
+differenced velocity (``extended``, 28) or the accelerometer (``imu``, 31)."""
+_PHI, _THETA, _PSI = OBS_INDEX["phi"], OBS_INDEX["theta"], OBS_INDEX["psi"]
+"""Attitude φ, θ, ψ [rad]."""
+_ACCEL = OBS_INDEX["accel_x"]
+"""Accelerometer specific force, body frame [m/s²] (three entries from here)."""
 _DE = OBS_INDEX["de_x"]
 """ė for x, y, z [m/s] (three entries from here)."""
 _DPHI, _DTHETA, _DPSI = OBS_INDEX["dphi"], OBS_INDEX["dtheta"], OBS_INDEX["dpsi"]
@@ -89,6 +105,7 @@ MODEL = Layout("DP", (
     Field("out", "1/N, 1/(N·m)", "−k / action_scale for x, y, z, ψ: estimate → action", 4),
     Field("floor", "N", "smallest commanded thrust the observer's downward ΔFz may leave"),
     Field("scale_z", "N", "the z channel's action scale"),
+    Field("width", "-", "observation entries read: 28 (velocity source) or 31 (accelerometer)"),
 ))
 """The packed model and gains the observer's kernel reads."""
 DP = MODEL.index
@@ -116,12 +133,15 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
     ``obs`` and ``out`` are indexed by row like the state arrays. Returns the first of the
     rows holding NaN/inf (nothing is updated then), else −1.
     """
+    width = int(p[DP.WIDTH])
     for k in range(rows.shape[0]):
         r = rows[k]
-        for j in range(OBS_DIM):
+        for j in range(width):
             if not math.isfinite(obs[r, j]):
                 return r
     m, g, dt = p[DP.MASS], p[DP.GRAVITY], p[DP.DT]
+    accelerometer = width == OBS_IMU
+    rot = np.empty((3, 3))
     for k in range(rows.shape[0]):
         r = rows[k]
         o = obs[r]
@@ -143,12 +163,19 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
                 # Hence the first sample holds the current rotor force over the whole period.
                 for a in range(3):
                     mem[M.F + a] = o[_ROTOR_FORCE + a]
+            if accelerometer:
+                rotation_row(o[_PHI], o[_THETA], o[_PSI], rot)
+                bx, by = m * o[_ACCEL], m * o[_ACCEL + 1]
+                bz = m * o[_ACCEL + 2] - (o[_U1] + m * g)
             for a in range(3):
-                dv = o[_DE + a] - mem[M.DE + a] + 0.5 * (o[_REF_ACC + a]
-                                                          + mem[M.ACC + a]) * dt
-                raw = m * dv / dt - 0.5 * (o[_ROTOR_FORCE + a] + mem[M.F + a])
-                if a == 2:
-                    raw += m * g
+                if accelerometer:
+                    raw = rot[a, 0] * bx + rot[a, 1] * by + rot[a, 2] * bz
+                else:
+                    dv = o[_DE + a] - mem[M.DE + a] + 0.5 * (o[_REF_ACC + a]
+                                                              + mem[M.ACC + a]) * dt
+                    raw = m * dv / dt - 0.5 * (o[_ROTOR_FORCE + a] + mem[M.F + a])
+                    if a == 2:
+                        raw += m * g
                 estimate[r, a] += p[DP.ALPHA + a] * (raw - estimate[r, a])
             raw = ((yaw - mem[M.YAW]) / dt - 0.5 * (o[_U4] + mem[M.U4])
                    - 0.5 * (gyro + mem[M.GYRO]))
@@ -294,8 +321,18 @@ class NominalModel:
 ACTION_DIM = 4
 
 
-def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray) -> np.ndarray:
-    """The observer's packed :data:`MODEL` vector for ``model``, ``gains`` and the slot scale."""
+def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray,
+               source: str = "velocity") -> np.ndarray:
+    """The observer's packed :data:`MODEL` vector.
+
+    For ``model``, ``gains``, the slot scale and the force sample's ``source``
+    (:data:`SOURCES`).
+
+    Raises:
+        ValueError: for an unknown source.
+    """
+    if source not in SOURCES:
+        raise ValueError(f"observer source {source!r} is unknown; valid: {', '.join(SOURCES)}")
     alpha = [-math.expm1(-model.control_period / tau) for tau in gains.time_constants]
     return MODEL.pack(
         mass=model.mass, gravity=model.gravity, ixx=model.inertia_xx,
@@ -303,7 +340,8 @@ def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray) -
         jtp=model.rotor_inertia, b=model.thrust_coefficient, d=model.drag_coefficient,
         arm=model.arm_length, alpha=alpha,
         out=[-k / action_scale[c] for c, k in enumerate(gains.shares)],
-        floor=gains.thrust_floor * model.weight, scale_z=action_scale[2])
+        floor=gains.thrust_floor * model.weight, scale_z=action_scale[2],
+        width=SOURCES[source])
 
 
 class ObserverState:
@@ -314,11 +352,17 @@ class ObserverState:
         model: what the observer knows of the vehicle.
         gains: its bandwidths, shares and thrust floor.
         action_scale: the slot's physical scale ``(4,)`` [N, N, N, N·m].
+        source: the force sample's source, ``"velocity"`` or ``"accelerometer"``
+            (:data:`SOURCES`).
     """
 
     def __init__(self, n: int, model: NominalModel, gains: DOBGains,
-                 action_scale: np.ndarray) -> None:
-        self.packed = pack_model(model, gains, np.asarray(action_scale, dtype=np.float64))
+                 action_scale: np.ndarray, source: str = "velocity") -> None:
+        self.packed = pack_model(model, gains, np.asarray(action_scale, dtype=np.float64),
+                                 source)
+        self.source = source
+        self.width = SOURCES[source]
+        """Observation entries each row reads (28 or 31)."""
         self.memory = np.zeros((n, MEMORY.size))
         self.estimate = np.zeros((n, ACTION_DIM))
         """d̂ ``(n, 4)``: force (x, y, z) [N, world, z up], yaw moment [N·m]."""
@@ -332,7 +376,7 @@ class ObserverState:
         self.count[sl] = 0
 
     def update(self, obs: np.ndarray, out: np.ndarray, rows: np.ndarray | None = None) -> int:
-        """One control step of ``rows`` (all by default) from ``obs (n, ≥ 28)`` float64.
+        """One control step of ``rows`` (all by default) from ``obs (n, ≥ width)`` float64.
 
         Their actions go into ``out (n, 4)`` (the other rows' are left as they are). Returns
         the first of the rows holding NaN/inf (nothing is updated then), else −1.

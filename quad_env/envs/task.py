@@ -34,7 +34,13 @@ from quad_env.envs.observation import (
     observe_row,
     tracking_error,
 )
-from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains, NominalModel, ObserverState
+from quad_env.envs.observer import (
+    DEFAULT_DOB_GAINS,
+    SOURCES,
+    DOBGains,
+    NominalModel,
+    ObserverState,
+)
 from quad_env.envs.observer import _observe as observer_step
 from quad_env.envs.privileged import fill_privileged
 from quad_env.envs.reward import TERMS, RewardConfig, pack_config, step_reward
@@ -51,12 +57,15 @@ from quad_env.physics.dynamics import PARALLEL_MIN_BATCH
 from quad_env.physics.params import DEFAULT_PARAMS, N, QuadParams
 from quad_env.physics.sensing import MS, SE, SENSING
 
-__all__ = ["BASES", "DEFAULT_ACTION_SCALE", "END", "OBSERVATION_MODES", "OBS_ERRORS",
-           "OBS_EXTENDED", "OBS_FULL", "OBS_INDEX", "OBS_NAMES", "OBS_UNITS", "OB",
+__all__ = ["BASES", "BASE_SOURCES", "DEFAULT_ACTION_SCALE", "END", "OBSERVATION_MODES",
+           "OBS_ERRORS", "OBS_EXTENDED", "OBS_FULL", "OBS_INDEX", "OBS_NAMES", "OBS_UNITS", "OB",
            "TERMINATION_REASONS", "TERM_KEYS", "TrackingTask"]
 
-BASES = ("dob",)
-"""Model-based compensators the task can run inside the loop as the base of a residual."""
+BASE_SOURCES = {"dob": "velocity", "dob-imu": "accelerometer"}
+"""Model-based compensators the task can run inside the loop as the base of a residual, and
+the observer's force sample each uses (quad_env.envs.observer.SOURCES): the differenced
+velocity (``dob``) or the accelerometer (``dob-imu``)."""
+BASES = tuple(BASE_SOURCES)
 DEFAULT_ACTION_SCALE = (5.0, 5.0, 5.0, 0.1)
 """Physical compensation at action ±1: ΔFx, ΔFy, ΔFz [N, world frame], ΔMψ [N·m]."""
 TERM_KEYS = tuple(f"reward_{term}" for term in TERMS)
@@ -183,7 +192,7 @@ def _run_base(rows, tk, memory, estimate, count, packed, scratch):
     obs = tk.obs
     for k in range(rows.shape[0]):
         r = rows[k]
-        for j in range(OBS_EXTENDED):
+        for j in range(scratch.shape[1]):
             scratch[r, j] = np.float64(np.float32(obs[r, j]))
     bad = observer_step(scratch, rows, memory, estimate, count, packed, tk.base)
     if bad >= 0:
@@ -231,12 +240,13 @@ class TrackingTask:
         max_episode_steps: truncation length in control steps (default: scenario duration).
         termination: termination limits (:class:`~quad_env.envs.termination.TerminationConfig`;
             the position limit is the scenario's ``max_error``).
-        base: ``None`` (the action is the compensation) or ``"dob"``: the disturbance
-            observer (:mod:`quad_env.envs.observer`) runs inside the loop and the action is a
-            residual on it — the applied action is the observer's plus the residual, clipped
-            to [-1, 1]; the reward's effort and rate terms are the residual's. A zero residual
-            flies exactly as the observer in the slot. Needs an observation mode of at least
-            ``extended``; ``base`` (39) adds the observer's estimate and action.
+        base: ``None`` (the action is the compensation), ``"dob"`` or ``"dob-imu"``: the
+            disturbance observer (:mod:`quad_env.envs.observer`; ``dob-imu``: its filter on
+            the accelerometer) runs inside the loop and the action is a residual on it — the
+            applied action is the observer's plus the residual, clipped to [-1, 1]; the
+            reward's effort and rate terms are the residual's. A zero residual flies exactly
+            as the observer in the slot. Needs an observation mode of at least ``extended``
+            (``imu`` for ``dob-imu``); ``base`` (39) adds the observer's estimate and action.
         base_gains: the base observer's gains (default
             :data:`~quad_env.envs.observer.DEFAULT_DOB_GAINS`).
     """
@@ -334,13 +344,16 @@ class TrackingTask:
         self.observer = None
         """The base observer's rows (:class:`~quad_env.envs.observer.ObserverState`), if any."""
         if base is not None:
-            if self.obs_dim < OBS_EXTENDED:
+            width = SOURCES[BASE_SOURCES[base]]
+            if self.obs_dim < width:
+                wide = [m for m, size in OBSERVATION_MODES.items() if size >= width]
                 raise ValueError(
-                    f"base={base!r} reads the extended observation; observation={observation!r}"
-                    f" has {self.obs_dim} entries — valid: 'extended', 'imu' or 'base'")
+                    f"base={base!r} reads {width} observation entries; observation="
+                    f"{observation!r} has {self.obs_dim} — valid: {', '.join(map(repr, wide))}")
             self.observer = ObserverState(n, NominalModel.of(params.vehicle, self.dt),
-                                          self.base_gains, self.action_scale)
-            self._scratch = np.zeros((n, OBS_EXTENDED))
+                                          self.base_gains, self.action_scale,
+                                          BASE_SOURCES[base])
+            self._scratch = np.zeros((n, width))
 
     def _step_base(self, rows: np.ndarray) -> None:
         if rows.size == 0:

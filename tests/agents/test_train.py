@@ -42,8 +42,11 @@ def test_config_rejects_bad_values(field, value):
 
 
 def test_a_residual_on_the_observer_needs_its_observation():
-    with pytest.raises(ValueError, match="reads the extended observation.*valid: extended"):
+    with pytest.raises(ValueError, match="reads 28 observation entries.*valid: extended"):
         TrainConfig(base="dob", observation="full")
+    with pytest.raises(ValueError, match="reads 31 observation entries.*valid: imu"):
+        TrainConfig(base="dob-imu", observation="extended")
+    assert TrainConfig(base="dob-imu", observation="base").task_kwargs()["base"] == "dob-imu"
     cfg = TrainConfig(base="dob", observation="base")
     assert cfg.task_kwargs()["base"] == "dob" and cfg.base_spec()["name"] == "dob"
     assert TrainConfig().task_kwargs() == {} and TrainConfig().base_spec() is None
@@ -139,7 +142,7 @@ def test_run_writes_checkpoints_manifest_and_eval(tiny_run):
         assert float(r["score_3d"]) > 0.0
         assert float(r["success_rate"]) == 1.0
     refs = json.loads((tiny_run / "references.json").read_text())
-    assert set(refs) == {f"{n}_{k}" for n in ("zero", "fuzzy", "dob")
+    assert set(refs) == {f"{n}_{k}" for n in ("zero", "fuzzy", "dob", "dob-imu")
                          for k in ("score_3d", "success_rate")}
     for key, value in refs.items():
         assert float(rows[0][key]) == pytest.approx(value), key
@@ -157,21 +160,23 @@ def test_final_checkpoint_holds_the_trained_steps(tiny_run):
     assert config["meta"]["config"]["scenario"] == "hover"
 
 
-def test_a_residual_on_the_observer_starts_at_the_observers_score(tmp_path):
+@pytest.mark.parametrize("base", ["dob", "dob-imu"])
+def test_a_residual_on_the_observer_starts_at_the_observers_score(tmp_path, base):
     """Issue 33: the last layer starts at zero, so the first (untrained) checkpoint of a
-    ``base="dob"`` run scores the observer's validation score exactly, not bare IBS's."""
+    ``base="dob"`` (``"dob-imu"``) run scores that observer's validation score exactly, not
+    bare IBS's."""
     cfg = TrainConfig(**{**TINY_TRAIN, "total_timesteps": 256, "n_steps": 64,
                          "batch_size": 64, "checkpoint_every": 256, "scenario": "train-air",
-                         "eval_episodes": 2, "base": "dob", "observation": "base"})
-    out = tmp_path / "dob-residual"
+                         "eval_episodes": 2, "base": base, "observation": "base"})
+    out = tmp_path / "residual"
     policy = PPOCompensator.load(train(cfg, out))
-    assert policy.base == "dob" and policy.observation == "base"
+    assert policy.base == base and policy.observation == "base"
     refs = json.loads((out / "references.json").read_text())
     with open(out / "eval.csv", newline="") as f:
         first = next(csv.DictReader(f))
     assert int(first["steps"]) == 256
-    assert float(first["score_3d"]) == pytest.approx(refs["dob_score_3d"], rel=1e-9)
-    assert refs["dob_score_3d"] != pytest.approx(refs["zero_score_3d"], rel=1e-3)
+    assert float(first["score_3d"]) == pytest.approx(refs[f"{base}_score_3d"], rel=1e-9)
+    assert refs[f"{base}_score_3d"] != pytest.approx(refs["zero_score_3d"], rel=1e-3)
 
 
 def test_the_batched_bookkeeping_keeps_what_sb3s_does():

@@ -39,10 +39,16 @@ def imu_rows(n, steps, force=None):
     return obs
 
 
-def test_the_constant_basis_is_the_observers_first_order_filter_of_the_rotated_accelerometer():
+@pytest.mark.parametrize("make", [adaptive_observer,
+                                  lambda: default_observer(source="accelerometer")],
+                         ids=["constant-basis", "observer-kernel"])
+def test_the_constant_basis_is_the_observers_first_order_filter_of_the_rotated_accelerometer(
+        make):
+    """Both the adaptive filter on φ ≡ 1 and the observer's compiled kernel with the
+    accelerometer source (``dob-imu``, the env's base of that name) are this filter."""
     n, steps = 5, 60
     obs = imu_rows(n, steps)
-    comp = adaptive_observer()
+    comp = make()
     m, g = comp.model.mass, comp.model.gravity
     alpha = np.array([-math.expm1(-comp.model.control_period / tau)
                       for tau in DEFAULT_DOB_GAINS.time_constants[:3]])
@@ -57,7 +63,7 @@ def test_the_constant_basis_is_the_observers_first_order_filter_of_the_rotated_a
         y = np.einsum("nij,nj->ni", rot, body)
         if k > 0:  # the first observation of an episode only starts it
             expected += alpha * (y - expected)
-            np.testing.assert_allclose(comp.estimate, expected, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(comp.estimate[:, :3], expected, rtol=1e-9, atol=1e-12)
 
 
 def random_basis(size=4, seed=0):
@@ -80,6 +86,19 @@ def test_adaptation_converges_on_a_constant_force(basis, rate):
     np.testing.assert_allclose(comp.estimate, np.broadcast_to(force, (3, 3)), rtol=0.02)
     expected = np.broadcast_to(-force / comp.action_scale[:3], (3, 3))
     np.testing.assert_allclose(action[:, :3], expected, rtol=0.02)
+
+
+def test_in_the_simulator_the_constant_basis_flies_as_the_observer_kernel_on_the_accelerometer():
+    """The two implementations of ``dob-imu`` take the same float32 actions on one flight."""
+    task = TrackingTask(4, "sense-onboard", "imu", max_episode_steps=150)
+    task.reset_rows(np.arange(4), task.sample_many([seeding.np_random(s)[0] for s in range(4)]))
+    ada, ker = adaptive_observer(), default_observer(source="accelerometer")
+    for _ in range(task.max_episode_steps):
+        obs = task.obs.astype(np.float32)
+        action = ada(obs)
+        np.testing.assert_array_equal(ker(obs), action)
+        task.step(action)
+    assert np.abs(action).max() > 0.01
 
 
 def test_in_the_simulator_it_estimates_the_force_the_observer_estimates():

@@ -1,4 +1,5 @@
-"""A residual on the in-loop observer (``TrackingTask(base="dob")``): action 0 is the observer."""
+"""A residual on the in-loop observer (``TrackingTask(base="dob")``, and its filter on the
+accelerometer, ``base="dob-imu"``): action 0 is the observer."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from gymnasium.utils import seeding
 
 from baselines import ZeroCompensator
 from baselines.dob import DisturbanceObserver
-from quad_env.envs.observation import OB, OBS_BASE, OBS_EXTENDED
+from quad_env.envs.observation import OB, OBS_BASE
 from quad_env.envs.observer import DOBGains, NominalModel
 from quad_env.envs.reward import TERMS
 from quad_env.envs.task import TrackingTask
@@ -32,22 +33,28 @@ class ZeroResidual(ZeroCompensator):
         self.base_gains = gains
 
 
-def _pair(gains: DOBGains | None = None):
+SOURCE = {"dob": "velocity", "dob-imu": "accelerometer"}
+
+
+def _pair(gains: DOBGains | None = None, base: str = "dob"):
     n = len(SEEDS)
-    based = TrackingTask(n, SCENARIO, "base", base="dob", base_gains=gains)
-    plain = TrackingTask(n, SCENARIO, "extended")
+    based = TrackingTask(n, SCENARIO, "base", base=base, base_gains=gains)
+    dob = DisturbanceObserver(action_scale=based.action_scale, gains=gains,
+                              model=NominalModel.of(based.params.vehicle, based.dt),
+                              source=SOURCE[base])
+    plain = TrackingTask(n, SCENARIO, dob.observation)
     spec = based.sample_many([seeding.np_random(s)[0] for s in SEEDS])
     based.reset_rows(np.arange(n), spec)
     plain.reset_rows(np.arange(n), spec)
-    dob = DisturbanceObserver(action_scale=plain.action_scale, gains=gains,
-                              model=NominalModel.of(plain.params.vehicle, plain.dt))
     dob.reset()
     return based, plain, dob
 
 
+@pytest.mark.parametrize("base", ["dob", "dob-imu"])
 @pytest.mark.parametrize("gains", [None, DOBGains(tau_xy=0.2, tau_z=0.05, thrust_floor=0.0)])
-def test_a_zero_residual_flies_exactly_as_the_observer_in_the_slot(gains):
-    based, plain, dob = _pair(gains)
+def test_a_zero_residual_flies_exactly_as_the_observer_in_the_slot(gains, base):
+    based, plain, dob = _pair(gains, base)
+    assert dob.name == base
     n = len(SEEDS)
     moved = np.zeros(4, dtype=bool)
     for _ in range(based.max_episode_steps):
@@ -60,7 +67,7 @@ def test_a_zero_residual_flies_exactly_as_the_observer_in_the_slot(gains):
         plain.step(action)
         based.step(np.zeros((n, 4)))
         np.testing.assert_array_equal(based.loop.state, plain.loop.state)
-        np.testing.assert_array_equal(based.obs[:, :OBS_EXTENDED], plain.obs)
+        np.testing.assert_array_equal(based.obs[:, :plain.obs_dim], plain.obs)
         np.testing.assert_array_equal(based.compensation, plain.compensation)
         moved |= np.any(based.base_action != 0.0, axis=0)
         # The reward's effort and rate are the residual's (zero here), not the observer's.
@@ -123,7 +130,8 @@ def test_without_a_base_the_base_entries_stay_zero():
 
 @pytest.mark.parametrize("kwargs, match", [
     (dict(base="pid"), "base 'pid' is unknown; valid: None or one of"),
-    (dict(base="dob", observation="full"), "reads the extended observation"),
+    (dict(base="dob", observation="full"), "reads 28 observation entries.*valid: 'extended'"),
+    (dict(base="dob-imu", observation="extended"), "reads 31 observation entries.*valid: 'imu'"),
     (dict(base_gains=0.3, base="dob", observation="extended"), "base_gains must be a DOBGains"),
 ])
 def test_bad_base_arguments_are_refused(kwargs, match):
