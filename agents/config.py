@@ -34,6 +34,10 @@ class TrainConfig:
     (``TrackingTask(base="dob")``, at the observer's shipped gains, which the manifest and the
     exported policy record). Needs observation ``extended`` or wider (``imu`` for
     ``dob-imu``); ``base`` (39) shows the observer's estimate and action."""
+    asymmetric_critic: bool = False
+    """An asymmetric actor-critic (agents.asymmetric): with observation ``privileged`` the
+    critic reads all of it and the actor only its ``base`` prefix (39 entries), so the
+    exported policy reads what every contender reads. False: both read the observation."""
     history: int = 1
     """Observations the policy sees at once: the last ``history`` control steps' observations,
     oldest first (SB3's VecFrameStack; zeros before the episode's first). 1: memoryless."""
@@ -119,6 +123,13 @@ class TrainConfig:
                 raise ValueError(f"TrainConfig.base = {self.base!r} reads {width} observation "
                                  f"entries; observation = {self.observation!r} is narrower — "
                                  f"valid: {', '.join(wide)}")
+        if not isinstance(self.asymmetric_critic, bool):
+            raise ValueError(f"TrainConfig.asymmetric_critic = {self.asymmetric_critic!r}; "
+                             "valid: true or false")
+        if self.asymmetric_critic and (self.observation != "privileged" or self.history != 1):
+            raise ValueError("TrainConfig.asymmetric_critic needs observation = 'privileged' "
+                             f"and history = 1 (the critic's extra entries); got observation = "
+                             f"{self.observation!r}, history = {self.history}")
         if not self.net_arch or any(int(h) < 1 for h in self.net_arch):
             raise ValueError(f"TrainConfig.net_arch = {self.net_arch!r}; valid: positive sizes")
         rollout = self.n_steps * self.n_envs

@@ -406,8 +406,20 @@ def _actor(model) -> tuple[list, str, str]:
     return linear, (acts.pop() if acts else "tanh"), output
 
 
+def actor_inputs(model) -> int | None:
+    """Observation entries the actor reads, if only a prefix of the training observation.
+
+    An asymmetric actor-critic's (:mod:`agents.asymmetric`); None for every other policy.
+    """
+    return getattr(getattr(model, "policy", None), "actor_inputs", None)
+
+
 def _torch_layers(model):
-    return [(m.weight, m.bias) for m in _actor(model)[0]]
+    layers = [(m.weight, m.bias) for m in _actor(model)[0]]
+    inputs = actor_inputs(model)
+    if inputs is not None:  # the columns of the zeroed entries never act
+        layers[0] = (layers[0][0][:, :inputs], layers[0][1])
+    return layers
 
 
 def export_config(model, norm, observation: str, action_scale, action_filter_tau: float = 0.0,
@@ -427,6 +439,15 @@ def export_config(model, norm, observation: str, action_scale, action_filter_tau
         clip, eps = norm.clip_obs, norm.epsilon
     else:
         mean, var, clip, eps = np.zeros(obs_dim), np.ones(obs_dim) - 1e-8, math.inf, 1e-8
+    inputs = actor_inputs(model)
+    if inputs is not None:
+        # An asymmetric actor-critic's actor: it reads the prefix mode of that many entries.
+        if history != 1:
+            raise CheckpointError("an asymmetric actor-critic exports with history 1 only")
+        modes = [m for m, size in OBSERVATION_MODES.items() if size == inputs]
+        if not modes:
+            raise CheckpointError(f"the actor reads {inputs} entries: no observation mode")
+        obs_dim, observation, mean, var = inputs, modes[0], mean[:inputs], var[:inputs]
     linear, act, output = _actor(model)
     n_hidden = len(linear) - 1
     return {

@@ -22,6 +22,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common import callbacks  # also tqdm.rich, with SB3's warning filter
 from stable_baselines3.common.vec_env import VecNormalize
 
+from agents.asymmetric import AsymmetricPolicy
 from agents.checkpoints import (
     check_run_dir,
     list_checkpoints,
@@ -42,6 +43,7 @@ from agents.validation import (
     validate_missing,
 )
 from agents.vec_env import make_env
+from quad_env.envs.observation import OBS_BASE
 from quad_env.io import atomic_write_json
 
 __all__ = ["RESUME_OVERRIDABLE", "TrainConfig", "list_checkpoints", "load_toml", "make_env",
@@ -83,8 +85,11 @@ class BatchedPPO(PPO):
 def make_model(cfg: TrainConfig, env, tensorboard_log: str | None):
     """PPO with the residual-friendly start: zero action mean head, low initial log-std."""
     arch = list(cfg.net_arch)
+    policy_kwargs = dict(net_arch=dict(pi=arch, vf=arch), log_std_init=cfg.log_std_init)
+    if cfg.asymmetric_critic:
+        policy_kwargs["actor_inputs"] = OBS_BASE
     model = BatchedPPO(
-        "MlpPolicy",
+        AsymmetricPolicy if cfg.asymmetric_critic else "MlpPolicy",
         env,
         learning_rate=linear_schedule(cfg.learning_rate),
         n_steps=cfg.n_steps,
@@ -95,7 +100,7 @@ def make_model(cfg: TrainConfig, env, tensorboard_log: str | None):
         clip_range=cfg.clip_range,
         ent_coef=cfg.ent_coef,
         max_grad_norm=cfg.max_grad_norm,
-        policy_kwargs=dict(net_arch=dict(pi=arch, vf=arch), log_std_init=cfg.log_std_init),
+        policy_kwargs=policy_kwargs,
         tensorboard_log=tensorboard_log,
         seed=cfg.seed,
         device="cpu",

@@ -41,6 +41,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
                     "action_rate_weight": 10.0},
     "air-teacher-imu": {"scenario": "train-air", "observation": "privileged",
                         "base": "dob-imu", "action_rate_weight": 10.0},
+    "air-asym-imu": {"scenario": "train-air", "observation": "privileged", "base": "dob-imu",
+                     "asymmetric_critic": True, "action_rate_weight": 10.0},
 }
 """Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs;
 ``full-smooth``: the full observation with an action-rate penalty w_Δ = 10, the do-no-harm
@@ -51,7 +53,9 @@ residual on the disturbance observer, which runs inside the env, seeing its esti
 action (observation ``base``), issue 33; ``air-teacher``: the same residual reading also what
 the episode drew and the true state (observation ``privileged``), the teacher of issue 34;
 ``air-teacher-imu``: that teacher on the observer's filter on the accelerometer, ``dob-imu``,
-the best hand-designed contender)."""
+the best hand-designed contender; ``air-asym-imu``: a residual on ``dob-imu`` whose critic
+reads the privileged observation and whose actor reads the ``base`` observation, an
+asymmetric actor-critic, deployable as trained)."""
 
 
 @dataclass(frozen=True)
