@@ -114,8 +114,8 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
               ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
               "(agents.basis, issue 34)"),
     Contender("student", shipped_student, "history student", "gold", True,
-              ("dob", "dob-imu", "zero"), "the shipped GRU student of a privileged teacher, a "
-              "residual on the observer (agents.student, issue 34)"),
+              ("dob-imu", "dob", "zero"), "the shipped GRU student of a privileged teacher, a "
+              "residual on the observer on the accelerometer (agents.student, issue 34)"),
 )}
 """The built-in contenders by name: a new one is one entry here."""
 REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("dob-imu", "dob"), ("student", "dob"),

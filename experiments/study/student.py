@@ -1,16 +1,17 @@
 """The history student (issue 34): distil one per privileged teacher, choose, ship, report.
 
-``python -m experiments.study.student runs/sweep-teacher/air-teacher --out results/student
---ship`` takes each teacher run's selected checkpoint (``seed-N/selected_policy.pt``, the
-residual on the observer that reads the privileged observation, trained by
+``python -m experiments.study.student results/sweep-teacher-imu/runs/air-teacher-imu --out
+results/student-imu --ship`` takes each teacher run's selected checkpoint
+(``seed-N/selected_policy.pt``, a residual on an observer — ``dob`` or ``dob-imu``, the
+student flies on the same — that reads the privileged observation, trained by
 ``experiments/configs/sweep-teacher.toml``), distils a GRU student from it with
 :func:`agents.student.distil` (DAgger on training-stream episodes of ``train-air``), and flies
-teachers and students on 256 validation episodes beside bare IBS and the observer. It measures
+teachers and students on 256 validation episodes beside bare IBS and both observers. It measures
 how closely each student reproduces its teacher on the teacher's own episodes (the action RMSE
 against the teacher's action RMS), picks a student by the learned side's rule (success ≥ bare
 IBS's, then the lowest score), ships it to ``agents/shipped/student/student.json`` and writes
-``study.json``/``study.md`` with the crossed-bootstrap interval of the students against the
-observer.
+``study.json``/``study.md`` with the crossed-bootstrap interval of the students against
+each observer.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ from quad_env.io import atomic_write_json, atomic_write_text
 from quad_env.runs.metrics import PAPER_T_SKIP
 from quad_env.runs.rollout import rollout_many
 
+OBSERVERS = ("dob", "dob-imu")
+"""The hand-designed references the students and teachers are paired with."""
+
 
 def reproduction(teacher, student, seeds) -> dict[str, float]:
     """The student's action error on episodes its teacher flies (RMSE and the teacher's RMS)."""
@@ -50,7 +54,7 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
         log=print) -> dict[str, Any]:
     """Distil, fly, choose; write ``study.json`` and ``study.md`` under ``out``."""
     t0 = time.perf_counter()
-    comps: dict[str, Any] = {"zero": make_compensator("zero"), "dob": make_compensator("dob")}
+    comps: dict[str, Any] = {name: make_compensator(name) for name in ("zero", *OBSERVERS)}
     students, fits = {}, []
     held = range(VALIDATION_SEED + 600_000, VALIDATION_SEED + 600_032)
     for seed in seeds:
@@ -87,8 +91,9 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
               "fits": fits,
               "rows": [{k: v for k, v in r.items() if k != "scores"} for r in rows.values()],
               "chosen": {"setting": chosen["setting"], "seed": seed},
-              "students_minus_dob": vs("student", "dob"),
-              "teachers_minus_dob": vs("teacher", "dob"),
+              "base": teacher.base,
+              **{f"{who}s_minus_{name}": vs(who, name) for name in OBSERVERS
+                 for who in ("student", "teacher")},
               "rule": "success >= bare IBS's on the same validation episodes, then the lowest "
                       "mean failure-aware score",
               "wall_s": time.perf_counter() - t0}
@@ -98,23 +103,31 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
     if ship:
         student = students[seed]
         student.meta = {**student.meta, "chosen_by": "experiments.study.student",
-                        "teacher": str(Path(teachers) / f"seed-{seed}" / "selected_policy.pt")}
+                        "teacher": str(Path(teachers) / f"seed-{seed}" / "selected_policy.pt"),
+                        "study": str(out / "study.json")}
         student.save(SHIPPED)
     return result
 
 
 def markdown(result: dict[str, Any]) -> str:
     b = result["budget"]
-    s, t = result["students_minus_dob"], result["teachers_minus_dob"]
+    against = []
+    for name in OBSERVERS:  # a study of before dob-imu was a reference holds dob's only
+        if f"students_minus_{name}" in result:
+            s, t = result[f"students_minus_{name}"], result[f"teachers_minus_{name}"]
+            against += [f"Students minus `{name}` (IQM over seeds, crossed bootstrap): "
+                        f"{s['estimate']:+.4f} m [{s['ci95'][0]:+.4f}, {s['ci95'][1]:+.4f}]; "
+                        f"their teachers minus `{name}`: {t['estimate']:+.4f} m "
+                        f"[{t['ci95'][0]:+.4f}, {t['ci95'][1]:+.4f}].", ""]
+    base = f" Teachers and students are residuals on `{result['base']}`." \
+        if "base" in result else ""
     lines = ["# History students of privileged teachers (`train-air` validation)", "",
              f"Seeds {result['validation_seeds'][0]}–{result['validation_seeds'][1]}; rule: "
              f"{result['rule']}. Distillation per seed: {b['rounds']} DAgger rounds of "
              f"{b['episodes_per_round']} training episodes, {b['epochs']} epochs per round "
              f"({min(b['wall_s']):.0f}–{max(b['wall_s']):.0f} s). Chosen: "
-             f"**{result['chosen']['setting']}**.", "",
-             f"Students minus `dob` (IQM over seeds, crossed bootstrap): {s['estimate']:+.4f} m "
-             f"[{s['ci95'][0]:+.4f}, {s['ci95'][1]:+.4f}]; their teachers minus `dob`: "
-             f"{t['estimate']:+.4f} m [{t['ci95'][0]:+.4f}, {t['ci95'][1]:+.4f}].", "",
+             f"**{result['chosen']['setting']}**.{base}", "",
+             *against,
              "Reproduction on 32 held-out episodes each teacher flies (student action RMSE / "
              "the teacher's action RMS): "
              + ", ".join(f"seed {f['seed']} {f['action_rmse']:.4f} / "

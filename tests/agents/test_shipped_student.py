@@ -12,23 +12,23 @@ from agents.student import SHIPPED, StudentCompensator
 from experiments.study.student import reproduction
 
 ROOT = Path(__file__).resolve().parents[2]
-STUDY = ROOT / "results" / "student" / "study.json"
-TEACHERS = ROOT / "results" / "sweep-teacher" / "runs" / "air-teacher"
 
 
 def test_the_shipped_student_is_what_its_study_chose():
-    chosen = json.loads(STUDY.read_text())["chosen"]
     student = StudentCompensator.load(SHIPPED)
-    assert student.meta["seed"] == chosen["seed"]
+    study = json.loads((ROOT / student.meta["study"]).read_text())
+    assert student.meta["seed"] == study["chosen"]["seed"]
     assert student.meta["chosen_by"] == "experiments.study.student"
-    assert (student.base, student.observation) == ("dob", "base")
+    assert (student.base, student.observation) == (study["base"], "base")
+    # Its teacher is a committed file, a residual on the same base.
+    teacher = PPOCompensator.load(ROOT / student.meta["teacher"])
+    assert teacher.base == student.base and teacher.observation == "privileged"
 
 
 @pytest.mark.results
 def test_the_shipped_student_reproduces_its_teacher_on_the_teachers_episodes():
     student = StudentCompensator.load(SHIPPED)
-    teacher = PPOCompensator.load(TEACHERS / f"seed-{student.meta['seed']}" /
-                                  "selected_policy.pt")
+    teacher = PPOCompensator.load(ROOT / student.meta["teacher"])
     fit = reproduction(teacher, student, range(2_600_000, 2_600_016))
     # Stated error: the student's action RMSE is under 30 % of the teacher's action RMS
     # on episodes the teacher flies (the study measured 13–20 % on 32 held-out episodes).
