@@ -38,7 +38,9 @@ def shipped_policy(name: str = "ppo") -> Path:
     """A policy shipped with the package (weights-only), by name.
 
     ``ppo`` is the residual on bare IBS (``agents/shipped/policy.pt``), ``ppo-dob`` the residual
-    on the disturbance observer (``agents/shipped/ppo-dob/policy.pt``).
+    on the disturbance observer (``agents/shipped/ppo-dob/policy.pt``), ``ppo-asym`` the
+    asymmetric actor-critic's actor on the observer on the accelerometer
+    (``agents/shipped/ppo-asym/policy.pt``).
     """
     root = Path(agents.__file__).resolve().parent / "shipped"
     if name not in SHIPPED_POLICIES:
@@ -46,7 +48,8 @@ def shipped_policy(name: str = "ppo") -> Path:
     return root / SHIPPED_POLICIES[name]
 
 
-SHIPPED_POLICIES = {"ppo": "policy.pt", "ppo-dob": "ppo-dob/policy.pt"}
+SHIPPED_POLICIES = {"ppo": "policy.pt", "ppo-dob": "ppo-dob/policy.pt",
+                    "ppo-asym": "ppo-asym/policy.pt"}
 """Shipped policies by contender name, relative to ``agents/shipped/``."""
 
 
@@ -113,19 +116,24 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("basis", shipped_basis, "learned basis", "C9", True,
               ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
               "(agents.basis, issue 34)"),
+    Contender("ppo-asym", lambda s: _named(load_policy(shipped_policy("ppo-asym")), "ppo-asym"),
+              "PPO on dob-imu, asymmetric", "teal", True, ("dob-imu", "dob", "zero"),
+              "the shipped actor of an asymmetric actor-critic (the critic read the privileged "
+              "observation), a residual on the observer on the accelerometer (issue 34)"),
     Contender("student", shipped_student, "history student", "gold", True,
               ("dob-imu", "dob", "zero"), "the shipped GRU student of a privileged teacher, a "
               "residual on the observer on the accelerometer (agents.student, issue 34)"),
 )}
 """The built-in contenders by name: a new one is one entry here."""
-REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("dob-imu", "dob"), ("student", "dob"),
+REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("ppo-asym", "dob-imu"),
+                ("student", "dob-imu"), ("dob-imu", "dob"),
                 ("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero"), ("dob", "zero"),
                 ("dob", "fuzzy-tuned"), ("ppo", "dob"), ("ppo-dob", "zero"), ("ppo-dob", "ppo"))
 """The order in which the report's per-family conclusion sets pairs against each other
 (pairs of the registry not listed follow in registry order)."""
 CHOICES = (*REGISTRY, "ppo:PATH", "sb3:PATH", "MODULE:ATTR")
 DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo-dob",
-                      "dob-imu", "basis", "student")
+                      "dob-imu", "basis", "ppo-asym", "student")
 """``quadfibs compare``'s contenders, in order: each is paired with every one before it."""
 _SPARE_COLOURS = [c for c in (*(f"C{k}" for k in range(10)), "navy", "teal", "salmon",
                               "orchid", "black")

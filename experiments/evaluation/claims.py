@@ -32,10 +32,11 @@ REPLICATION = Path("results/compare-replication")
 FAMILIES = ("train", "train-air", "eval-storm", "eval-heavy", "eval-mismatch", "air-breeze",
             "air-turbulent", "sense-onboard", "sense-latency")
 """The randomised families of the head-to-head (beyond-authority is reported apart)."""
-LEARNED_PAIRS = (("student", "dob-imu"), ("basis", "dob-imu"))
-"""(learned, hand-designed) pairs the ``learned`` table states: the two learned contenders of
-this release against the best hand-designed one, the observer on the accelerometer (a pair is
-looked up in the order compare made it: the later contender first)."""
+LEARNED_PAIRS = (("student", "dob-imu"), ("ppo-asym", "dob-imu"), ("basis", "dob-imu"))
+"""(learned, hand-designed) pairs the ``learned`` table states: the three learned contenders
+of this release against the best hand-designed one, the observer on the accelerometer, which
+the student and the asymmetric actor are residuals on (a pair is looked up in the order
+compare made it: the later contender first)."""
 BLOCK = re.compile(r"<!-- claims:(?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- /claims -->", re.S)
 
 

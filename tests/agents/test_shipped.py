@@ -77,6 +77,24 @@ def test_the_residual_on_the_observer_was_made_by_its_sweep_and_flies_on_the_obs
     assert manifest["shipped"]["steps"] == meta["steps"]
 
 
+def test_the_shipped_asymmetric_actor_is_the_documented_run_and_reads_the_base_observation():
+    """Issue 34: agents/shipped/ppo-asym/ is a run of experiments/configs/sweep-asym.toml with
+    the air-asym-imu variant, chosen on validation seeds; its critic read the privileged
+    observation, the shipped actor reads the base observation on dob-imu."""
+    from experiments.study.sweep import VARIANTS
+
+    path = shipped_policy("ppo-asym")
+    sweep = tomllib.loads((ROOT / "experiments/configs/sweep-asym.toml").read_text())["train"]
+    meta = json.loads(path.with_suffix(".json").read_text())["meta"]
+    for key, value in {**sweep, **VARIANTS["air-asym-imu"]}.items():
+        if key != "seed":
+            assert meta["config"][key] == value, key
+    assert f"validation episodes (seeds {VALIDATION_SEED}" in meta["selected_by"]
+    comp = PPOCompensator.load(path)
+    assert (comp.base, comp.observation, comp.obs_dim) == ("dob-imu", "base", 39)
+    assert meta["config"]["observation"] == "privileged" and meta["config"]["asymmetric_critic"]
+
+
 FAMILIES = ("train", "train-air", "eval-storm", "eval-heavy", "eval-mismatch", "air-breeze",
             "air-turbulent", "sense-onboard", "sense-latency")
 STREAMS = {"test": (ROOT / "results/compare", TEST_SEED),

@@ -204,7 +204,7 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
     records = _strict_json(out / "summary.json")
     assert [r["compensator"] for r in records] == list(DEFAULT_CONTENDERS)
     assert DEFAULT_CONTENDERS == ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo",
-                                  "ppo-dob", "dob-imu", "basis", "student")
+                                  "ppo-dob", "dob-imu", "basis", "ppo-asym", "student")
     for r in records:
         assert r["episodes"] == 2
         for key in SUMMARY_KEYS:
