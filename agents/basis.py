@@ -21,13 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from gymnasium.utils import seeding
 
 from baselines.adaptive import FEATURES, AdaptiveCompensator, Basis, adaptive_observer
 from baselines.dob import DEFAULT_DOB_GAINS, DOBGains
 from quad_env.envs.observation import OBS_IMU, OBS_INDEX
 from quad_env.envs.task import TrackingTask
 from quad_env.physics.dynamics import S, rotation_matrix
+from quad_env.runs.rollout import fly
 
 
 @dataclass(frozen=True)
@@ -63,33 +63,30 @@ def collect(scenario: str, seeds, batch: int = 256) -> Logged:
 def _collect_batch(scenario: str, seeds: list[int]) -> Logged:
     n = len(seeds)
     task = TrackingTask(n, scenario, "imu")
-    task.reset_rows(np.arange(n), task.sample_many([seeding.np_random(s)[0] for s in seeds]))
     comp = adaptive_observer(task.action_scale)
     m, g, dt = comp.model.mass, comp.model.gravity, task.dt
     steps = task.max_episode_steps
     feats = np.zeros((n, steps, OBS_IMU), dtype=np.float32)
     labels = np.zeros((n, steps, 3), dtype=np.float32)
     valid = np.zeros((n, steps), dtype=bool)
-    alive = np.ones(n, dtype=bool)
-    prev_v = prev_f = None
-    for k in range(steps):
-        obs = task.obs.astype(np.float32)
+    prev: list[np.ndarray] = []
+
+    def act(k, obs, alive):
         action = comp(obs)
         s = task.loop.state
         v = s[:, [S.DX, S.DY, S.DZ]].copy()
         rot = rotation_matrix(s[:, S.PHI], s[:, S.THETA], s[:, S.PSI])
         f = task.loop.u_applied[:, :1] * rot[:, :, 2]
-        if prev_v is not None:
-            d = m * (v - prev_v) / dt - 0.5 * (f + prev_f)
+        if prev:
+            d = m * (v - prev[0]) / dt - 0.5 * (f + prev[1])
             d[:, 2] += m * g
             labels[:, k] = d / task.action_scale[:3]
             valid[:, k] = alive
         feats[:, k] = obs[:, :OBS_IMU]
-        prev_v, prev_f = v, f
-        task.step(action)
-        alive &= ~task.terminated
-        if not alive.any():
-            break
+        prev[:] = [v, f]
+        return action
+
+    fly(task, seeds, act)
     return Logged(feats, labels, valid)
 
 

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
 
 from baselines.compensator import observation_rows, resolve_action_scale
 from baselines.dense import _dense
@@ -32,6 +31,7 @@ from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, TrackingTask
 from quad_env.episodes.seeds import training_seeds
 from quad_env.io import atomic_write_text
 from quad_env.jit import kernel
+from quad_env.runs.rollout import fly
 
 FORMAT = "quadfibs-gru-student-1"
 SHIPPED = Path(__file__).resolve().parent / "shipped" / "student" / "student.json"
@@ -191,33 +191,30 @@ def fly_round(teacher, student: StudentCompensator | None, scenario: str, seeds,
     base (its ``base``, ``"dob"`` or ``"dob-imu"``); the student flies on the same one.
     Returns the round's data and its mean |student − teacher| action gap.
     """
-    seeds = [int(s) for s in seeds]
     n = len(seeds)
     task = TrackingTask(n, scenario, "privileged", base=teacher.base,
                         base_gains=getattr(teacher, "base_gains", None) or DEFAULT_DOB_GAINS)
-    task.reset_rows(np.arange(n), task.sample_many([seeding.np_random(s)[0] for s in seeds]))
     steps = task.max_episode_steps
     obs_log = np.zeros((n, steps, OBS_BASE), dtype=np.float32)
     act_log = np.zeros((n, steps, 4), dtype=np.float32)
     valid = np.zeros((n, steps), dtype=bool)
-    alive = np.ones(n, dtype=bool)
     for c in (teacher, student):
         if c is not None:
             c.reset()
     gap = []
-    for k in range(steps):
-        obs = task.obs.astype(np.float32)
+
+    def act(k, obs, alive):
         a_t = teacher(obs)
         obs_log[:, k] = obs[:, :OBS_BASE]
         act_log[:, k] = a_t
         valid[:, k] = alive
-        if student is not None:
-            a_s = student(obs[:, :OBS_BASE])
-            gap.append(float(np.abs(a_s - a_t)[alive].mean()) if alive.any() else 0.0)
-        task.step(a_t if teacher_flies or student is None else a_s)
-        alive &= ~task.terminated
-        if not alive.any():
-            break
+        if student is None:
+            return a_t
+        a_s = student(obs[:, :OBS_BASE])
+        gap.append(float(np.abs(a_s - a_t)[alive].mean()) if alive.any() else 0.0)
+        return a_t if teacher_flies else a_s
+
+    alive = fly(task, seeds, act)
     return Rounds(obs_log, act_log, valid), {"action_gap": float(np.mean(gap)) if gap else
                                              float("nan"),
                                              "success": float(alive.mean())}

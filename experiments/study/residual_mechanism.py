@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
 
 from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
@@ -30,7 +29,7 @@ from quad_env.envs.task import TrackingTask
 from quad_env.episodes.seeds import TEST_SEED
 from quad_env.io import atomic_write_json, atomic_write_text
 from quad_env.runs.metrics import PAPER_T_SKIP
-from quad_env.runs.rollout import rollout_many
+from quad_env.runs.rollout import fly, rollout_many
 
 CHANNELS = ("x", "y", "z", "psi")
 KEEP = {"all": (1, 1, 1, 1), "x, y only": (1, 1, 0, 0), "z only": (0, 0, 1, 0),
@@ -55,25 +54,20 @@ SCENARIOS = ("train-air", "air-breeze", "air-turbulent", "sense-onboard")
 RESIDUALS = ("ppo-dob", "ppo-asym", "student")
 
 
-def fly(comp, scenario: str, seeds) -> dict[str, Any]:
+def residuals(comp, scenario: str, seeds) -> dict[str, Any]:
     """Base actions, residuals and outcomes of ``comp`` on ``seeds`` of ``scenario``."""
-    seeds = [int(s) for s in seeds]
-    n = len(seeds)
-    task = TrackingTask(n, scenario, comp.observation, base=comp.base,
+    task = TrackingTask(len(seeds), scenario, comp.observation, base=comp.base,
                         base_gains=getattr(comp, "base_gains", None))
-    task.reset_rows(np.arange(n), task.sample_many([seeding.np_random(s)[0] for s in seeds]))
     comp.reset()
-    alive = np.ones(n, dtype=bool)
     base, resid = [], []
-    for _ in range(task.max_episode_steps):
-        b = task.base_action.copy()
-        r = np.clip(np.asarray(comp(task.obs.astype(np.float32)), dtype=np.float64), -1, 1)
-        base.append(b[alive])
+
+    def act(k, obs, alive):
+        r = np.clip(np.asarray(comp(obs), dtype=np.float64), -1, 1)
+        base.append(task.base_action[alive].copy())
         resid.append(r[alive])
-        task.step(r)
-        alive &= task.code == 0
-        if not alive.any():
-            break
+        return r
+
+    alive = fly(task, seeds, act)
     return {"base": np.concatenate(base), "residual": np.concatenate(resid),
             "success": float(alive.mean())}
 
@@ -102,7 +96,7 @@ def run(scenarios=SCENARIOS, compensators=RESIDUALS, episodes: int = 128,
             comp = make_compensator(name)
             if getattr(comp, "base", None) is None:
                 raise ValueError(f"{name} is not a residual on a base")
-            flown = fly(comp, fam, seeds)
+            flown = residuals(comp, fam, seeds)
             rolls = rollout_many({k: Kept(make_compensator(name), keep)
                                   for k, keep in KEEP.items()}, fam, list(seeds))
             records.append({"scenario": fam, "compensator": name, "base": comp.base,

@@ -267,3 +267,29 @@ def _rollout_batch(comps, scen, seeds, action_scale, record, task_kwargs, progre
         if not any(running):
             break
     return out
+
+
+def fly(task: TrackingTask, seeds: Sequence[int],
+        act: Callable[[int, np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
+    """Fly the episodes ``seeds`` (one per row of ``task``) with a per-step callback.
+
+    Resets every row to its episode, then at each control step ``k`` calls ``act(k, obs,
+    alive)`` with the observation rounded to float32 ``(n, obs_dim)`` — what a compensator
+    in the slot reads — and the rows still flying ``(n,)``, and steps the task with the
+    action it returns ``(n, 4)``. Stops at the episode length or when every row has ended.
+    What to log is the callback's (it can read ``task``'s arrays before the step). Returns
+    the rows that never terminated ``(n,)``. The evaluator's own loop is
+    :func:`rollout_many` (it records and scores).
+    """
+    seeds = [int(s) for s in seeds]
+    n = len(seeds)
+    if n != task.n:
+        raise ValueError(f"{n} seeds for a task of {task.n} rows; valid: one seed per row")
+    task.reset_rows(np.arange(n), task.sample_many([seeding.np_random(s)[0] for s in seeds]))
+    alive = np.ones(n, dtype=bool)
+    for k in range(task.max_episode_steps):
+        task.step(act(k, task.obs.astype(np.float32), alive))
+        alive &= ~task.terminated
+        if not alive.any():
+            break
+    return alive

@@ -34,7 +34,7 @@ class TakeBack:
 
 @pytest.mark.parametrize("share", [0.0, 0.4])
 def test_it_measures_the_share_of_the_base_a_residual_takes_back(share):
-    flown = study.fly(TakeBack(share), SCENARIO, range(3))
+    flown = study.residuals(TakeBack(share), SCENARIO, range(3))
     stats = study.channel_stats(flown["base"], flown["residual"])
     assert flown["base"].shape == flown["residual"].shape and flown["success"] == 1.0
     for c in stats[:3]:  # the force channels all move on this family

@@ -194,3 +194,33 @@ def test_contenders_side_by_side_equal_each_rollout_alone():
         np.testing.assert_array_equal(small.valid, alone.valid)
         np.testing.assert_array_equal(small.errors[small.valid], alone.errors[alone.valid])
         np.testing.assert_array_equal(small.score(), alone.score())
+
+
+def test_fly_steps_the_same_episodes_the_evaluator_flies():
+    """The per-step loop of the studies (quad_env.runs.rollout.fly) meets the evaluator's
+    episodes and actions: a fuzzy flown through it gives rollout's compensation, step by
+    step, and its surviving rows are rollout's completed ones."""
+    from quad_env.envs.task import TrackingTask
+    from quad_env.runs.rollout import fly
+
+    seeds = [11, 12, 13]
+    scen = Scenario(name="fly-test", duration=3.0, wind_magnitude=(0.0, 9.0), gust_std=(0.5, 1.0))
+    ref = rollout(FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE), scen, seeds)
+    comp = FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE)
+    task = TrackingTask(len(seeds), scen, "full")
+    taken = []
+
+    def act(k, obs, alive):
+        assert obs.dtype == np.float32 and alive.shape == (len(seeds),)
+        a = comp(obs)
+        taken.append(np.where(alive[:, None], a * task.action_scale, np.nan))
+        return a
+
+    alive = fly(task, seeds, act)
+    got = np.stack(taken, axis=1)
+    valid = ~np.isnan(got[..., 0])
+    np.testing.assert_allclose(got[valid], ref.compensation[:, :got.shape[1]][valid], rtol=1e-6)
+    np.testing.assert_array_equal(alive, ref.completed)
+    assert np.abs(got[valid]).max() > 0.1
+    with pytest.raises(ValueError, match="2 seeds for a task of 3 rows"):
+        fly(task, seeds[:2], act)
