@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from agents.action_filter import filter_alpha
+from quad_env.envs.observation import modes_with
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, SOURCES
 from quad_env.envs.task import BASE_SOURCES, BASES, OBSERVATION_MODES
 from quad_env.episodes.scenarios import get_scenario
@@ -117,12 +118,11 @@ class TrainConfig:
         if self.base not in ("none", *BASES):
             raise ValueError(f"TrainConfig.base = {self.base!r}; valid: none, {', '.join(BASES)}")
         if self.base != "none":
-            width = SOURCES[BASE_SOURCES[self.base]]
+            width = SOURCES[BASE_SOURCES[self.base]].width
             if OBSERVATION_MODES[self.observation] < width:
-                wide = [m for m, size in OBSERVATION_MODES.items() if size >= width]
                 raise ValueError(f"TrainConfig.base = {self.base!r} reads {width} observation "
                                  f"entries; observation = {self.observation!r} is narrower — "
-                                 f"valid: {', '.join(wide)}")
+                                 f"valid: {', '.join(modes_with(width))}")
         if not isinstance(self.asymmetric_critic, bool):
             raise ValueError(f"TrainConfig.asymmetric_critic = {self.asymmetric_critic!r}; "
                              "valid: true or false")

@@ -265,9 +265,15 @@ def distil(teacher, scenario: str = "train-air", seed: int = 0, rounds: int = 4,
     fresh training-stream episodes (seeds of run ``seed``), adds them to the data and trains
     ``epochs`` epochs on all of it. The student's meta records the budget and every round's
     action gap and training loss.
+
+    Raises:
+        ValueError: if ``teacher`` is not a residual on one of the task's bases.
     """
     import torch
 
+    if getattr(teacher, "base", None) not in BASES:
+        raise ValueError(f"the teacher must be a residual on one of {BASES} (its base "
+                         f"{getattr(teacher, 'base', None)!r})")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()

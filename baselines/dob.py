@@ -75,9 +75,9 @@ class DisturbanceObserver:
             raise ValueError(f"observer source {source!r} is unknown; valid: "
                              f"{', '.join(SOURCES)}")
         self.source = source
-        self.name = "dob" if source == "velocity" else "dob-imu"
-        self.observation = "extended" if source == "velocity" else "imu"
-        self._width = SOURCES[source]
+        self.name = SOURCES[source].contender
+        self.observation = SOURCES[source].observation
+        self._width = SOURCES[source].width
         gains = DEFAULT_DOB_GAINS if gains is None else gains
         if not isinstance(gains, DOBGains):
             raise TypeError(f"gains must be a DOBGains; got {type(gains).__name__}")
@@ -112,7 +112,13 @@ class DisturbanceObserver:
 
         The raw sample differences ė, so its noise is m/Δt·(n_k − n_k−1); through the filter
         y_k = (1 − α) y_k−1 + α w_k the variance is (m/Δt)² σ² α² · 2/(2 − α).
+
+        Raises:
+            ValueError: for the accelerometer source, whose sample differences nothing.
         """
+        if self.source != "velocity":
+            raise ValueError("noise_gain models the velocity source's differenced ė; this "
+                             f"observer's source is {self.source!r}")
         a = self.filter_weight(tau)
         return self.model.mass / self.model.control_period * a * math.sqrt(2.0 / (2.0 - a))
 

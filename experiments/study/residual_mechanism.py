@@ -32,6 +32,7 @@ from quad_env.runs.metrics import PAPER_T_SKIP
 from quad_env.runs.rollout import fly, rollout_many
 
 CHANNELS = ("x", "y", "z", "psi")
+"""The action's channels, in order."""
 KEEP = {"all": (1, 1, 1, 1), "x, y only": (1, 1, 0, 0), "z only": (0, 0, 1, 0),
         "ψ only": (0, 0, 0, 1), "none (the base alone)": (0, 0, 0, 0)}
 """The channel ablation: which of the residual's channels are kept."""
@@ -50,8 +51,12 @@ class Kept:
 
     def __call__(self, obs):
         return np.asarray(self.comp(obs), dtype=np.float32) * self.keep
+
+
 SCENARIOS = ("train-air", "air-breeze", "air-turbulent", "sense-onboard")
+"""The default families: training, moving air, onboard sensing."""
 RESIDUALS = ("ppo-dob", "ppo-asym", "student")
+"""The default contenders: the residuals on an observer."""
 
 
 def residuals(comp, scenario: str, seeds) -> dict[str, Any]:

@@ -91,7 +91,7 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
               "fits": fits,
               "rows": [{k: v for k, v in r.items() if k != "scores"} for r in rows.values()],
               "chosen": {"setting": chosen["setting"], "seed": seed},
-              "base": teacher.base,
+              "base": _one_base(students.values()),
               **{f"{who}s_minus_{name}": vs(who, name) for name in OBSERVERS
                  for who in ("student", "teacher")},
               "rule": "success >= bare IBS's on the same validation episodes, then the lowest "
@@ -107,6 +107,14 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
                         "study": str(out / "study.json")}
         student.save(SHIPPED)
     return result
+
+
+def _one_base(students) -> str:
+    bases = {s.base for s in students}
+    if len(bases) != 1:
+        raise ValueError(f"the teachers are residuals on different bases {sorted(bases)}; "
+                         "valid: one base per study")
+    return bases.pop()
 
 
 def markdown(result: dict[str, Any]) -> str:
@@ -140,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.study.student",
                                 description=__doc__.splitlines()[0])
     p.add_argument("teachers", type=Path, help="folder of seed-N teacher runs")
-    p.add_argument("--out", type=Path, default=Path("results/student"))
+    p.add_argument("--out", type=Path, default=Path("results/student-imu"))
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     p.add_argument("--rounds", type=positive_int, default=4)
     p.add_argument("--episodes", type=positive_int, default=128)

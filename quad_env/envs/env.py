@@ -62,10 +62,11 @@ class QuadFIBSEnv(gym.Env):
     latency — as the IBS's own inputs are; reward and termination are of the true state.
 
     ## Residual on a base
-    ``base="dob"`` runs the disturbance observer inside the loop: the action is a residual
-    added to the observer's (applied: their sum, clipped to [-1, 1]), the reward's effort and
-    rate terms are the residual's, and action 0 flies exactly as the observer in the slot
-    (needs ``observation`` ``extended`` or wider; ``base`` shows the observer to the agent).
+    ``base="dob"`` runs the disturbance observer inside the loop (``base="dob-imu"``: its
+    filter on the accelerometer): the action is a residual added to the observer's (applied:
+    their sum, clipped to [-1, 1]), the reward's effort and rate terms are the residual's, and
+    action 0 flies exactly as the observer in the slot (needs ``observation`` ``extended`` or
+    wider, ``imu`` or wider for ``dob-imu``; ``base`` shows the observer to the agent).
 
     ## Rewards
     r = ½ exp(−‖e_xyz‖ / 3 m) + ½ exp(−‖e_xyz‖ / 0.1 m) − 0.1 |e_ψ| − 0.01 ‖a‖²: the tracking

@@ -81,6 +81,12 @@ Every entry up to ``base`` is measured (quad_env.physics.sensing) where the epis
 sensing."""
 
 
+def modes_with(entries: int) -> list[str]:
+    """The observation modes holding at least ``entries`` entries, narrowest first."""
+    return sorted((m for m, size in OBSERVATION_MODES.items() if size >= entries),
+                  key=OBSERVATION_MODES.get)
+
+
 @dataclass(frozen=True)
 class ObservationConfig:
     """What the observation holds: its mode (a prefix of :data:`OBS`)."""

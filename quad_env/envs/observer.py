@@ -53,12 +53,30 @@ from quad_env.jit import kernel
 from quad_env.layout import Field, Layout
 from quad_env.physics.dynamics import rotation_row
 
-OBS_DIM = OBS_EXTENDED
-"""Entries of the ``extended`` observation the velocity observer reads
-(quad_env.envs.observation)."""
-SOURCES = {"velocity": OBS_EXTENDED, "accelerometer": OBS_IMU}
-"""Where the force sample comes from, and the observation entries each reads: the
-differenced velocity (``extended``, 28) or the accelerometer (``imu``, 31)."""
+
+@dataclass(frozen=True)
+class Source:
+    """Where the observer's force sample comes from.
+
+    Attributes:
+        name: ``velocity`` or ``accelerometer``.
+        observation: the observation mode it reads (quad_env.envs.observation).
+        width: that mode's entries.
+        contender: the observer's name in the slot and as the env's in-loop base.
+        code: its packed value (:data:`MODEL` field ``source``).
+    """
+
+    name: str
+    observation: str
+    width: int
+    contender: str
+    code: float
+
+
+SOURCES = {s.name: s for s in (Source("velocity", "extended", OBS_EXTENDED, "dob", 0.0),
+                               Source("accelerometer", "imu", OBS_IMU, "dob-imu", 1.0))}
+"""The force samples: the differenced velocity (``dob``, reads ``extended``, 28 entries) or
+the accelerometer (``dob-imu``, reads ``imu``, 31)."""
 _PHI, _THETA, _PSI = OBS_INDEX["phi"], OBS_INDEX["theta"], OBS_INDEX["psi"]
 """Attitude φ, θ, ψ [rad]."""
 _ACCEL = OBS_INDEX["accel_x"]
@@ -105,7 +123,7 @@ MODEL = Layout("DP", (
     Field("out", "1/N, 1/(N·m)", "−k / action_scale for x, y, z, ψ: estimate → action", 4),
     Field("floor", "N", "smallest commanded thrust the observer's downward ΔFz may leave"),
     Field("scale_z", "N", "the z channel's action scale"),
-    Field("width", "-", "observation entries read: 28 (velocity source) or 31 (accelerometer)"),
+    Field("source", "-", "the force sample: 0 the differenced velocity, 1 the accelerometer"),
 ))
 """The packed model and gains the observer's kernel reads."""
 DP = MODEL.index
@@ -133,14 +151,14 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
     ``obs`` and ``out`` are indexed by row like the state arrays. Returns the first of the
     rows holding NaN/inf (nothing is updated then), else −1.
     """
-    width = int(p[DP.WIDTH])
+    accelerometer = p[DP.SOURCE] == 1.0
+    width = OBS_IMU if accelerometer else OBS_EXTENDED
     for k in range(rows.shape[0]):
         r = rows[k]
         for j in range(width):
             if not math.isfinite(obs[r, j]):
                 return r
     m, g, dt = p[DP.MASS], p[DP.GRAVITY], p[DP.DT]
-    accelerometer = width == OBS_IMU
     rot = np.empty((3, 3))
     for k in range(rows.shape[0]):
         r = rows[k]
@@ -341,7 +359,7 @@ def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray,
         arm=model.arm_length, alpha=alpha,
         out=[-k / action_scale[c] for c, k in enumerate(gains.shares)],
         floor=gains.thrust_floor * model.weight, scale_z=action_scale[2],
-        width=SOURCES[source])
+        source=SOURCES[source].code)
 
 
 class ObserverState:
@@ -361,7 +379,7 @@ class ObserverState:
         self.packed = pack_model(model, gains, np.asarray(action_scale, dtype=np.float64),
                                  source)
         self.source = source
-        self.width = SOURCES[source]
+        self.width = SOURCES[source].width
         """Observation entries each row reads (28 or 31)."""
         self.memory = np.zeros((n, MEMORY.size))
         self.estimate = np.zeros((n, ACTION_DIM))
@@ -381,6 +399,14 @@ class ObserverState:
         Their actions go into ``out (n, 4)`` (the other rows' are left as they are). Returns
         the first of the rows holding NaN/inf (nothing is updated then), else −1.
         """
+        n = self.count.shape[0]
+        for name, arr, ok in (("obs", obs, lambda a: a.ndim == 2 and a.shape[1] >= self.width),
+                              ("out", out, lambda a: a.ndim == 2 and a.shape[1] == 4)):
+            if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and ok(arr)
+                    and arr.shape[0] == n):
+                want = f"(n, ≥ {self.width})" if name == "obs" else "(n, 4)"
+                raise ValueError(f"ObserverState.update: {name} must be a float64 array {want} "
+                                 f"with n = {n} rows; got {getattr(arr, 'shape', type(arr))}")
         if rows is None:
-            rows = np.arange(self.count.shape[0], dtype=np.int64)
+            rows = np.arange(n, dtype=np.int64)
         return _observe(obs, rows, self.memory, self.estimate, self.count, self.packed, out)

@@ -31,6 +31,7 @@ from quad_env.envs.observation import (
     OBSERVATION_MODES,
     ObservationConfig,
     measured_state,
+    modes_with,
     observe_row,
     tracking_error,
 )
@@ -61,7 +62,7 @@ __all__ = ["BASES", "BASE_SOURCES", "DEFAULT_ACTION_SCALE", "END", "OBSERVATION_
            "OBS_ERRORS", "OBS_EXTENDED", "OBS_FULL", "OBS_INDEX", "OBS_NAMES", "OBS_UNITS", "OB",
            "TERMINATION_REASONS", "TERM_KEYS", "TrackingTask"]
 
-BASE_SOURCES = {"dob": "velocity", "dob-imu": "accelerometer"}
+BASE_SOURCES = {s.contender: name for name, s in SOURCES.items()}
 """Model-based compensators the task can run inside the loop as the base of a residual, and
 the observer's force sample each uses (quad_env.envs.observer.SOURCES): the differenced
 velocity (``dob``) or the accelerometer (``dob-imu``)."""
@@ -344,12 +345,12 @@ class TrackingTask:
         self.observer = None
         """The base observer's rows (:class:`~quad_env.envs.observer.ObserverState`), if any."""
         if base is not None:
-            width = SOURCES[BASE_SOURCES[base]]
+            width = SOURCES[BASE_SOURCES[base]].width
             if self.obs_dim < width:
-                wide = [m for m, size in OBSERVATION_MODES.items() if size >= width]
                 raise ValueError(
                     f"base={base!r} reads {width} observation entries; observation="
-                    f"{observation!r} has {self.obs_dim} — valid: {', '.join(map(repr, wide))}")
+                    f"{observation!r} has {self.obs_dim} — valid: "
+                    f"{', '.join(map(repr, modes_with(width)))}")
             self.observer = ObserverState(n, NominalModel.of(params.vehicle, self.dt),
                                           self.base_gains, self.action_scale,
                                           BASE_SOURCES[base])

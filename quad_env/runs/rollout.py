@@ -275,8 +275,8 @@ def fly(task: TrackingTask, seeds: Sequence[int],
 
     Resets every row to its episode, then at each control step ``k`` calls ``act(k, obs,
     alive)`` with the observation rounded to float32 ``(n, obs_dim)`` — what a compensator
-    in the slot reads — and the rows still flying ``(n,)``, and steps the task with the
-    action it returns ``(n, 4)``. Stops at the episode length or when every row has ended.
+    in the slot reads — and the rows still flying ``(n,)`` (a copy), and steps the task with
+    the action it returns ``(n, 4)``. Stops at the episode length or when every row has ended.
     What to log is the callback's (it can read ``task``'s arrays before the step). Returns
     the rows that never terminated ``(n,)``. The evaluator's own loop is
     :func:`rollout_many` (it records and scores).
@@ -288,7 +288,7 @@ def fly(task: TrackingTask, seeds: Sequence[int],
     task.reset_rows(np.arange(n), task.sample_many([seeding.np_random(s)[0] for s in seeds]))
     alive = np.ones(n, dtype=bool)
     for k in range(task.max_episode_steps):
-        task.step(act(k, task.obs.astype(np.float32), alive))
+        task.step(act(k, task.obs.astype(np.float32), alive.copy()))
         alive &= ~task.terminated
         if not alive.any():
             break

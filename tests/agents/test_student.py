@@ -94,3 +94,12 @@ def test_weights_of_the_wrong_width_are_refused():
                                              (5,))))
     with pytest.raises(ValueError, match="39"):
         StudentCompensator(w)
+
+
+def test_a_teacher_without_a_base_is_refused_before_any_flight():
+    class Plain:
+        observation = "privileged"
+        base = None
+
+    with pytest.raises(ValueError, match="teacher must be a residual on one of"):
+        distil(Plain())

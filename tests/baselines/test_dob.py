@@ -275,3 +275,26 @@ def test_an_env_gives_the_observer_its_scale_and_model():
     for _ in range(5):
         obs, *_ = env.step(comp(obs))
     assert comp.estimate.shape == (1, 4)
+
+
+def test_the_observer_state_refuses_arrays_it_would_read_past():
+    """The compiled kernel reads without bounds checks: a too-narrow observation for the
+    accelerometer source, or a wrong output, is an error before it runs."""
+    from quad_env.envs.observer import ObserverState
+
+    model = NominalModel.of(DEFAULT_PARAMS.vehicle, DT)
+    state = ObserverState(2, model, DOBGains(), np.array([5.0, 5.0, 5.0, 0.1]),
+                          source="accelerometer")
+    with pytest.raises(ValueError, match=r"obs must be a float64 array \(n, ≥ 31\)"):
+        state.update(np.zeros((2, 28)), np.zeros((2, 4)))
+    with pytest.raises(ValueError, match=r"out must be a float64 array \(n, 4\)"):
+        state.update(np.zeros((2, 31)), np.zeros((3, 4)))
+    assert state.update(np.zeros((2, 31)), np.zeros((2, 4))) == -1
+    with pytest.raises(ValueError, match="observer source 'gps' is unknown"):
+        ObserverState(2, model, DOBGains(), np.ones(4), source="gps")
+
+
+def test_the_noise_gain_is_the_velocity_sources_only():
+    assert default_observer().noise_gain(0.2) > 0
+    with pytest.raises(ValueError, match="velocity source"):
+        default_observer(source="accelerometer").noise_gain(0.2)

@@ -14,7 +14,7 @@ from baselines.dob import DisturbanceObserver
 from quad_env.envs.observation import OB, OBS_BASE
 from quad_env.envs.observer import DOBGains, NominalModel
 from quad_env.envs.reward import TERMS
-from quad_env.envs.task import TrackingTask
+from quad_env.envs.task import BASE_SOURCES, TrackingTask
 from quad_env.episodes.scenarios import get_scenario
 from quad_env.runs.rollout import rollout_many
 
@@ -33,15 +33,12 @@ class ZeroResidual(ZeroCompensator):
         self.base_gains = gains
 
 
-SOURCE = {"dob": "velocity", "dob-imu": "accelerometer"}
-
-
 def _pair(gains: DOBGains | None = None, base: str = "dob"):
     n = len(SEEDS)
     based = TrackingTask(n, SCENARIO, "base", base=base, base_gains=gains)
     dob = DisturbanceObserver(action_scale=based.action_scale, gains=gains,
                               model=NominalModel.of(based.params.vehicle, based.dt),
-                              source=SOURCE[base])
+                              source=BASE_SOURCES[base])
     plain = TrackingTask(n, SCENARIO, dob.observation)
     spec = based.sample_many([seeding.np_random(s)[0] for s in SEEDS])
     based.reset_rows(np.arange(n), spec)
