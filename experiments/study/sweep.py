@@ -43,6 +43,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
                         "base": "dob-imu", "action_rate_weight": 10.0},
     "air-asym-imu": {"scenario": "train-air", "observation": "privileged", "base": "dob-imu",
                      "asymmetric_critic": True, "action_rate_weight": 10.0},
+    "air-dob-imu": {"scenario": "train-air", "observation": "base", "base": "dob-imu",
+                    "asymmetric_critic": False, "action_rate_weight": 10.0},
 }
 """Named training variants: overrides of the base config (``errors``: the fuzzy's 8 inputs;
 ``full-smooth``: the full observation with an action-rate penalty w_Δ = 10, the do-no-harm
@@ -55,7 +57,8 @@ the episode drew and the true state (observation ``privileged``), the teacher of
 ``air-teacher-imu``: that teacher on the observer's filter on the accelerometer, ``dob-imu``,
 the best hand-designed contender; ``air-asym-imu``: a residual on ``dob-imu`` whose critic
 reads the privileged observation and whose actor reads the ``base`` observation, an
-asymmetric actor-critic, deployable as trained)."""
+asymmetric actor-critic, deployable as trained; ``air-dob-imu``: its ablation, the same
+residual with a critic that reads the ``base`` observation too)."""
 
 
 @dataclass(frozen=True)
