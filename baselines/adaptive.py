@@ -36,10 +36,15 @@ import numpy as np
 from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_scale
 from baselines.dense import forward
 from quad_env.envs.observation import OBS_IMU, OBS_INDEX
-from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains, NominalModel, ObserverState
+from quad_env.envs.observer import (
+    DEFAULT_DOB_GAINS,
+    DOBGains,
+    NominalModel,
+    ObserverState,
+    accelerometer_force,
+)
 from quad_env.io import atomic_write_text
 from quad_env.physics import portable
-from quad_env.physics.dynamics import rotation_matrix
 
 FEATURES = ("ref_ddx", "ref_ddy", "ref_ddz")
 """The observation entries the shipped basis reads: the reference acceleration, which the
@@ -51,8 +56,7 @@ never the accelerometer (the measurement). ``results/basis/study.md`` flies all 
 STATE_FEATURES = ("de_x", "de_y", "de_z", "de_psi", "phi", "theta", "dphi", "dtheta", "dpsi")
 COMMAND_FEATURES = (*STATE_FEATURES, "ibs_thrust_minus_weight", "rotor_force_x",
                     "rotor_force_y", "rotor_force_z")
-_PHI, _THETA, _PSI = OBS_INDEX["phi"], OBS_INDEX["theta"], OBS_INDEX["psi"]
-_U1, _ACCEL = OBS_INDEX["ibs_thrust_minus_weight"], OBS_INDEX["accel_x"]
+_U1 = OBS_INDEX["ibs_thrust_minus_weight"]
 _PREV_Z = OBS_INDEX["prev_action_z"]
 
 
@@ -220,12 +224,12 @@ class AdaptiveCompensator:
         self._count = 0
 
     def measurement(self, obs: np.ndarray) -> np.ndarray:
-        """The measurement y ``(n, 3)`` [N, world]: R(m a_spec − U1 e_z) of ``imu`` rows."""
-        m = self.model.mass
-        body = m * obs[:, _ACCEL:_ACCEL + 3]
-        body[:, 2] -= obs[:, _U1] + self.model.weight
-        rot = rotation_matrix(obs[:, _PHI], obs[:, _THETA], obs[:, _PSI])
-        return np.einsum("nij,nj->ni", rot, body)
+        """The measurement y ``(n, 3)`` [N, world]: R(m a_spec − U1 e_z) of ``imu`` rows.
+
+        The observer's own accelerometer sample (:func:`~quad_env.envs.observer.
+        accelerometer_force`).
+        """
+        return accelerometer_force(obs, self.model)
 
     def _start(self, n: int) -> None:
         h = self.basis.size

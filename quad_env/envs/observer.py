@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from quad_env.envs.observation import OBS_EXTENDED, OBS_IMU, OBS_INDEX
-from quad_env.jit import kernel
+from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
 from quad_env.physics.dynamics import rotation_row
 
@@ -144,6 +144,44 @@ def _rotor_momentum(o, p) -> float:
     return p[DP.JTP] * omega_r
 
 
+@inline
+def _accelerometer_force(o, m, g, rot, out) -> None:
+    """The accelerometer's force sample R(φ, θ, ψ)(m a_spec − U1 e_z) [N, world].
+
+    Of one ``imu`` observation row ``o`` into ``out (3,)``, for nominal mass ``m`` [kg] and
+    ``g`` [m/s²]; ``rot (3, 3)`` is scratch.
+    """
+    rotation_row(o[_PHI], o[_THETA], o[_PSI], rot)
+    bx, by = m * o[_ACCEL], m * o[_ACCEL + 1]
+    bz = m * o[_ACCEL + 2] - (o[_U1] + m * g)
+    for a in range(3):
+        out[a] = rot[a, 0] * bx + rot[a, 1] * by + rot[a, 2] * bz
+
+
+@kernel
+def _accelerometer_forces(obs, m, g, out) -> None:
+    rot = np.empty((3, 3))
+    for r in range(obs.shape[0]):
+        _accelerometer_force(obs[r], m, g, rot, out[r])
+
+
+def accelerometer_force(obs: np.ndarray, model: NominalModel) -> np.ndarray:
+    """The accelerometer's force sample ``(n, 3)`` [N, world frame] of ``imu`` rows.
+
+    ``obs (n, ≥ 31)`` float64: what the observer's accelerometer source filters.
+
+    Raises:
+        ValueError: for an array that is not float64 ``(n, ≥ 31)``.
+    """
+    if not (isinstance(obs, np.ndarray) and obs.dtype == np.float64 and obs.ndim == 2
+            and obs.shape[1] >= OBS_IMU):
+        raise ValueError(f"accelerometer_force needs float64 imu rows (n, ≥ {OBS_IMU}); got "
+                         f"{getattr(obs, 'shape', type(obs))}")
+    out = np.empty((obs.shape[0], 3))
+    _accelerometer_forces(obs, model.mass, model.gravity, out)
+    return out
+
+
 @kernel
 def _observe(obs, rows, memory, estimate, count, p, out) -> int:
     """One control step of ``rows``: update their estimates and write their actions.
@@ -160,6 +198,7 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
                 return r
     m, g, dt = p[DP.MASS], p[DP.GRAVITY], p[DP.DT]
     rot = np.empty((3, 3))
+    sample = np.empty(3)
     for k in range(rows.shape[0]):
         r = rows[k]
         o = obs[r]
@@ -182,12 +221,10 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
                 for a in range(3):
                     mem[M.F + a] = o[_ROTOR_FORCE + a]
             if accelerometer:
-                rotation_row(o[_PHI], o[_THETA], o[_PSI], rot)
-                bx, by = m * o[_ACCEL], m * o[_ACCEL + 1]
-                bz = m * o[_ACCEL + 2] - (o[_U1] + m * g)
+                _accelerometer_force(o, m, g, rot, sample)
             for a in range(3):
                 if accelerometer:
-                    raw = rot[a, 0] * bx + rot[a, 1] * by + rot[a, 2] * bz
+                    raw = sample[a]
                 else:
                     dv = o[_DE + a] - mem[M.DE + a] + 0.5 * (o[_REF_ACC + a]
                                                               + mem[M.ACC + a]) * dt

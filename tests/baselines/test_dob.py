@@ -292,6 +292,10 @@ def test_the_observer_state_refuses_arrays_it_would_read_past():
     assert state.update(np.zeros((2, 31)), np.zeros((2, 4))) == -1
     with pytest.raises(ValueError, match="observer source 'gps' is unknown"):
         ObserverState(2, model, DOBGains(), np.ones(4), source="gps")
+    from quad_env.envs.observer import accelerometer_force
+    with pytest.raises(ValueError, match=r"accelerometer_force needs float64 imu rows \(n, ≥ 31\)"):
+        accelerometer_force(np.zeros((2, 28)), model)
+    assert accelerometer_force(np.zeros((2, 31)), model).shape == (2, 3)
 
 
 def test_the_noise_gain_is_the_velocity_sources_only():
