@@ -59,6 +59,12 @@ def linear_schedule(initial: float):
     return schedule
 
 
+PHASES = ("collect", "update", "validate")
+"""Where a run's wall time goes, eval.csv's ``collect_s``, ``update_s``, ``validate_s``
+(seconds so far, resumes included; set-up and checkpoint writing are ``wall_s`` minus their
+sum): SB3's rollout collection without the validation inside it, PPO's update, validation."""
+
+
 class BatchedPPO(PPO):
     """SB3's PPO with its per-step bookkeeping over the sub-envs that ended only.
 
@@ -68,12 +74,48 @@ class BatchedPPO(PPO):
 
     Building or loading one also turns torch's argument checks of its distributions off in
     this process (they check every Gaussian the policy builds, twice per sample; the values
-    are the same).
+    are the same). It times its rollout collection and updates (:meth:`phase_seconds`).
     """
 
     def _setup_model(self) -> None:
         torch.distributions.Distribution.set_default_validate_args(False)
         super()._setup_model()
+        self._phase_reset()
+
+    def _phase_reset(self) -> None:
+        self._collect_wall = self._update_wall = self._validate_inside = self._validate = 0.0
+        self._collecting_since: float | None = None
+
+    def collect_rollouts(self, *args, **kwargs):
+        # Timed for eval.csv's phase columns; the callback's validation runs inside it.
+        self._collecting_since = time.perf_counter()
+        try:
+            return super().collect_rollouts(*args, **kwargs)
+        finally:
+            self._collect_wall += time.perf_counter() - self._collecting_since
+            self._collecting_since = None
+
+    def train(self) -> None:
+        t0 = time.perf_counter()
+        try:
+            super().train()
+        finally:
+            self._update_wall += time.perf_counter() - t0
+
+    def add_validation(self, seconds: float) -> None:
+        """Count ``seconds`` of validation (inside a rollout's collection or after the run)."""
+        self._validate += seconds
+        if self._collecting_since is not None:
+            self._validate_inside += seconds
+
+    def phase_seconds(self) -> dict[str, float]:
+        """:data:`PHASES` seconds of this process so far (collection without validation)."""
+        if not hasattr(self, "_collect_wall"):  # a loaded model: SB3 calls _setup_model too
+            self._phase_reset()
+        collect = self._collect_wall - self._validate_inside
+        if self._collecting_since is not None:
+            collect += time.perf_counter() - self._collecting_since
+        return {"collect": collect, "update": self._update_wall, "validate": self._validate}
 
     def _update_info_buffer(self, infos, dones=None) -> None:
         if dones is None:
@@ -135,7 +177,28 @@ def _wall_clock(out: Path):
     return lambda: before + time.perf_counter() - t0
 
 
-def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], clock):
+def _phase_clock(out: Path) -> dict[str, float]:
+    """The phase seconds of earlier processes of this run (eval.csv), to add to."""
+    rows = read_eval_rows(out / "eval.csv")
+    before = {}
+    for k in PHASES:
+        seen = [float(r.get(f"{k}_s") or "nan") for r in rows]
+        before[k] = max((v for v in seen if v == v), default=0.0)
+    return before
+
+
+def _validated(model, norm, cfg: TrainConfig, clock, before: dict[str, float]) -> dict:
+    """The validation row of the model now, with ``wall_s`` and the phase columns."""
+    t0 = time.perf_counter()
+    row = evaluate_during_training(model, norm, cfg)
+    model.add_validation(time.perf_counter() - t0)
+    row["wall_s"] = round(clock(), 3)
+    for k, v in model.phase_seconds().items():
+        row[f"{k}_s"] = round(before[k] + v, 3)
+    return row
+
+
+def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], clock, phases):
     """The SB3 callback that checkpoints and validates (a closure over the run's config)."""
     class CheckpointEvalCallback(callbacks.BaseCallback):
         """Every ``checkpoint_every`` steps: checkpoint, manifest, held-out evaluation."""
@@ -157,9 +220,8 @@ def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], cl
             norm = self.model.get_vec_normalize_env()
             steps = self.num_timesteps
             save_checkpoint(self.model, norm, out, cfg, steps)
-            row = evaluate_during_training(self.model, norm, cfg)
+            row = _validated(self.model, norm, cfg, clock, phases)
             row["steps"] = steps
-            row["wall_s"] = round(clock(), 3)
             append_eval_row(out / "eval.csv", row, references)
             for k, v in row.items():
                 if k != "steps":
@@ -232,7 +294,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
             print(f"validated checkpoint(s) at {', '.join(f'{s:,}' for s in late)} steps, "
                   "which had no eval.csv row (the run stopped before writing it)",
                   file=sys.stderr)
-    callback = _make_callback(cfg, out, references, clock)
+    phases = _phase_clock(out)
+    callback = _make_callback(cfg, out, references, clock, phases)
     if remaining > 0:
         try:
             callbacks = [callback, _progress_bar(end)] if cfg.progress else [callback]
@@ -250,9 +313,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     saved = list_checkpoints(out)
     if not saved or saved[-1][0] != model.num_timesteps:
         save_checkpoint(model, norm, out, cfg, model.num_timesteps)
-        row = evaluate_during_training(model, norm, cfg)
+        row = _validated(model, norm, cfg, clock, phases)
         row["steps"] = model.num_timesteps
-        row["wall_s"] = round(clock(), 3)
         append_eval_row(out / "eval.csv", row, references)
     policy, _ = save_weights(model, norm, out / "policy.pt", cfg.observation,
                              norm.venv.action_scale.tolist(),

@@ -48,6 +48,9 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
 
 
+PHASE_COLUMNS = ("collect_s", "update_s", "validate_s")
+"""eval.csv's optional columns: where the run's wall time went (agents.train.PHASES)."""
+
 REFERENCES = ("zero", "fuzzy", "dob", "dob-imu")
 """The hand-designed lines of a learning curve: bare IBS, the paper's fuzzy, the observers
 (the score a residual on either starts at)."""
@@ -83,7 +86,8 @@ def append_eval_row(path: Path, row: dict[str, float], references: dict[str, flo
     rows.append({"steps": row["steps"], "score_3d": row["score_3d"],
                  "success_rate": row["success_rate"],
                  **{k: references.get(k, float("nan")) for k in keys},
-                 "wall_s": row.get("wall_s", float("nan"))})
+                 "wall_s": row.get("wall_s", float("nan")),
+                 **{k: row[k] for k in PHASE_COLUMNS if k in row}})
     rows.sort(key=lambda r: int(r["steps"]))  # stable: a step evaluated twice keeps its order
     text = io.StringIO()
     fields = list(dict.fromkeys(k for r in rows for k in r))  # an older file lacks wall_s

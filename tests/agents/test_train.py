@@ -19,6 +19,7 @@ from agents.train import (
     make_model,
     train,
 )
+from agents.validation import PHASE_COLUMNS
 from quad_env.io import sha256
 from tests.conftest import TINY_TRAIN
 
@@ -141,6 +142,16 @@ def test_run_writes_checkpoints_manifest_and_eval(tiny_run):
     for r in rows:
         assert float(r["score_3d"]) > 0.0
         assert float(r["success_rate"]) == 1.0
+        # Where the wall time went; together the phases are not more than it.
+        phases = [float(r[k]) for k in PHASE_COLUMNS]
+        assert min(phases) >= 0.0 and sum(phases) < float(r["wall_s"])
+    # A row is written as its checkpoint is, during a rollout: before that rollout's update
+    # (512 steps: collected, validated, not yet updated on). Cumulative: the second row's
+    # validation is both rows' (two validations of one size).
+    assert float(rows[0]["update_s"]) == 0.0 < float(rows[1]["update_s"])
+    assert float(rows[0]["collect_s"]) > 0.0
+    first, second = (float(r["validate_s"]) for r in rows)
+    assert 1.3 * first < second < 3.0 * first
     refs = json.loads((tiny_run / "references.json").read_text())
     assert set(refs) == {f"{n}_{k}" for n in ("zero", "fuzzy", "dob", "dob-imu")
                          for k in ("score_3d", "success_rate")}
@@ -350,10 +361,15 @@ def test_resume_validates_a_checkpoint_whose_row_was_never_written(tiny_run, tmp
     with open(run / "eval.csv", newline="") as f:
         after = list(csv.DictReader(f))
     assert [r["steps"] for r in after] == ["512", "1024", "1536"]
-    # The same validation row; its training wall time is unknown once lost (nan).
-    assert {k: v for k, v in after[0].items() if k != "wall_s"} == {
-        k: v for k, v in rows[0].items() if k != "wall_s"}
-    assert after[0]["wall_s"] == "nan" and float(after[2]["wall_s"]) > float(rows[1]["wall_s"])
+    # The same validation row; its training wall time and phases are unknown once lost (nan).
+    timed = ("wall_s", *PHASE_COLUMNS)
+    assert {k: v for k, v in after[0].items() if k not in timed} == {
+        k: v for k, v in rows[0].items() if k not in timed}
+    assert all(after[0][k] == "nan" for k in timed)
+    for k in ("wall_s", "collect_s", "validate_s"):  # they go on from the first process's
+        assert float(after[2][k]) > float(rows[1][k]), k
+    # The resumed 1536-step row is written before that rollout's update: none yet in it.
+    assert float(after[2]["update_s"]) == float(rows[1]["update_s"])
 
 
 def test_resume_keeps_the_saved_budget_and_settings(tiny_run, tmp_path, capsys):
