@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from baselines.compensator import observation_rows, resolve_action_scale
-from baselines.dense import _dense
+from baselines.dense import dense
 from quad_env.envs.observation import OBS_BASE
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
 from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, TrackingTask
@@ -48,7 +48,8 @@ def _gru_gates(gi_t, gh_t, h_t, out_t):
     """Torch's GRU update from the gate pre-activations ``(3H, n)``: ``out_t (H, n)``.
 
     r = σ(i_r + h_r), z = σ(i_z + h_z), n = tanh(i_n + r·h_n), h' = (1 − z)·n + z·h, with
-    the C library's exp and tanh (the same bits on every x86-64 CPU).
+    the C library's exp and tanh (the same bits on every x86-64 CPU that runs glibc's
+    FMA builds of them, :mod:`baselines.dense`).
     """
     size = h_t.shape[0]
     for j in range(size):
@@ -91,12 +92,12 @@ class GRUWeights:
         h_t = np.ascontiguousarray(h.T)
         gi_t = np.empty((self.w_ih.shape[0], x_t.shape[1]))
         gh_t = np.empty_like(gi_t)
-        _dense(x_t, self.w_ih, self.b_ih, 0, gi_t)
-        _dense(h_t, self.w_hh, self.b_hh, 0, gh_t)
+        dense(x_t, self.w_ih, self.b_ih, 0, gi_t)
+        dense(h_t, self.w_hh, self.b_hh, 0, gh_t)
         new_t = np.empty_like(h_t)
         _gru_gates(gi_t, gh_t, h_t, new_t)
         out_t = np.empty((self.head_w.shape[0], x_t.shape[1]))
-        _dense(new_t, self.head_w, self.head_b, 0, out_t)
+        dense(new_t, self.head_w, self.head_b, 0, out_t)
         return out_t.T, new_t.T
 
     def to_json(self) -> dict[str, Any]:
