@@ -117,7 +117,7 @@ class Basis:
     def of_features(self, features: np.ndarray) -> np.ndarray:
         """φ of the :attr:`features` entries ``(..., len(features))`` → ``(..., h)``.
 
-        Through :func:`baselines.dense.forward` (no BLAS; the same bits on every x86-64 CPU),
+        Through :func:`baselines.dense.forward` (no BLAS; a fixed summation order),
         tanh after every layer.
         """
         lead = features.shape[:-1]

@@ -37,7 +37,7 @@ the rest to the IBS's integrators. The observer needs nothing the learned residu
 have: the ``extended`` observation (``quad_env.envs.task``) is offered to every contender. The
 kernel is plain arithmetic and ``sqrt`` (correctly rounded; α is computed once with the C
 library's ``expm1``), no numpy ufunc whose SIMD path depends on the CPU: the same actions bit
-for bit on every x86-64 machine.
+for bit on every x86-64 machine with glibc's FMA builds (docs/reproducibility.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Element-wise transcendental functions that give the same bits on every x86-64 CPU.
+"""Element-wise transcendental functions that give the same bits whatever numpy's SIMD width.
 
 numpy dispatches its float64 ``sin``, ``cos``, ``exp``, ``log``, ``tan``, ``arctan2``,
 ``power``, ``tanh`` … to SIMD code chosen for the CPU it runs on (AVX-512 SVML kernels, AVX2
@@ -11,6 +11,10 @@ are the model's own (:mod:`quad_env.physics.trig`: the same bits with every C li
 Arithmetic
 (``+ − × ÷``, ``sqrt``) is IEEE-exact in numpy and needs no wrapper (a hypotenuse is written
 √(a² + b²), not ``hypot``, whose results differ between C libraries).
+
+The C library's functions are themselves built per CPU: glibc runs FMA builds of ``exp``,
+``log``, ``atan2``, ``tanh`` … on CPUs with FMA and AVX2 and others elsewhere, whose last bits
+differ (docs/reproducibility.md): the same bits on every x86-64 CPU with FMA and AVX2.
 
 Every function takes array-likes (broadcast against each other) and returns a float64 array of
 the broadcast shape. The test suite checks each against ``math`` (sin and cos against

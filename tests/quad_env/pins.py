@@ -19,17 +19,20 @@ Regenerate on purpose, after a change meant to move them, and say why in the com
     python -m tests.quad_env.pins --write rk4-5      # some
     python -m tests.quad_env.pins --check            # compare, print the differences
 
-Bit for bit on Linux x86-64 with glibc (any SIMD width: the path from a seed to an episode
-uses no CPU-dispatched numpy function, see quad_env.physics.portable, and the kernels do not fuse or
-reorder floating-point operations). Elsewhere (macOS, Windows, ARM) the C library's
-transcendental functions differ in the last bits: there the comparison uses
-:data:`PORTABLE_RTOL`.
+Bit for bit on Linux x86-64 with glibc on a CPU with FMA and AVX2 (any SIMD width for
+numpy and numba: the path from a seed to an episode uses no CPU-dispatched numpy function, see
+quad_env.physics.portable, and the kernels do not fuse or reorder floating-point operations;
+but glibc itself dispatches its transcendental functions per CPU, :func:`glibc_fma_variants`).
+Elsewhere (a CPU without FMA, macOS, Windows, ARM) the C library's transcendental functions
+differ in the last bits: there the comparison uses :data:`PORTABLE_RTOL`.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -45,10 +48,29 @@ PORTABLE_RTOL = 1e-6
 would still show)."""
 
 
+def glibc_fma_variants() -> bool:
+    """True where glibc runs the FMA builds of its ``exp``, ``log``, ``atan2``, ``tanh`` …
+
+    glibc picks a build of each of these per CPU (its x86-64 ifuncs: FMA where the CPU has
+    FMA and AVX2, else FMA4 or SSE2), and the builds differ in the last bits: with the FMA
+    ones masked (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA``) a closed-loop pin differs by
+    up to 8.5e-14. The references were made with the FMA builds (an AMD EPYC, Zen 3).
+    """
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line.split(":", 1)[1].split() for line in f
+                          if line.startswith("flags")), [])
+    except OSError:
+        return False
+    masked = set(re.findall(r"-([A-Za-z0-9]+?)(?:_Usable)?(?=[,:]|$)",
+                            os.environ.get("GLIBC_TUNABLES", "")))
+    return "fma" in flags and "avx2" in flags and not {"FMA", "AVX2"} & masked
+
+
 def exact_platform() -> bool:
-    """True where the references reproduce bit for bit: Linux x86-64 with glibc."""
+    """True where the references reproduce bit for bit: Linux x86-64 with glibc, FMA builds."""
     return (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
-            and platform.libc_ver()[0] == "glibc")
+            and platform.libc_ver()[0] == "glibc" and glibc_fma_variants())
 
 
 def plant_cases(n=256, seed=2026):

@@ -47,6 +47,20 @@ def test_every_pinned_output_is_finite_and_the_cases_cover_what_they_claim():
     assert np.abs(pins.load("closed-loop-air-turbulent")["turb"]).max() > 0
 
 
+@pytest.mark.parametrize(("tunables", "fma"), [
+    ("", True), ("glibc.malloc.check=3", True),
+    ("glibc.cpu.hwcaps=-AVX2_Usable,-FMA_Usable", False), ("glibc.cpu.hwcaps=-FMA", False),
+    ("glibc.cpu.hwcaps=-AVX512F:glibc.malloc.check=3", True)])
+def test_glibcs_fma_builds_masked_in_its_tunables_make_the_comparison_approximate(
+        monkeypatch, tunables, fma):
+    """glibc picks its exp/log/atan2/tanh builds by CPU; with the FMA ones masked (as on a CPU
+    without FMA) the pins are compared at PORTABLE_RTOL (``.ci/run`` runs the tier so)."""
+    if not pins.glibc_fma_variants():
+        pytest.skip("this CPU has no FMA builds to mask")
+    monkeypatch.setenv("GLIBC_TUNABLES", tunables)
+    assert pins.glibc_fma_variants() is fma
+
+
 def cpu_features_to_disable() -> list[str]:
     """numpy's dispatched SIMD targets this CPU has (turning them all off leaves the baseline)."""
     from numpy._core import _multiarray_umath as m
