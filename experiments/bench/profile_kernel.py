@@ -3,7 +3,8 @@
 ``python -m experiments.bench.profile_kernel`` — 1024 ``train`` vehicles a few control steps in;
 the reference and the IBS each evaluated block by block (LANES vehicles) on one thread, the
 plant's RK4 step through its block kernel on one thread, then the whole kernel on one thread
-and on all.
+and on all, without sensing and with the family's (noise, bias, latency: what the IBS flies
+on in every sensed family).
 Figures in docs/benchmarks.md ("Where the time goes"); as with ``quadfibs bench``, compare
 ratios within one run.
 """
@@ -110,19 +111,21 @@ def profile() -> dict[str, float]:
     out["plant RK4 step (4 derivatives), one thread"] = _best(lambda: _rk4_batch_serial(
         state, cmd, loop.plant, zeros, zeros, DT, REPS, crashed)) / (REPS * N) * 1e9
     substeps = loop.rates.substeps
-    for name, kernel in (("kernel, one thread", advance_serial),
-                         ("kernel, all threads", advance_parallel)):
-        copy = ClosedLoop(N, loop.params, loop.gains, loop.rates)
-        copy.reset(EpisodeSpec(loop.ref.copy(), loop.plant.copy(), loop.dist.copy(),
+    # The same episodes without sensing (the true state measured), then as the family draws
+    # them (the task's own loop: noise, bias, latency; `train` has sensing on every row).
+    unsensed = ClosedLoop(N, loop.params, loop.gains, loop.rates)
+    unsensed.reset(EpisodeSpec(loop.ref.copy(), loop.plant.copy(), loop.dist.copy(),
                                loop.state.copy()))
+    for label, lp in (("", unsensed), (", with the family's sensing", loop)):
+        for name, kernel in (("kernel, one thread", advance_serial),
+                             ("kernel, all threads", advance_parallel)):
+            def run(kernel=kernel, record=lp.record):
+                kernel(record)
 
-        def run(kernel=kernel, record=copy.record):
-            kernel(record)
-
-        out[f"{name} (per physics step)"] = _best(run, 5) / (substeps * N) * 1e9
+            out[f"{name}{label} (per physics step)"] = _best(run, 5) / (substeps * N) * 1e9
     return out
 
 
 if __name__ == "__main__":  # pragma: no cover
     for what, ns in profile().items():
-        print(f"{what:48s} {ns:8.1f} ns per vehicle")
+        print(f"{what:72s} {ns:8.1f} ns per vehicle")

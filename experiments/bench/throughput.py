@@ -114,8 +114,32 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
     rows.append({"what": "vector env + fuzzy", "n": n_vec,
                  "value": n_vec * vec_steps * venv.unwrapped.dt / t,
                  "unit": "simulated s / wall s", "target": 1_000})
+    rows += _bench_resets(n_vec, repeats)
     rows += _bench_turbulence(quick, repeats)
     rows.append(_bench_training(quick))
+    return rows
+
+
+RESET_TARGET_S = 0.15
+"""Issue 35's target: a reset of 1024 ``train`` rows (sampling every episode) within this."""
+
+
+def _bench_resets(n: int, repeats: int) -> list[dict]:
+    """Episodes sampled and started per second by a reset of all ``n`` rows of the vector env.
+
+    Each timing is one ``reset(seed=…)`` (a new seed each time: every episode drawn anew).
+    """
+    import gymnasium as gym
+
+    rows = []
+    for scenario in ("train", "train-air"):
+        venv = gym.make_vec("QuadFIBS-v0", num_envs=n, scenario=scenario)
+        seeds = iter(range(1, 1 + repeats))
+        venv.reset(seed=0)
+        t = best_of(lambda venv=venv, seeds=seeds: venv.reset(seed=next(seeds)), repeats)
+        rows.append({"what": f"vector env reset, {scenario}", "n": n, "value": n / t,
+                     "unit": "episodes/s", "target": round(n / RESET_TARGET_S)})
+        venv.close()
     return rows
 
 

@@ -518,6 +518,7 @@ def test_bench_quick_runs(tmp_path):
         ("full plant + RK4", 1), ("full plant + RK4", 1024),
         ("closed loop (plant + IBS + RK4)", 1), ("closed loop (plant + IBS + RK4)", 1024),
         ("gym.make env + fuzzy", 1), ("vector env + fuzzy", 1024),
+        ("vector env reset, train", 1024), ("vector env reset, train-air", 1024),
         ("vector env, zero action, airspeed wind", 1024),
         ("vector env, zero action, airspeed wind + Dryden turbulence", 1024),
         ("throughput with turbulence / without", 1024),
