@@ -34,6 +34,7 @@ from agents.checkpoints import (
 from agents.config import RESUME_OVERRIDABLE, TrainConfig, load_toml, resumed_config
 from agents.policy import save_weights
 from agents.validation import (
+    PHASES,
     append_eval_row,
     evaluate_during_training,
     export_selected,
@@ -57,12 +58,6 @@ def linear_schedule(initial: float):
         return initial * progress_remaining
 
     return schedule
-
-
-PHASES = ("collect", "update", "validate")
-"""Where a run's wall time goes, eval.csv's ``collect_s``, ``update_s``, ``validate_s``
-(seconds so far, resumes included; set-up and checkpoint writing are ``wall_s`` minus their
-sum): SB3's rollout collection without the validation inside it, PPO's update, validation."""
 
 
 class BatchedPPO(PPO):
@@ -109,9 +104,7 @@ class BatchedPPO(PPO):
             self._validate_inside += seconds
 
     def phase_seconds(self) -> dict[str, float]:
-        """:data:`PHASES` seconds of this process so far (collection without validation)."""
-        if not hasattr(self, "_collect_wall"):  # a loaded model: SB3 calls _setup_model too
-            self._phase_reset()
+        """:data:`agents.validation.PHASES` seconds of this process so far."""
         collect = self._collect_wall - self._validate_inside
         if self._collecting_since is not None:
             collect += time.perf_counter() - self._collecting_since

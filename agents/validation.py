@@ -24,7 +24,7 @@ from quad_env.io import atomic_write_text
 from quad_env.runs.metrics import PAPER_T_SKIP
 from quad_env.runs.rollout import rollout
 
-__all__ = ["REFERENCES", "SELECTED", "SELECTION_RULE", "append_eval_row",
+__all__ = ["PHASES", "PHASE_COLUMNS", "REFERENCES", "SELECTED", "SELECTION_RULE", "append_eval_row",
            "evaluate_during_training", "export_selected", "read_eval_rows", "reference_scores",
            "select_checkpoint", "validate_missing"]
 
@@ -48,8 +48,12 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
 
 
-PHASE_COLUMNS = ("collect_s", "update_s", "validate_s")
-"""eval.csv's optional columns: where the run's wall time went (agents.train.PHASES)."""
+PHASES = ("collect", "update", "validate")
+"""Where a run's wall time goes (:class:`agents.train.BatchedPPO` times them): SB3's rollout
+collection without the validation inside it, PPO's update, validation; set-up and checkpoint
+writing are ``wall_s`` minus their sum."""
+PHASE_COLUMNS = tuple(f"{p}_s" for p in PHASES)
+"""eval.csv's phase columns (seconds so far, resumes included; absent in older runs)."""
 
 REFERENCES = ("zero", "fuzzy", "dob", "dob-imu")
 """The hand-designed lines of a learning curve: bare IBS, the paper's fuzzy, the observers

@@ -30,8 +30,6 @@ from typing import Any
 from agents.config import TrainConfig, load_toml
 from quad_env.io import atomic_write_json, atomic_write_text
 
-PHASES = ("collect", "update", "validate")  # agents.train.PHASES, eval.csv's <phase>_s
-
 
 def _rows(run: Path) -> list[dict[str, float]]:
     from agents.validation import read_eval_rows
@@ -50,6 +48,8 @@ def phase_split(rows: list[dict[str, float]]) -> dict[str, float]:
 
     NaN where the run's eval.csv has no phase columns (runs before they existed).
     """
+    from agents.validation import PHASES
+
     end = rows[-1]
     out = {k: end.get(f"{k}_s", float("nan")) for k in PHASES}
     out["other"] = end["wall_s"] - sum(out.values())
@@ -87,7 +87,7 @@ def compare(runs: dict[str, dict[int, list[dict[str, float]]]]) -> dict[str, Any
             **{k: _mean(r[k] for r in runs_)
                for k in ("steps_per_s", "best_score_3d", "best_by_equal_wall")},
             "phases_s": {k: _mean(r["phases_s"][k] for r in runs_)
-                         for k in (*PHASES, "other")}}
+                         for k in next(iter(runs_))["phases_s"]}}
     common = sorted(set.intersection(*({int(r["steps"]) for r in rows} for rows in every)))
     out["at_equal_steps"] = [
         {"steps": s, **{label: _mean(next(r["score_3d"] for r in rows if int(r["steps"]) == s)
@@ -114,7 +114,7 @@ def markdown(result: dict[str, Any]) -> str:
 
         lines.append(f"| {k} | {', '.join(seeds)} | {r['steps_per_s']:,.0f} "
                      f"({each('steps_per_s', ',.0f')}) | "
-                     + " / ".join(f"{ph[p]:.0f}" for p in (*PHASES, "other"))
+                     + " / ".join(f"{v:.0f}" for v in ph.values())
                      + f" | {r['best_score_3d']:.4f} ({each('best_score_3d', '.3f')}) | "
                      f"{r['best_by_equal_wall']:.4f} ({each('best_by_equal_wall', '.3f')}) |")
     if result["at_equal_steps"]:
