@@ -61,9 +61,10 @@ from quad_env.physics.params import (
     pack_plant,
 )
 from quad_env.physics.sensing import (
+    FLOWN,
     HISTORY,
     MEAS,
-    MS,
+    MEASURED_STATE,
     SE,
     SENSE_SIZE,
     estimator_noise,
@@ -72,7 +73,7 @@ from quad_env.physics.sensing import (
     measure_flown,
     record_truth,
     start_sample,
-    truth_into,
+    truths_into,
 )
 
 STATUS_OK, STATUS_CRASHED, STATUS_NONFINITE = 0, 1, 2
@@ -117,18 +118,8 @@ def _measured_block(s, rows, sense, hist, steps, running, sm, zs, sample, n):
         r = rows[v]
         if running[v] and sense[r, SE.ON] != 0.0:
             measure_flown(sense[r], hist[r], steps[v], zs[v], sample)
-            sm[S.X, v] = sample[MS.POSITION]
-            sm[S.Y, v] = sample[MS.POSITION + 1]
-            sm[S.Z, v] = sample[MS.POSITION + 2]
-            sm[S.DX, v] = sample[MS.VELOCITY]
-            sm[S.DY, v] = sample[MS.VELOCITY + 1]
-            sm[S.DZ, v] = sample[MS.VELOCITY + 2]
-            sm[S.PHI, v] = sample[MS.ATTITUDE]
-            sm[S.THETA, v] = sample[MS.ATTITUDE + 1]
-            sm[S.PSI, v] = sample[MS.ATTITUDE + 2]
-            sm[S.DPHI, v] = sample[MS.RATE]
-            sm[S.DTHETA, v] = sample[MS.RATE + 1]
-            sm[S.DPSI, v] = sample[MS.RATE + 2]
+            for j in range(FLOWN):
+                sm[MEASURED_STATE[j], v] = sample[j]
 
 
 @kernel
@@ -191,8 +182,8 @@ def _advance_block(b, lp):
     sm = np.empty((STATE_SIZE, LANES))
     vel_before = np.empty((3, LANES))
     sample = np.empty(MEAS_SIZE)
+    truths = np.empty((MEAS_SIZE, LANES))
     zs = np.empty((LANES, MEAS_SIZE))
-    rot = np.empty((3, 3))
     for v in range(lanes):
         r = rows[v]
         load_column(state[r], s, v)
@@ -238,6 +229,8 @@ def _advance_block(b, lp):
                 s[S.DZ, v]
         for _ in range(n_rk4):
             rk4_block(s, cmd, p, loads, dt / n_rk4, rk4_work, lanes, crashed)
+        if sensed:  # every lane's true sample (a vectorised loop), kept where sensing is on
+            truths_into(s, vel_before, dt, p[P.G], truths, lanes)
         for v in range(lanes):
             if not running[v]:
                 continue
@@ -256,8 +249,9 @@ def _advance_block(b, lp):
                 n_running -= 1
                 store_column(s, v, state[rows[v]])
             elif sense[rows[v], SE.ON] != 0.0:
-                truth_into(s, v, vel_before, dt, p[P.G, v], sample, rot)
-                record_truth(hist[rows[v]], steps[v], sample)
+                record_truth(hist[rows[v]], steps[v], truths, v)
+    if not sensed:  # the observation's true sample of the period's last physics step
+        truths_into(s, vel_before, dt, p[P.G], truths, lanes)
     for v in range(lanes):
         r = rows[v]
         if running[v]:
@@ -267,7 +261,8 @@ def _advance_block(b, lp):
             if sense[r, SE.ON] != 0.0:
                 measure(sense[r], hist[r], steps[v], n_sub, meas[r], zs[v])
             else:
-                truth_into(s, v, vel_before, dt, p[P.G, v], meas[r], rot)
+                for j in range(MEAS_SIZE):
+                    meas[r, j] = truths[j, v]
         store_column(ig, v, integ[r])
         for i in range(4):
             u_out[r, i] = u_app[i, v]

@@ -87,20 +87,24 @@ DESIGN_MODEL = float(PlantModel.DESIGN)
 """The packed plant's model code for the design model (compiled in as a constant)."""
 
 @inline
-def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
-    """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected) into ``out (3, 3)``."""
+def rotation_entries(phi: float, theta: float, psi: float):
+    """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected), entries R00 … R22.
+
+    In registers, so that a loop over lanes vectorises.
+    """
     sf, cf = sincos(phi)
     st, ct = sincos(theta)
     sp, cp = sincos(psi)
-    out[0, 0] = ct * cp
-    out[0, 1] = sf * st * cp - cf * sp
-    out[0, 2] = cf * st * cp + sf * sp
-    out[1, 0] = ct * sp
-    out[1, 1] = cf * cp + sf * st * sp
-    out[1, 2] = cf * st * sp - sf * cp
-    out[2, 0] = -st
-    out[2, 1] = sf * ct
-    out[2, 2] = cf * ct
+    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
+            ct * sp, cf * cp + sf * st * sp, cf * st * sp - sf * cp,
+            -st, sf * ct, cf * ct)
+
+
+@inline
+def rotation_row(phi: float, theta: float, psi: float, out: np.ndarray) -> None:
+    """:func:`rotation_entries` into ``out (3, 3)``."""
+    (out[0, 0], out[0, 1], out[0, 2], out[1, 0], out[1, 1], out[1, 2],
+     out[2, 0], out[2, 1], out[2, 2]) = rotation_entries(phi, theta, psi)
 
 
 @inline

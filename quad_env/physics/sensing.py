@@ -29,7 +29,7 @@ import numpy as np
 from quad_env.jit import inline
 from quad_env.layout import Field, Layout
 from quad_env.physics.disturbance.kind import Domain, Kind
-from quad_env.physics.dynamics import S, rotation_row
+from quad_env.physics.dynamics import S, rotation_entries
 from quad_env.physics.noise import KEY_LIMIT, gaussian_pair
 
 HISTORY = 64
@@ -160,37 +160,38 @@ def latency_steps(sense: np.ndarray, physics_dt: float) -> np.ndarray:
 
 
 # --- the loop side: the compiled measurement ----------------------------------------------------
-@inline
-def truth_into(s, v, vel_before, h, g, out, rot):
-    """What lane ``v`` of a block ``s (20, lanes)`` truly is, as a measurement row ``out (15,)``.
-
-    The accelerometer's specific force is the mean acceleration over the physics step that
-    ended here, ``(v − vel_before)/h`` [m/s²], plus g e_z, in the body frame. ``rot (3, 3)``
-    is scratch (the rotation matrix), passed in so that the hot loop allocates nothing.
-    """
-    out[MS.POSITION] = s[S.X, v]
-    out[MS.POSITION + 1] = s[S.Y, v]
-    out[MS.POSITION + 2] = s[S.Z, v]
-    out[MS.VELOCITY] = s[S.DX, v]
-    out[MS.VELOCITY + 1] = s[S.DY, v]
-    out[MS.VELOCITY + 2] = s[S.DZ, v]
-    out[MS.ATTITUDE] = s[S.PHI, v]
-    out[MS.ATTITUDE + 1] = s[S.THETA, v]
-    out[MS.ATTITUDE + 2] = s[S.PSI, v]
-    out[MS.RATE] = s[S.DPHI, v]
-    out[MS.RATE + 1] = s[S.DTHETA, v]
-    out[MS.RATE + 2] = s[S.DPSI, v]
-    ax = (s[S.DX, v] - vel_before[0, v]) / h
-    ay = (s[S.DY, v] - vel_before[1, v]) / h
-    az = (s[S.DZ, v] - vel_before[2, v]) / h + g
-    rotation_row(s[S.PHI, v], s[S.THETA, v], s[S.PSI, v], rot)
-    for a in range(3):  # Rᵀ (a + g e_z)
-        out[MS.ACCEL + a] = rot[0, a] * ax + rot[1, a] * ay + rot[2, a] * az
-
-
 FLOWN = 12
 """Entries of a measurement the IBS reads: position, velocity, attitude and the gyro (it takes
 the rotor speeds from the ESCs; the accelerometer is only observed)."""
+MEASURED_STATE = np.array([S.X, S.Y, S.Z, S.DX, S.DY, S.DZ, S.PHI, S.THETA, S.PSI,
+                           S.DPHI, S.DTHETA, S.DPSI], dtype=np.int64)
+"""The state entry each of the first :data:`FLOWN` entries of a measurement is of."""
+
+@inline
+def truths_into(s, vel_before, h, g, out, n):
+    """What lanes ``0…n−1`` of a block ``s (20, lanes)`` truly are, into ``out (15, lanes)``.
+
+    One loop over the lanes that vectorises (no call in it).
+
+    The accelerometer's specific force is the mean acceleration over the physics step that
+    ended here, ``(v − vel_before)/h`` [m/s²], plus g e_z (``g (lanes,)`` [m/s²]), in the body
+    frame: Rᵀ (a + g e_z).
+    """
+    for j in range(FLOWN):
+        row = MEASURED_STATE[j]
+        for v in range(n):
+            out[j, v] = s[row, v]
+    for v in range(n):
+        ax = (s[S.DX, v] - vel_before[0, v]) / h
+        ay = (s[S.DY, v] - vel_before[1, v]) / h
+        az = (s[S.DZ, v] - vel_before[2, v]) / h + g[v]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(
+            s[S.PHI, v], s[S.THETA, v], s[S.PSI, v])
+        out[MS.ACCEL, v] = r00 * ax + r10 * ay + r20 * az
+        out[MS.ACCEL + 1, v] = r01 * ax + r11 * ay + r21 * az
+        out[MS.ACCEL + 2, v] = r02 * ax + r12 * ay + r22 * az
+
+
 
 
 @inline
@@ -248,11 +249,11 @@ def measure(sense, hist, step, n_sub, out, z):
 
 
 @inline
-def record_truth(hist, step, sample):
-    """Keep ``sample (15,)`` as step ``step`` of a vehicle's history ``hist (HISTORY, 15)``."""
+def record_truth(hist, step, truths, v):
+    """Keep column ``v`` of ``truths (15, lanes)`` as step ``step`` of ``hist (HISTORY, 15)``."""
     slot = step % HISTORY
     for j in range(MEAS_SIZE):
-        hist[slot, j] = sample[j]
+        hist[slot, j] = truths[j, v]
 
 
 @inline
