@@ -78,7 +78,8 @@ class BatchedPPO(PPO):
         self._phase_reset()
 
     def _phase_reset(self) -> None:
-        self._collect_wall = self._update_wall = self._validate_inside = self._validate = 0.0
+        # _paused: seconds inside a collection spent validating or writing checkpoints.
+        self._collect_wall = self._update_wall = self._paused = self._validate = 0.0
         self._collecting_since: float | None = None
 
     def collect_rollouts(self, *args, **kwargs):
@@ -98,14 +99,18 @@ class BatchedPPO(PPO):
             self._update_wall += time.perf_counter() - t0
 
     def add_validation(self, seconds: float) -> None:
-        """Count ``seconds`` of validation (inside a rollout's collection or after the run)."""
+        """Count ``seconds`` of validation (inside a rollout's collection or outside it)."""
         self._validate += seconds
+        self.add_pause(seconds)
+
+    def add_pause(self, seconds: float) -> None:
+        """Take ``seconds`` spent on something else (a checkpoint) out of the collection."""
         if self._collecting_since is not None:
-            self._validate_inside += seconds
+            self._paused += seconds
 
     def phase_seconds(self) -> dict[str, float]:
         """:data:`agents.validation.PHASES` seconds of this process so far."""
-        collect = self._collect_wall - self._validate_inside
+        collect = self._collect_wall - self._paused
         if self._collecting_since is not None:
             collect += time.perf_counter() - self._collecting_since
         return {"collect": collect, "update": self._update_wall, "validate": self._validate}
@@ -212,10 +217,14 @@ def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], cl
         def save(self) -> None:
             norm = self.model.get_vec_normalize_env()
             steps = self.num_timesteps
+            t0 = time.perf_counter()
             save_checkpoint(self.model, norm, out, cfg, steps)
+            self.model.add_pause(time.perf_counter() - t0)  # checkpoint writing: "other"
             row = _validated(self.model, norm, cfg, clock, phases)
             row["steps"] = steps
+            t0 = time.perf_counter()
             append_eval_row(out / "eval.csv", row, references)
+            self.model.add_pause(time.perf_counter() - t0)
             for k, v in row.items():
                 if k != "steps":
                     self.logger.record(f"eval/{k}", v)
@@ -282,7 +291,9 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
         print(f"PPO trains in whole rollouts of {cfg.n_steps * cfg.n_envs:,} steps: this run "
               f"ends at {end:,} steps (budget {cfg.total_timesteps:,})", file=sys.stderr)
     if resume and checkpoints:
+        t0 = time.perf_counter()
         late = validate_missing(out, cfg, references)
+        model.add_validation(time.perf_counter() - t0)
         if late:
             print(f"validated checkpoint(s) at {', '.join(f'{s:,}' for s in late)} steps, "
                   "which had no eval.csv row (the run stopped before writing it)",

@@ -50,8 +50,9 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
 
 PHASES = ("collect", "update", "validate")
 """Where a run's wall time goes (:class:`agents.train.BatchedPPO` times them): SB3's rollout
-collection without the validation inside it, PPO's update, validation; set-up and checkpoint
-writing are ``wall_s`` minus their sum."""
+collection without the validation and checkpoint writing inside it, PPO's update, validation
+(a resume's late validations included); set-up and checkpoint writing are ``wall_s`` minus
+their sum."""
 PHASE_COLUMNS = tuple(f"{p}_s" for p in PHASES)
 """eval.csv's phase columns (seconds so far, resumes included; absent in older runs)."""
 

@@ -121,7 +121,8 @@ def run_bench(quick: bool = False, repeats: int = 3) -> list[dict]:
 
 
 RESET_TARGET_S = 0.15
-"""Issue 35's target: a reset of 1024 ``train`` rows (sampling every episode) within this."""
+"""Issue 35's target [s] for a reset of 1024 rows (every episode sampled anew); the bench's
+reset rows hold both families to it, as episodes per second (1024 / 0.15 s)."""
 
 
 def _bench_resets(n: int, repeats: int) -> list[dict]:

@@ -166,11 +166,11 @@ def main(argv: list[str] | None = None) -> int:
     for flag, value in (("--steps", args.steps), ("--checkpoint-every", args.checkpoint_every)):
         if value is not None and value < 1:
             p.error(f"{flag} {value}: valid: an integer >= 1")
+    if args.seeds is not None and (len(set(args.seeds)) != len(args.seeds)
+                                   or not all(0 <= s < 2**31 for s in args.seeds)):
+        p.error(f"--seeds {args.seeds}: valid: distinct integers in [0, 2**31)")
     from agents.train import train
 
-    if args.seeds is not None and (len(set(args.seeds)) != len(args.seeds)
-                                   or min(args.seeds) < 0):
-        p.error(f"--seeds {args.seeds}: valid: distinct integers >= 0")
     cfgs = {}
     for label, path in zip(labels, args.configs, strict=True):
         try:

@@ -88,7 +88,7 @@ DESIGN_MODEL = float(PlantModel.DESIGN)
 
 @inline
 def rotation_entries(phi: float, theta: float, psi: float):
-    """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected), entries R00 … R22.
+    """Body-to-world rotation R = Rz(ψ)·Ry(θ)·Rx(φ) (eq. 1 corrected), row by row: R00 … R22.
 
     In registers, so that a loop over lanes vectorises.
     """

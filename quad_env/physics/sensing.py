@@ -171,7 +171,8 @@ MEASURED_STATE = np.array([S.X, S.Y, S.Z, S.DX, S.DY, S.DZ, S.PHI, S.THETA, S.PS
 def truths_into(s, vel_before, h, g, out, n):
     """What lanes ``0…n−1`` of a block ``s (20, lanes)`` truly are, into ``out (15, lanes)``.
 
-    One loop over the lanes that vectorises (no call in it).
+    ``vel_before (3, lanes)``: the velocities [m/s] before the physics step of ``h`` [s] that
+    ended here. One loop over the lanes that vectorises (no call in it).
 
     The accelerometer's specific force is the mean acceleration over the physics step that
     ended here, ``(v − vel_before)/h`` [m/s²], plus g e_z (``g (lanes,)`` [m/s²]), in the body
@@ -190,8 +191,6 @@ def truths_into(s, vel_before, h, g, out, n):
         out[MS.ACCEL, v] = r00 * ax + r10 * ay + r20 * az
         out[MS.ACCEL + 1, v] = r01 * ax + r11 * ay + r21 * az
         out[MS.ACCEL + 2, v] = r02 * ax + r12 * ay + r22 * az
-
-
 
 
 @inline

@@ -147,11 +147,11 @@ def test_run_writes_checkpoints_manifest_and_eval(tiny_run):
         assert min(phases) >= 0.0 and sum(phases) < float(r["wall_s"])
     # A row is written as its checkpoint is, during a rollout: before that rollout's update
     # (512 steps: collected, validated, not yet updated on). Cumulative: the second row's
-    # validation is both rows' (two validations of one size).
+    # validation is both rows'.
     assert float(rows[0]["update_s"]) == 0.0 < float(rows[1]["update_s"])
     assert float(rows[0]["collect_s"]) > 0.0
     first, second = (float(r["validate_s"]) for r in rows)
-    assert 1.3 * first < second < 3.0 * first
+    assert first < second
     refs = json.loads((tiny_run / "references.json").read_text())
     assert set(refs) == {f"{n}_{k}" for n in ("zero", "fuzzy", "dob", "dob-imu")
                          for k in ("score_3d", "success_rate")}

@@ -18,6 +18,7 @@ Regenerate on purpose, after a change meant to move them, and say why in the com
     python -m tests.quad_env.pins --write            # every case
     python -m tests.quad_env.pins --write rk4-5      # some
     python -m tests.quad_env.pins --check            # compare, print the differences
+    python -m tests.quad_env.pins --check --exact    # bit for bit whatever the platform
 
 Bit for bit on Linux x86-64 with glibc on a CPU with FMA and AVX2 (any SIMD width for
 numpy and numba: the path from a seed to an episode uses no CPU-dispatched numpy function, see
@@ -54,7 +55,8 @@ def glibc_fma_variants() -> bool:
     glibc picks a build of each of these per CPU (its x86-64 ifuncs: FMA where the CPU has
     FMA and AVX2, else FMA4 or SSE2), and the builds differ in the last bits: with the FMA
     ones masked (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA``) a closed-loop pin differs by
-    up to 8.5e-14. The references were made with the FMA builds (an AMD EPYC, Zen 3).
+    up to 1.7e-13 and an episode's trim by 1.1e-16 (``--check --exact``). The references
+    were made with the FMA builds (an AMD EPYC, Zen 3).
     """
     try:
         with open("/proc/cpuinfo") as f:
@@ -252,9 +254,11 @@ def difference(expected: dict[str, np.ndarray], got: dict[str, np.ndarray],
     return None
 
 
-def check(case: str) -> str | None:
-    """:func:`difference` of ``case`` against its reference, at this platform's tolerance."""
-    return difference(load(case), CASES[case](), 0.0 if exact_platform() else PORTABLE_RTOL)
+def check(case: str, exact: bool | None = None) -> str | None:
+    """:func:`difference` of ``case`` against its reference, at this platform's tolerance
+    (``exact``: bit for bit, or at :data:`PORTABLE_RTOL`, whatever the platform)."""
+    exact = exact_platform() if exact is None else exact
+    return difference(load(case), CASES[case](), 0.0 if exact else PORTABLE_RTOL)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -262,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--write", action="store_true", help="(re)write the references")
     mode.add_argument("--check", action="store_true", help="compare against the references")
+    parser.add_argument("--exact", action="store_true",
+                        help="with --check: bit for bit, even where this platform is compared "
+                        "at PORTABLE_RTOL (to see how far another C library's builds land)")
     parser.add_argument("cases", nargs="*", help=f"default: every case ({', '.join(CASES)})")
     args = parser.parse_args(argv)
     unknown = [c for c in args.cases if c not in CASES]
@@ -272,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.write:
             print(f"wrote {write(case)}")
             continue
-        diff = check(case)
+        diff = check(case, exact=True if args.exact else None)
         failed += diff is not None
         print(f"{case}: {'same' if diff is None else diff}")
     return 1 if failed else 0

@@ -56,7 +56,7 @@ def test_glibcs_fma_builds_masked_in_its_tunables_make_the_comparison_approximat
     """glibc picks its exp/log/atan2/tanh builds by CPU; with the FMA ones masked (as on a CPU
     without FMA) the pins are compared at PORTABLE_RTOL (``.ci/run`` runs the tier so)."""
     if not pins.glibc_fma_variants():
-        pytest.skip("this CPU has no FMA builds to mask")
+        pytest.skip("glibc's FMA builds are not in use here (no FMA or AVX2, or masked)")
     monkeypatch.setenv("GLIBC_TUNABLES", tunables)
     assert pins.glibc_fma_variants() is fma
 

@@ -49,4 +49,4 @@ def test_bad_labels_fail_in_one_line(capsys):
     assert "one distinct label per config" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         trainer.main(["--configs", "a.toml", "--seeds", "3", "3"])
-    assert "distinct integers >= 0" in capsys.readouterr().err
+    assert "distinct integers in [0, 2**31)" in capsys.readouterr().err

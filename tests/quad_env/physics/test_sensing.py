@@ -131,3 +131,28 @@ def test_latencies_beyond_the_history_are_refused_in_one_line():
     too_late[0, SE.IMU_DELAY] = 0.5
     with pytest.raises(ValueError, match="latencies must lie in"):
         latency_steps(too_late, 0.002)
+
+
+def test_a_blocks_true_samples_are_its_state_and_the_specific_force_in_the_body_frame():
+    """truths_into: position … rates copied by name, the accelerometer Rᵀ(a + g e_z) (scipy)."""
+    from scipy.spatial.transform import Rotation
+
+    from quad_env.physics.dynamics import STATE_SIZE, S
+    from quad_env.physics.sensing import MS, truths_into
+
+    lanes, h, g = 5, 0.002, 9.81
+    rng = np.random.default_rng(3)
+    s = rng.normal(size=(STATE_SIZE, lanes)) * 0.5
+    vel_before = s[[S.DX, S.DY, S.DZ]] - rng.normal(size=(3, lanes)) * h  # a ≈ N(0, 1) m/s²
+    out = np.full((15, lanes), np.nan)
+    truths_into(s, vel_before, h, np.full(lanes, g), out, lanes)
+    names = {MS.POSITION: (S.X, S.Y, S.Z), MS.VELOCITY: (S.DX, S.DY, S.DZ),
+             MS.ATTITUDE: (S.PHI, S.THETA, S.PSI), MS.RATE: (S.DPHI, S.DTHETA, S.DPSI)}
+    for start, rows in names.items():
+        for k, row in enumerate(rows):
+            assert np.array_equal(out[start + k], s[row])
+    for v in range(lanes):
+        acc = (s[[S.DX, S.DY, S.DZ], v] - vel_before[:, v]) / h + [0.0, 0.0, g]
+        rot = Rotation.from_euler("ZYX", [s[S.PSI, v], s[S.THETA, v], s[S.PHI, v]])
+        np.testing.assert_allclose(out[MS.ACCEL:MS.ACCEL + 3, v], rot.inv().apply(acc),
+                                   rtol=1e-12, atol=1e-12)
