@@ -34,7 +34,7 @@ from agents.checkpoints import (
 from agents.config import RESUME_OVERRIDABLE, TrainConfig, load_toml, resumed_config
 from agents.policy import save_weights
 from agents.validation import (
-    PHASES,
+    PHASE_COLUMNS,
     append_eval_row,
     evaluate_during_training,
     export_selected,
@@ -167,22 +167,24 @@ def _progress_bar(end: int):
     return Bar()
 
 
-def _wall_clock(out: Path):
-    """Seconds of training so far, resumes included: a run's ``wall_s`` column (eval.csv)."""
-    before = [float(r.get("wall_s", "nan")) for r in read_eval_rows(out / "eval.csv")]
-    before = max((w for w in before if w == w), default=0.0)
-    t0 = time.perf_counter()
-    return lambda: before + time.perf_counter() - t0
+def _seconds_before(out: Path) -> dict[str, float]:
+    """Seconds of this run's earlier processes (resumes), by eval.csv column.
 
-
-def _phase_clock(out: Path) -> dict[str, float]:
-    """The phase seconds of earlier processes of this run (eval.csv), to add to."""
+    ``wall_s`` and the phase columns, each its largest value so far (0 for a new run, or for
+    a column an older file lacks).
+    """
     rows = read_eval_rows(out / "eval.csv")
     before = {}
-    for k in PHASES:
-        seen = [float(r.get(f"{k}_s") or "nan") for r in rows]
-        before[k] = max((v for v in seen if v == v), default=0.0)
+    for column in ("wall_s", *PHASE_COLUMNS):
+        seen = [float(r.get(column) or "nan") for r in rows]
+        before[column] = max((v for v in seen if v == v), default=0.0)
     return before
+
+
+def _wall_clock(before: float):
+    """Seconds of training so far, ``before`` (earlier processes) included: ``wall_s``."""
+    t0 = time.perf_counter()
+    return lambda: before + time.perf_counter() - t0
 
 
 def _validated(model, norm, cfg: TrainConfig, clock, before: dict[str, float]) -> dict:
@@ -192,11 +194,11 @@ def _validated(model, norm, cfg: TrainConfig, clock, before: dict[str, float]) -
     model.add_validation(time.perf_counter() - t0)
     row["wall_s"] = round(clock(), 3)
     for k, v in model.phase_seconds().items():
-        row[f"{k}_s"] = round(before[k] + v, 3)
+        row[f"{k}_s"] = round(before[f"{k}_s"] + v, 3)
     return row
 
 
-def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], clock, phases):
+def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], clock, before):
     """The SB3 callback that checkpoints and validates (a closure over the run's config)."""
     class CheckpointEvalCallback(callbacks.BaseCallback):
         """Every ``checkpoint_every`` steps: checkpoint, manifest, held-out evaluation."""
@@ -220,7 +222,7 @@ def _make_callback(cfg: TrainConfig, out: Path, references: dict[str, float], cl
             t0 = time.perf_counter()
             save_checkpoint(self.model, norm, out, cfg, steps)
             self.model.add_pause(time.perf_counter() - t0)  # checkpoint writing: "other"
-            row = _validated(self.model, norm, cfg, clock, phases)
+            row = _validated(self.model, norm, cfg, clock, before)
             row["steps"] = steps
             t0 = time.perf_counter()
             append_eval_row(out / "eval.csv", row, references)
@@ -259,7 +261,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
                          "choose a new folder")
     torch.set_num_threads(cfg.torch_threads)
     out.mkdir(parents=True, exist_ok=True)
-    clock = _wall_clock(out)
+    before = _seconds_before(out)
+    clock = _wall_clock(before["wall_s"])
     tb = str(out / "tb")
     if resume and checkpoints:
         steps, zip_path = checkpoints[-1]
@@ -298,8 +301,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
             print(f"validated checkpoint(s) at {', '.join(f'{s:,}' for s in late)} steps, "
                   "which had no eval.csv row (the run stopped before writing it)",
                   file=sys.stderr)
-    phases = _phase_clock(out)
-    callback = _make_callback(cfg, out, references, clock, phases)
+    callback = _make_callback(cfg, out, references, clock, before)
     if remaining > 0:
         try:
             callbacks = [callback, _progress_bar(end)] if cfg.progress else [callback]
@@ -317,7 +319,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False,
     saved = list_checkpoints(out)
     if not saved or saved[-1][0] != model.num_timesteps:
         save_checkpoint(model, norm, out, cfg, model.num_timesteps)
-        row = _validated(model, norm, cfg, clock, phases)
+        row = _validated(model, norm, cfg, clock, before)
         row["steps"] = model.num_timesteps
         append_eval_row(out / "eval.csv", row, references)
     policy, _ = save_weights(model, norm, out / "policy.pt", cfg.observation,
