@@ -12,9 +12,15 @@ Tables:
 * ``scores`` — per family, each contender's mean failure-aware score [m] and success rate
   on the test stream (the lowest score in bold).
 * ``learned`` — per family, the learned-against-hand-designed pairs of
-  :data:`LEARNED_PAIRS`: the paired mean difference [m] with its 95 % interval
-  (:func:`experiments.evaluation.stats.paired_score_difference`) on both streams, and
-  whether it is a finding on both (the whole interval on one side of 0 on each).
+  :data:`LEARNED_PAIRS`, in the two-part verdict (:mod:`experiments.evaluation.verdict`):
+  the success difference [points] and the tracking difference over the episodes both
+  completed [mm] on both streams, each part's word and the pair's, bold where both streams
+  agree.
+
+Prose claims carry their verdict as a tag the check reads: ``<!-- verdict: FAMILY A B
+PART=WORD -->`` (PART one of ``safety``, ``tracking``, ``verdict``) states that the pair's
+PART is WORD on both streams; :func:`wrong_claims` names every tag the committed files do not
+bear out, so a sentence's words cannot outlive its numbers.
 """
 
 from __future__ import annotations
@@ -74,50 +80,84 @@ def scores_table(summary: Sequence[dict[str, Any]], families: Sequence[str] = FA
     return "\n".join(lines) + "\n"
 
 
-def _interval(rec: dict[str, Any] | None) -> str:
+def _word(rec: dict[str, Any] | None, part: str) -> str | None:
+    return None if rec is None else rec[part]
+
+
+def both_streams(test: dict[str, Any] | None, repl: dict[str, Any] | None, part: str) -> str:
+    """A part's word over both streams: bold where they agree on a finding, else each's."""
+    wt, wr = _word(test, part), _word(repl, part)
+    if wt is None or wr is None:
+        return "–"
+    if wt == wr:
+        return wt if wt == "not distinguishable" else f"**{wt}**"
+    return f"{wt} / {wr}"
+
+
+def _points(rec: dict[str, Any] | None) -> str:
     if rec is None:
         return "–"
-    lo, hi = rec["score_3d_diff_mean_ci95"]
-    return f"{rec['score_3d_diff_mean']:+.3f} [{_m(lo)}, {_m(hi)}]"
+    lo, hi = rec["success_rate_diff_ci95"]
+    return (f"{100 * rec['success_rate_diff']:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+            if lo is not None else f"{100 * rec['success_rate_diff']:+.1f}")
 
 
-def verdict(test: dict[str, Any] | None, repl: dict[str, Any] | None) -> str:
-    """The verdict of a pair over both streams.
+def _mm(rec: dict[str, Any] | None) -> str:
+    if rec is None or rec["tracking_diff_mean"] is None:
+        return "–"
+    lo, hi = rec["tracking_diff_mean_ci95"]
+    d = 1000 * rec["tracking_diff_mean"]
+    return f"{d:+.1f} [{1000 * lo:+.1f}, {1000 * hi:+.1f}]" if lo is not None else f"{d:+.1f}"
 
-    ``better`` / ``worse`` on both when the interval is on one side of 0 on each stream, ``not
-    distinguishable`` when it holds 0 on both, else each stream's side.
-    """
-    sides = []
-    for rec in (test, repl):
-        if rec is None or None in rec["score_3d_diff_mean_ci95"]:
-            return "–"
-        lo, hi = rec["score_3d_diff_mean_ci95"]
-        sides.append("better" if hi < 0 else "worse" if lo > 0 else "open")
-    if sides[0] == sides[1] != "open":
-        return f"**{sides[0]}** on both"
-    if sides[0] == sides[1]:
-        return "not distinguishable"
-    return " / ".join(sides)
+
+def _index(recs: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str], dict[str, Any]]:
+    return {(r["scenario"], r["compensator"], r["against"]): r for r in recs}
 
 
 def learned_table(test: Sequence[dict[str, Any]], repl: Sequence[dict[str, Any]],
                   pairs: Sequence[tuple[str, str]] = LEARNED_PAIRS,
                   families: Sequence[str] = FAMILIES) -> str:
-    """Markdown: per family and pair, A − B [m] with its interval on both streams."""
-    def index(recs):
-        return {(r["scenario"], r["compensator"], r["against"]): r for r in recs}
-
-    t, r = index(test), index(repl)
-    lines = ["| family | A − B | test stream [m] | replication stream [m] | verdict |",
-             "|---|---|---|---|---|"]
+    """Markdown: per family and pair, both parts of A − B on both streams and the words."""
+    t, r = _index(test), _index(repl)
+    lines = ["| family | A − B | Δ success [pp], test / replication | safety | "
+             "Δ RMSE both completed [mm], test / replication | tracking | verdict |",
+             "|---|---|---|---|---|---|---|"]
     for fam in families:
         for a, b in pairs:
             key = (fam, a, b)
             if key not in t and key not in r:
                 continue
-            lines.append(f"| `{fam}` | `{a}` − `{b}` | {_interval(t.get(key))} | "
-                         f"{_interval(r.get(key))} | {verdict(t.get(key), r.get(key))} |")
+            tt, rr = t.get(key), r.get(key)
+            lines.append(f"| `{fam}` | `{a}` − `{b}` | {_points(tt)} / {_points(rr)} | "
+                         f"{both_streams(tt, rr, 'safety_verdict')} | {_mm(tt)} / {_mm(rr)} "
+                         f"| {both_streams(tt, rr, 'tracking_verdict')} | "
+                         f"{both_streams(tt, rr, 'verdict')} |")
     return "\n".join(lines) + "\n"
+
+
+CLAIM = re.compile(r"<!-- verdict: (?P<family>[\w-]+) (?P<a>[\w-]+) (?P<b>[\w-]+) "
+                   r"(?P<part>safety|tracking|verdict)=(?P<word>[\w -]+?) -->")
+"""A prose claim's tag: the pair's part has this word on both streams."""
+_PART_KEY = {"safety": "safety_verdict", "tracking": "tracking_verdict", "verdict": "verdict"}
+
+
+def wrong_claims(text: str, test: Path = TEST, repl: Path = REPLICATION) -> list[str]:
+    """Every verdict tag in ``text`` that either stream's ``paired.json`` does not bear out."""
+    streams = [_index(_load(test, "paired.json")), _index(_load(repl, "paired.json"))]
+    mirror = {"better": "worse", "worse": "better"}
+    bad = []
+    for m in CLAIM.finditer(text):
+        key, flip = (m["family"], m["a"], m["b"]), False
+        if key not in streams[0]:
+            key, flip = (m["family"], m["b"], m["a"]), True
+        words = []
+        for stream in streams:
+            rec = stream.get(key)
+            w = None if rec is None else rec[_PART_KEY[m["part"]]]
+            words.append(mirror.get(w, w) if flip else w)
+        if words != [m["word"], m["word"]]:
+            bad.append(f"{m[0]} (test: {words[0]}, replication: {words[1]})")
+    return bad
 
 
 TABLES: dict[str, Callable[[Path, Path], str]] = {
@@ -165,6 +205,11 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"{args.readme}: tables {', '.join(bad)} differ from {args.test} and "
               f"{args.replication}; regenerate with --write", file=sys.stderr)
+        return 1
+    wrong = wrong_claims(text, args.test, args.replication)
+    if wrong:
+        print(f"{args.readme}: claims the files do not bear out: " + "; ".join(wrong),
+              file=sys.stderr)
         return 1
     return 0
 

@@ -5,8 +5,11 @@ Scoring (docs/evaluation.md):
 * **Headline**: the failure-aware 3-D RMSE (:func:`quad_env.runs.metrics.failure_aware_rmse`)
   over *all* episodes, the same ones for every compensator; mean and IQM with 95 % bootstrap
   intervals (paired intervals for differences).
-* **Success** (the episode ran to its end): rate with a Wilson 95 % interval; paired
-  differences with an exact McNemar test.
+* **Success** (the episode ran to its end): rate with a Wilson 95 % interval.
+* **The two-part verdict of each pair** (:mod:`experiments.evaluation.verdict`): safety, the
+  paired success difference (exact McNemar, Newcombe's interval), and tracking, the paired
+  RMSE difference over the episodes both completed (bootstrap interval, t-test p), each
+  Holm-adjusted over the claims family, and the pair's word.
 * **Paired probability of improvement**: the share of the same episodes on which A scores
   better than B, with a bootstrap interval over episodes.
 * **Secondary**: tracking metrics over the episodes *every* compared compensator completed
@@ -22,7 +25,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from experiments.evaluation import stats
+from experiments.evaluation import stats, verdict
 from quad_env.runs.metrics import PAPER_T_SKIP
 from quad_env.runs.rollout import Rollout
 
@@ -93,64 +96,56 @@ def _count(reasons: Sequence[str]) -> dict[str, int]:
     return out
 
 
-def paired_record(a: Rollout, b: Rollout, n_boot: int = 2000,
-                  failure_scores: np.ndarray | None = None) -> dict:
-    """A against B on the same episodes: score differences, McNemar, P(A better).
+def paired_record(a: Rollout, b: Rollout, n_boot: int = 2000) -> dict:
+    """A against B on the same episodes: both parts of the verdict, the summary differences.
 
-    The mean difference's interval allows for failures the episodes did not show
-    (:func:`~experiments.evaluation.stats.paired_score_difference`, the failure cost bounded
-    by ``failure_scores``, the failed scores of every contender on the scenario); the IQM's is
-    the plain paired bootstrap, which failures in under a quarter of the pairs do not enter.
+    Safety and tracking (:func:`experiments.evaluation.verdict.parts`; the words come with
+    :func:`paired_records`), then the failure-aware mean difference as a summary, its
+    interval allowing for failures only where the pair shows one, at the pair's own failure
+    cost (:func:`~experiments.evaluation.stats.paired_score_difference`), and the IQM
+    difference with the plain paired bootstrap, which failures in under a quarter of the
+    pairs do not enter.
     """
     if a.scenario != b.scenario or not np.array_equal(a.seeds, b.seeds):
         raise ValueError("paired records need the same scenario and seeds for both rollouts")
     sa, sb = a.score(T_SKIP), b.score(T_SKIP)
     n = int(sa.size)
     d_mean = stats.paired_score_difference(sa, sb, a.completed, b.completed, a.error_limit,
-                                           n_boot=n_boot, failure_scores=failure_scores)
+                                           n_boot=n_boot)
     d_iqm = stats.paired_difference(sa, sb, "iqm", n_boot=n_boot)
     poi = stats.paired_probability_of_improvement(sa, sb, n_boot=n_boot)
-    mc = stats.mcnemar_exact(a.completed, b.completed)
     rec = {"scenario": a.scenario, "compensator": a.compensator, "against": b.compensator,
            "pairs": n, "unreliable": n < MIN_RELIABLE,
+           **verdict.parts(sa, sb, a.completed, b.completed, n_boot=n_boot),
            "score_3d_diff_mean": d_mean["estimate"],
            "score_3d_diff_mean_ci95": list(d_mean["ci95"]),
            "score_3d_diff_iqm": d_iqm["estimate"], "score_3d_diff_iqm_ci95": list(d_iqm["ci95"]),
            "probability_of_improvement": poi["estimate"],
-           "probability_of_improvement_ci95": list(poi["ci95"]),
-           "success_rate_diff": mc["success_diff"], "success_only_compensator": mc["a_only"],
-           "success_only_against": mc["b_only"], "mcnemar_p": mc["p_value"]}
-    both = a.completed & b.completed
-    ra, rb = a.metrics(T_SKIP)["rmse_3d"][both], b.metrics(T_SKIP)["rmse_3d"][both]
-    rec["both_completed"] = int(both.sum())
-    rec["both_completed_unreliable"] = int(both.sum()) < MIN_RELIABLE
-    if both.any():
-        d = stats.paired_difference(ra, rb, "mean", n_boot=n_boot)
-        rec["rmse_3d_both_completed_diff_mean"] = d["estimate"]
-        rec["rmse_3d_both_completed_diff_mean_ci95"] = list(d["ci95"])
-    else:
-        rec["rmse_3d_both_completed_diff_mean"] = math.nan
-        rec["rmse_3d_both_completed_diff_mean_ci95"] = NAN2
+           "probability_of_improvement_ci95": list(poi["ci95"])}
+    rec["both_completed_unreliable"] = rec["both_completed"] < MIN_RELIABLE
     return rec
 
 
-def paired_records(rolls: Mapping[tuple[str, str], Rollout], n_boot: int = 2000) -> list[dict]:
+def paired_records(rolls: Mapping[tuple[str, str], Rollout], n_boot: int = 2000,
+                   margin: float = verdict.MARGIN) -> list[dict]:
     """Each pair once per scenario: every compensator against each one listed before it.
 
-    For zero, fuzzy, ppo: fuzzy − zero, ppo − zero, ppo − fuzzy. Each record also carries
-    ``mcnemar_p_holm``: its McNemar p adjusted by Holm's method over every pair and scenario
-    of this comparison (the family a reader scans), beside the raw ``mcnemar_p``.
+    For zero, fuzzy, ppo: fuzzy − zero, ppo − zero, ppo − fuzzy. Each record carries the
+    two-part verdict (:func:`experiments.evaluation.verdict.judge`): Holm-adjusted p-values
+    of both parts over the claims family (each learned contender against each hand-designed
+    one on the randomised families), the words of each part and of the pair.
     """
+    margin = verdict.check_margin(margin)
     out = []
     names = list(dict.fromkeys(c for _, c in rolls))
+    randomised = {}
     for scen in dict.fromkeys(s for s, _ in rolls):
         here = [r for (s, _), r in rolls.items() if s == scen]
-        failed = np.concatenate([r.score(T_SKIP)[~r.completed] for r in here])
+        randomised[scen] = not here[0].deterministic and here[0].seeds.size > 1
         for i, a in enumerate(names):
             for b in names[:i]:
-                out.append(paired_record(rolls[(scen, a)], rolls[(scen, b)], n_boot, failed))
-    for rec, adjusted in zip(out, stats.holm([r["mcnemar_p"] for r in out]), strict=True):
-        rec["mcnemar_p_holm"] = float(adjusted)
+                out.append(paired_record(rolls[(scen, a)], rolls[(scen, b)], n_boot))
+    verdict.judge(out, randomised, margin)
     return out
 
 

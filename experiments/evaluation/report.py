@@ -16,6 +16,7 @@ from rich.table import Table
 from experiments.compensators import is_learned, label, report_pairs
 from experiments.evaluation.harm import harm_verdict
 from experiments.evaluation.records import MIN_RELIABLE, T_SKIP
+from experiments.evaluation.verdict import MARGIN, WORDS
 from quad_env.episodes.scenarios import BEYOND_SCENARIOS
 from quad_env.io import git_commit, package_versions
 
@@ -78,25 +79,36 @@ def summary_rows(records: Sequence[dict]) -> list[list[str]]:
     return rows
 
 
-PAIRED_COLUMNS = ("scenario", "compensator", "vs", "pairs", "Δ score mean [m]", "95% CI",
-                  "Δ score IQM [m]", "95% CI ", "P(better), paired", "95% CI  ",
-                  "Δ success [pp]", "McNemar p", "Δ RMSE both completed [m] (n)")
+PAIRED_COLUMNS = ("scenario", "compensator", "vs", "pairs", "Δ success [pp]", "95% CI",
+                  "McNemar p (Holm)", "Δ RMSE both completed [m] (n)", "95% CI ",
+                  "Δ RMSE IQM [m]", "t-test p (Holm)", "safety", "tracking", "verdict",
+                  "Δ score mean [m]", "95% CI  ", "P(better), paired")
+
+
+def _held(p: float | None, holm: float | None, in_family: bool) -> str:
+    """A raw p and, in the claims family, its Holm adjustment; elsewhere marked unadjusted."""
+    return f"{_p(p)} ({_p(holm)})" if in_family else f"{_p(p)} (unadj.)"
 
 
 def paired_rows(paired: Sequence[dict]) -> list[list[str]]:
     rows = []
     for p in paired:
-        u = p["unreliable"]
+        u, uc = p["unreliable"], p["both_completed_unreliable"]
+        lo, hi = p["success_rate_diff_ci95"]
         rows.append([p["scenario"], p["compensator"], p["against"], str(p["pairs"]),
+                     _pp(p["success_rate_diff"]),
+                     interval([None if lo is None else 100 * lo,
+                               None if hi is None else 100 * hi], 1, True, u),
+                     _held(p["mcnemar_p"], p["mcnemar_p_holm"], p["holm"]),
+                     f"{num(p['tracking_diff_mean'], 4, True)} "
+                     f"({p['both_completed']}{DAGGER if uc else ''})",
+                     interval(p["tracking_diff_mean_ci95"], 4, True, uc),
+                     num(p["tracking_diff_iqm"], 4, True),
+                     _held(p["tracking_p"], p["tracking_p_holm"], p["holm"]),
+                     p["safety_verdict"], p["tracking_verdict"], f"**{p['verdict']}**",
                      num(p["score_3d_diff_mean"], 4, True),
                      interval(p["score_3d_diff_mean_ci95"], 4, True, u),
-                     num(p["score_3d_diff_iqm"], 4, True),
-                     interval(p["score_3d_diff_iqm_ci95"], 4, True, u),
-                     num(p["probability_of_improvement"], 2),
-                     interval(p["probability_of_improvement_ci95"], 2, unreliable=u),
-                     _pp(p["success_rate_diff"]), _p(p["mcnemar_p"]),
-                     f"{num(p['rmse_3d_both_completed_diff_mean'], 4, True)} "
-                     f"({p['both_completed']}{DAGGER if p['both_completed_unreliable'] else ''})"])
+                     num(p["probability_of_improvement"], 2)])
     return rows
 
 
@@ -123,26 +135,37 @@ def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> lis
     return out
 
 
+_MIRROR = {"better": "worse", "worse": "better"}
+
+
 def _difference(pairs: dict, a: str, b: str) -> dict | None:
-    """The paired record of ``a − b`` (the stored one, or its mirror with signs flipped)."""
+    """The paired record of ``a − b`` (the stored one, or its mirror: signs and words flipped)."""
+    def words(p, flip):
+        return {k: (_MIRROR.get(p[k], p[k]) if flip else p[k])
+                for k in ("safety_verdict", "tracking_verdict", "verdict")}
+
     if (a, b) in pairs:
         p = pairs[(a, b)]
-        return {"d": p["score_3d_diff_mean"], "ci": tuple(p["score_3d_diff_mean_ci95"]),
-                "success": p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm")}
+        return {"d": p["tracking_diff_mean"], "ci": tuple(p["tracking_diff_mean_ci95"]),
+                "success": p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm"),
+                **words(p, False)}
     if (b, a) in pairs:
         p = pairs[(b, a)]
-        lo, hi = p["score_3d_diff_mean_ci95"]
-        return {"d": -p["score_3d_diff_mean"],
+        lo, hi = p["tracking_diff_mean_ci95"]
+        return {"d": -p["tracking_diff_mean"],
                 "ci": (None if hi is None else -hi, None if lo is None else -lo),
-                "success": -p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm")}
+                "success": -p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm"),
+                **words(p, True)}
     return None
 
 
 def _verdict(diff: dict) -> str:
-    lo, hi = diff["ci"]
-    if lo is None or hi is None:
-        return "not distinguishable"
-    return "better" if hi < 0 else "worse" if lo > 0 else "not distinguishable"
+    return diff["verdict"]
+
+
+def _parts(diff: dict) -> str:
+    """``safety W, tracking W'`` for a sentence."""
+    return f"safety {diff['safety_verdict']}, tracking {diff['tracking_verdict']}"
 
 
 def _join(items: Sequence[str]) -> str:
@@ -189,14 +212,15 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
                 continue
             lo, hi = diff["ci"]
             verdicts.setdefault(_verdict(diff), []).append(
-                f"{s} (vs {label(best)}: {num(diff['d'], 3, True)} m "
-                f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
+                f"{s} (vs {label(best)}: {_pp(diff['success'])} success, "
+                f"{num(diff['d'], 3, True)} m [{num(lo, 3, True)}, {num(hi, 3, True)}] "
+                f"tracking; {_parts(diff)})")
         if verdicts:
-            parts = [f"{word} on {_join(v)}" for word in ("better", "worse", "not distinguishable")
-                     if (v := verdicts.get(word))]
+            parts = [f"{word} on {_join(v)}" for word in WORDS if (v := verdicts.get(word))]
             out.append(f"{label(learned)} against the best hand-designed contender "
-                       "of each family (Δ mean score, paired 95 % bootstrap): "
-                       + "; ".join(parts) + ".")
+                       "of each family (two-part verdict: safety by exact McNemar, tracking "
+                       "by the paired RMSE over the episodes both completed, each "
+                       "Holm-adjusted): " + "; ".join(parts) + ".")
         less = []
         for s in families:
             diff = _difference(pairs[s], learned, "zero")
@@ -215,8 +239,7 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
                 if diff is not None:
                     v.setdefault(_verdict(diff), []).append(s)
             tuning.append(f"{c} against {base} is " + ", ".join(
-                f"{word} on {len(v[word])}" for word in ("better", "worse", "not distinguishable")
-                if word in v))
+                f"{word} on {len(v[word])}" for word in WORDS if word in v))
     if tuning:
         out.append("Tuning on the training distribution: " + "; ".join(tuning) + ".")
     return [" ".join(out)]
@@ -247,20 +270,19 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
                 continue
             a, b = label(key[0]), label(key[1])
             d = p["score_3d_diff_mean"]
-            lo, hi = p["score_3d_diff_mean_ci95"]
             if n == 1:
-                text += f"; {a} − {b} {num(d, 4, True)} m (one episode, no interval)"
-            elif lo is not None and hi is not None and (hi < 0 or lo > 0):
-                word = "better" if hi < 0 else "worse"
-                text += (f"; {a} {word} than {b} (Δ {num(d, 3, True)} m "
-                         f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
-            else:
-                text += (f"; {a} vs {b} not distinguishable ({num(d, 3, True)} m "
-                         f"[{num(lo, 3, True)}, {num(hi, 3, True)}])")
-            if p["mcnemar_p"] is not None and p["mcnemar_p"] < 0.05:
-                more = "more" if p["success_rate_diff"] > 0 else "less"
-                text += (f", {a} succeeds {more} often (Δ {_pp(p['success_rate_diff'])},"
-                         f" McNemar p = {_p(p['mcnemar_p'])})")
+                text += f"; {a} − {b} {num(d, 4, True)} m (one episode, no verdict)"
+                continue
+            lo, hi = p["tracking_diff_mean_ci95"]
+            word = p["verdict"]
+            rel = {"better": f"{a} better than {b}", "worse": f"{a} worse than {b}",
+                   "trade-off": f"{a} against {b} a trade-off"}.get(
+                       word, f"{a} vs {b} not distinguishable")
+            text += (f"; {rel} (safety {p['safety_verdict']}, Δ success "
+                     f"{_pp(p['success_rate_diff'])}; tracking {p['tracking_verdict']}, "
+                     f"Δ RMSE {num(p['tracking_diff_mean'], 3, True)} m "
+                     f"[{num(lo, 3, True)}, {num(hi, 3, True)}]"
+                     f"{'' if p['holm'] else ', unadjusted'})")
         text += f". Success: {succ}."
         if n < MIN_RELIABLE and n > 1:
             text += f" Fewer than {MIN_RELIABLE} episodes: intervals unreliable."
@@ -343,9 +365,19 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
                   *markdown_table(SMOOTH_COLUMNS, smooth), ""]
     lines += ["## Paired differences (compensator − reference, same episodes)", "",
               *markdown_table(PAIRED_COLUMNS, paired_rows(paired)), "",
-              "Δ < 0: the compensator scores better. P(better), paired: the share of the same "
-              "episodes on which it scores better (ties ½) — not rliable's unpaired P(X < Y). "
-              "Δ success and the exact McNemar test use the discordant episodes.", "",
+              "The two-part verdict (docs/evaluation.md). Safety: Δ success over the "
+              "discordant episodes with Newcombe's paired 95 % interval and the exact McNemar "
+              "test. Tracking: Δ RMSE over the episodes both completed (n), paired bootstrap "
+              "95 % interval, the IQM of the differences beside it, paired t-test p. Each "
+              "part's p is Holm-adjusted (in brackets) over the claims family — every learned "
+              "contender against every hand-designed one on the randomised families — and "
+              "marked unadj. elsewhere. A part is better or worse at p < 0.05; the pair is "
+              "better where one part is better and the other not worse (safety also "
+              f"non-inferior: Δ success's lower limit ≥ −{100 * MARGIN:g} points), a "
+              "trade-off where one is better and the other worse. Δ score mean: the "
+              "failure-aware mean difference, a summary (its interval allows for unseen "
+              "failures only where the pair shows one). P(better), paired: the share of the "
+              "same episodes on which it scores better (ties ½).", "",
               "## Figures", ""]
     for path, caption in figures:
         rel = Path(path).relative_to(out)
@@ -439,7 +471,7 @@ def print_compare(result, console: Console) -> None:
     """The full tables of :func:`experiments.evaluation.runner.compare` (``--tables``)."""
     console.print(rich_table(f"quadfibs compare ({result.elapsed:.0f} s)", SUMMARY_COLUMNS,
                              summary_rows(result.records)))
-    console.print(rich_table("paired differences of the failure-aware score (negative = "
+    console.print(rich_table("paired differences, two-part verdict (negative Δ = "
                              "better)", PAIRED_COLUMNS, paired_rows(result.paired)))
     if result.harm:
         console.print(rich_table("do no harm (paper-nominal; smoothness also on train)",

@@ -224,6 +224,7 @@ def paired_score_difference(
     confidence: float = 0.95,
     seed: int | np.random.Generator = 0,
     failure_scores: Any = None,
+    unseen_failures: bool = False,
 ) -> dict[str, Any]:
     """Mean paired score difference A − B [m], with an interval allowing for unseen failures.
 
@@ -254,10 +255,17 @@ def paired_score_difference(
     with a bootstrap of the completed part and a range for the cost, at Bonferroni-split
     levels, covers too but is wider in every regime (docs/evaluation.md).
 
-    The price: with no failure observed each limit moves out by about c·(1 − (α/2)^(1/n))
-    (0.072 m for c = L = 5 m, n = 256), since 256 failure-free episodes do not rule out a
-    1.4 % failure rate. Passing the failed scores of every compensator on the scenario as
-    ``failure_scores`` bounds c by the failures actually seen there instead of L.
+    Where the pair shows no failure (neither A nor B failed an episode) the default adds no
+    phantom (``unseen_failures=False``): the interval is then the Bayesian bootstrap of the
+    differences alone, the same Dirichlet weights renormalised over the n pairs, so it lies
+    inside the phantom interval of the same seed resample by resample. Unseen failures are the
+    safety part's question (:func:`paired_success_difference`), not this summary's; with
+    ``unseen_failures=True`` each limit still moves out by about c·(1 − (α/2)^(1/n)) (0.072 m
+    for c = L = 5 m, n = 256), since 256 failure-free episodes do not rule out a 1.4 % failure
+    rate. The cost c is taken from the pair's own failed scores (``failure_scores`` can add
+    others, e.g. every contender's on the scenario, as the head-to-head did before the
+    two-part verdict: a family-wide c widened every pair's interval to the worst contender's
+    failures).
 
     No such treatment is needed for the IQM: the IQM of the differences trims a quarter of
     the pairs from each end, so failures in fewer than a quarter of the pairs do not enter it;
@@ -275,13 +283,16 @@ def paired_score_difference(
         failure_scores: Optional 1-D failed-episode scores [m] from the same scenario (e.g.
             of the other compensators compared there), pooled with the failures in ``a`` and
             ``b`` to bound the cost c.
+        unseen_failures: Add the phantom pairs even where neither A nor B failed (cost
+            ``failure_scores``' largest, else L); False (the default) adds them only where
+            the pair shows a failure.
 
     Returns:
         ``{"estimate", "ci95": (low, high), "confidence", "n", "method", "a_only_failures",
         "b_only_failures", "both_failed", "failure_cost"}``: ``estimate`` is mean(a − b) [m]
         (that of :func:`paired_difference`), ``ci95`` the interval at ``confidence``
         (``(nan, nan)`` for fewer than two pairs), the counts are of pairs, and
-        ``failure_cost`` is c [m].
+        ``failure_cost`` is c [m] (None where no phantom was added).
 
     Raises:
         ValueError: On unequal shapes, non-1-D or non-finite scores, scores outside [0, L],
@@ -306,13 +317,15 @@ def paired_score_difference(
     diff = a_arr - b_arr
     n = int(diff.size)
     failed = np.concatenate([a_arr[~a_ok], b_arr[~b_ok], extra])
-    cost = float(failed.max()) if failed.size else lim
+    phantom = bool(unseen_failures) or not (a_ok.all() and b_ok.all())
+    cost = (float(failed.max()) if failed.size else lim) if phantom else None
     result: dict[str, Any] = {
         "estimate": float(diff.mean()) if n else float("nan"),
         "ci95": (float("nan"), float("nan")),
         "confidence": confidence,
         "n": n,
-        "method": "Bayesian bootstrap with a phantom failure per limit",
+        "method": ("Bayesian bootstrap with a phantom failure per limit" if phantom
+                   else "Bayesian bootstrap (no failure in the pair: no phantom)"),
         "a_only_failures": int((~a_ok & b_ok).sum()),
         "b_only_failures": int((a_ok & ~b_ok).sum()),
         "both_failed": int((~a_ok & ~b_ok).sum()),
@@ -320,8 +333,6 @@ def paired_score_difference(
     }
     if n < 2:
         return result
-    up = max(cost, float(diff.max()))      # A failed alone: a <= c, b >= 0
-    down = min(-cost, float(diff.min()))   # B failed alone
     rng = np.random.default_rng(seed)
     upper = np.empty(n_boot)
     lower = np.empty(n_boot)
@@ -331,8 +342,16 @@ def paired_score_difference(
         w = rng.standard_exponential((rows, n + 1))
         w /= w.sum(axis=1, keepdims=True)  # Dirichlet(1, ..., 1) over the n pairs + phantom
         observed = w[:, :n] @ diff
-        upper[start:start + rows] = observed + w[:, n] * up
-        lower[start:start + rows] = observed + w[:, n] * down
+        if phantom:
+            up = max(cost, float(diff.max()))      # A failed alone: a <= c, b >= 0
+            down = min(-cost, float(diff.min()))   # B failed alone
+            upper[start:start + rows] = observed + w[:, n] * up
+            lower[start:start + rows] = observed + w[:, n] * down
+        else:
+            # The same draw without the phantom: a weighted mean of the d_i, which lies
+            # between the two phantom limits of this resample (so never a wider interval).
+            upper[start:start + rows] = observed / (1.0 - w[:, n])
+            lower[start:start + rows] = upper[start:start + rows]
     alpha = 1.0 - confidence
     result["ci95"] = (float(np.quantile(lower, alpha / 2.0)),
                       float(np.quantile(upper, 1.0 - alpha / 2.0)))
@@ -524,6 +543,146 @@ def mcnemar_exact(a_success: Any, b_success: Any) -> dict[str, Any]:
     n = int(a.size)
     return {"a_only": a_only, "b_only": b_only, "p_value": float(p),
             "success_diff": (a_only - b_only) / n if n else float("nan"), "n": n}
+
+
+def _paired_flags(a_success: Any, b_success: Any) -> tuple[np.ndarray, np.ndarray]:
+    a = np.asarray(a_success)
+    b = np.asarray(b_success)
+    if a.ndim != 1 or b.ndim != 1:
+        raise ValueError(f"success flags must be 1-D, got shapes {a.shape} and {b.shape}")
+    if a.shape != b.shape:
+        raise ValueError(f"a_success and b_success must be paired flags of equal length, got "
+                         f"{a.size} and {b.size}")
+    return _as_flags(a, "a_success", a.shape), _as_flags(b, "b_success", a.shape)
+
+
+def newcombe_paired_interval(a_only: int, b_only: int, both: int, neither: int,
+                             confidence: float = 0.95) -> tuple[float, float]:
+    """Newcombe's hybrid score interval (1998, method 10) of a paired difference p_A − p_B.
+
+    From the 2 × 2 table of paired outcomes: ``both`` succeeded, ``a_only`` (A succeeded, B
+    failed), ``b_only``, ``neither``; n their sum. The Wilson limits (l_i, u_i) of each rate
+    are combined with the table's phi coefficient φ (its cross product ad − bc less n/2
+    where that is positive, floored at 0; φ = 0 where a margin is empty):
+    δ = √((p_A − l_A)² − 2φ(p_A − l_A)(u_B − p_B) + (u_B − p_B)²) below the estimate and
+    ε = √((u_A − p_A)² − 2φ(u_A − p_A)(p_B − l_B) + (p_B − l_B)²) above it. It stays in
+    [−1, 1], needs no continuity correction and keeps its coverage near rates of 0 or 1,
+    where the Wald interval collapses (Newcombe, Stat. Med. 17:2635; Fagerland et al. 2014
+    recommend it).
+
+    Returns:
+        ``(low, high)``; ``(nan, nan)`` for an empty table.
+    """
+    counts = [int(x) for x in (a_only, b_only, both, neither)]
+    if min(counts) < 0:
+        raise ValueError(f"table counts must be non-negative, got {counts}")
+    n = sum(counts)
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p_a, p_b = (both + a_only) / n, (both + b_only) / n
+    l_a, u_a = wilson_interval(both + a_only, n, confidence)
+    l_b, u_b = wilson_interval(both + b_only, n, confidence)
+    margins = (both + a_only) * (b_only + neither) * (both + b_only) * (a_only + neither)
+    cross = both * neither - a_only * b_only
+    # Newcombe's corrected phi: a positive cross product is reduced by n/2 (and floored at 0).
+    cross = cross - n / 2 if cross > n / 2 else min(cross, 0)
+    phi = cross / np.sqrt(float(margins)) if margins > 0 else 0.0
+    d = p_a - p_b
+    below = (p_a - l_a) ** 2 - 2 * phi * (p_a - l_a) * (u_b - p_b) + (u_b - p_b) ** 2
+    above = (u_a - p_a) ** 2 - 2 * phi * (u_a - p_a) * (p_b - l_b) + (p_b - l_b) ** 2
+    return (max(-1.0, d - float(np.sqrt(max(below, 0.0)))),
+            min(1.0, d + float(np.sqrt(max(above, 0.0)))))
+
+
+def paired_success_difference(a_success: Any, b_success: Any,
+                              confidence: float = 0.95) -> dict[str, Any]:
+    """Safety: the paired difference of success rates A − B, exact McNemar and Newcombe.
+
+    Only the discordant pairs move it: (a_only − b_only) / n. The test is the exact McNemar
+    (:func:`mcnemar_exact`), the interval Newcombe's (:func:`newcombe_paired_interval`).
+
+    Args:
+        a_success: Success flags of A, shape ``(n,)`` (True = the episode ran to its end).
+        b_success: Success flags of B on the same episodes, shape ``(n,)``.
+        confidence: Coverage of the interval, in (0, 1).
+
+    Returns:
+        ``{"estimate", "ci95": (low, high), "p_value", "a_only", "b_only", "both",
+        "neither", "n"}`` (rates as fractions, not points).
+
+    Raises:
+        ValueError: On flags that are not boolean (or 0/1), not 1-D, of unequal length, or
+            empty, or a bad ``confidence``.
+    """
+    a, b = _paired_flags(a_success, b_success)
+    if a.size == 0:
+        raise ValueError("success flags are empty: no pair to compare")
+    _check_boot(1, confidence)
+    mc = mcnemar_exact(a, b)
+    both, neither = int((a & b).sum()), int((~a & ~b).sum())
+    return {"estimate": mc["success_diff"],
+            "ci95": newcombe_paired_interval(mc["a_only"], mc["b_only"], both, neither,
+                                             confidence),
+            "p_value": mc["p_value"], "a_only": mc["a_only"], "b_only": mc["b_only"],
+            "both": both, "neither": neither, "n": mc["n"]}
+
+
+def paired_tracking_difference(a: Any, b: Any, a_success: Any, b_success: Any,
+                               n_boot: int = 2000, confidence: float = 0.95,
+                               seed: int | np.random.Generator = 0) -> dict[str, Any]:
+    """Tracking: the paired RMSE difference A − B [m] over the episodes both completed.
+
+    The mean of the differences with a percentile bootstrap interval over those pairs
+    (:func:`paired_difference`), the IQM of the differences beside it with its own, and the
+    two-sided p-value of the paired t-test of a zero mean (as scipy's ``ttest_1samp``; the
+    Holm adjustment needs p-values finer than 1/``n_boot``, which a bootstrap p cannot give).
+
+    Args:
+        a: RMSE [m] of A per episode, shape ``(n,)`` (a failed episode's value is ignored,
+            but must still be finite: pass the failure-aware score).
+        b: RMSE [m] of B on the same episodes, shape ``(n,)``.
+        a_success: Success flags of A, shape ``(n,)``.
+        b_success: Success flags of B, shape ``(n,)``.
+        n_boot: Number of bootstrap resamples.
+        confidence: Coverage of the intervals, in (0, 1).
+        seed: Seed (or generator) for the resampling.
+
+    Returns:
+        ``{"estimate", "ci95", "iqm", "iqm_ci95", "p_value", "n"}`` with ``n`` the pairs both
+        completed; intervals ``(nan, nan)`` and ``p_value`` NaN for fewer than two, the
+        estimates NaN for none.
+
+    Raises:
+        ValueError: On non-finite scores, shapes that differ, bad flags or bad options.
+    """
+    a_arr, b_arr = _as_sample(a, "a"), _as_sample(b, "b")
+    if a_arr.shape != b_arr.shape:
+        raise ValueError(
+            f"a and b must be paired samples of equal length, got {a_arr.size} and {b_arr.size}"
+        )
+    a_ok, b_ok = _paired_flags(a_success, b_success)
+    if a_ok.shape != a_arr.shape:
+        raise ValueError(f"success flags must match the scores' length {a_arr.size}, got "
+                         f"{a_ok.size}")
+    n_boot, confidence = _check_boot(n_boot, confidence)
+    both = a_ok & b_ok
+    da, db = a_arr[both], b_arr[both]
+    mean = paired_difference(da, db, "mean", n_boot=n_boot, confidence=confidence, seed=seed)
+    mid = paired_difference(da, db, "iqm", n_boot=n_boot, confidence=confidence, seed=seed)
+    diff = da - db
+    if diff.size < 2:
+        p = float("nan")
+    else:
+        from scipy.stats import t as student_t  # lazy: scipy only where a verdict is made
+
+        se = float(diff.std(ddof=1)) / np.sqrt(diff.size)
+        d = float(diff.mean())
+        if se > 0.0:
+            p = float(2.0 * student_t.sf(abs(d) / se, diff.size - 1))
+        else:  # every difference equal: certain, and p is 1 only if they are all zero
+            p = 1.0 if d == 0.0 else 0.0
+    return {"estimate": mean["estimate"], "ci95": mean["ci95"], "iqm": mid["estimate"],
+            "iqm_ci95": mid["ci95"], "p_value": p, "n": int(diff.size)}
 
 
 def paired_probability_of_improvement(

@@ -24,7 +24,10 @@ SUMMARY_KEYS = ("compensator", "scenario", "episodes", "successes", "success_rat
 PAIRED_KEYS = ("pairs", "score_3d_diff_mean", "score_3d_diff_mean_ci95", "score_3d_diff_iqm",
                "score_3d_diff_iqm_ci95", "probability_of_improvement",
                "probability_of_improvement_ci95", "success_rate_diff", "mcnemar_p",
-               "mcnemar_p_holm", "both_completed", "rmse_3d_both_completed_diff_mean")
+               "mcnemar_p_holm", "success_rate_diff_ci95", "both_completed",
+               "tracking_diff_mean", "tracking_diff_mean_ci95", "tracking_diff_iqm",
+               "tracking_p", "tracking_p_holm", "holm", "safety_verdict", "tracking_verdict",
+               "verdict")
 
 
 def _strict_json(path: pathlib.Path):
@@ -220,7 +223,11 @@ def test_compare_writes_summary_paired_report_and_bars(tiny_run, tmp_path):
         for key in PAIRED_KEYS:
             assert key in p, key
         assert p["mcnemar_p"] == 1.0  # hover: every compensator completes every episode
-        assert p["mcnemar_p_holm"] == 1.0
+        assert p["safety_verdict"] == "not distinguishable"
+        # Holm within the claims family (learned against hand-designed) only.
+        learned = {"ppo", "ppo-dob", "basis", "ppo-asym", "student"}
+        assert p["holm"] is ((p["compensator"] in learned) != (p["against"] in learned))
+        assert (p["mcnemar_p_holm"] == 1.0) if p["holm"] else p["mcnemar_p_holm"] is None
     report = (out / "report.md").read_text()
     assert report.startswith("# quadfibs compare")
     assert "## What it found" in report and "**hover** (2 episodes)" in report
@@ -278,7 +285,7 @@ def test_compare_tables_prints_the_full_tables_too(tiny_run, tmp_path, capsys):
                  "--policy", str(tiny_run / "policy.pt"), "--tables",
                  "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    for title in ("quadfibs compare (", "paired differences of the failure-aware score",
+    for title in ("quadfibs compare (", "paired differences, two-part verdict",
                   "do no harm (paper-nominal", "[m]", "IQM", "McNemar", "excursion", "†"):
         assert title in text, title  # (headers may wrap: single words)
     assert text.index("paired differences") < text.index("family ")  # the summary after

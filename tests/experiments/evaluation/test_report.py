@@ -10,10 +10,12 @@ def _rec(scen, comp, mean, n=256):
             "success_rate": 1.0}
 
 
-def _pair(scen, a, b, d, lo, hi, success=0.0, p_holm=1.0):
-    return {"scenario": scen, "compensator": a, "against": b, "score_3d_diff_mean": d,
-            "score_3d_diff_mean_ci95": [lo, hi], "success_rate_diff": success,
-            "mcnemar_p_holm": p_holm}
+def _pair(scen, a, b, d, lo, hi, success=0.0, p_holm=1.0, word=None):
+    word = word or ("better" if hi < 0 else "worse" if lo > 0 else "not distinguishable")
+    return {"scenario": scen, "compensator": a, "against": b, "tracking_diff_mean": d,
+            "tracking_diff_mean_ci95": [lo, hi], "success_rate_diff": success,
+            "mcnemar_p_holm": p_holm, "safety_verdict": "not distinguishable",
+            "tracking_verdict": word, "verdict": word}
 
 
 def test_the_headline_answers_who_wins_where_and_with_what_certainty():
@@ -29,17 +31,30 @@ def test_the_headline_answers_who_wins_where_and_with_what_certainty():
     [text] = headline(records, paired)
     assert text.startswith("On the 3 randomised families")  # the single episode is left out
     assert "goes to fuzzy on 2 (b, c) and PPO on 1 (a)" in text
-    assert "better on a (vs fuzzy: -0.200 m [-0.300, -0.100])" in text
-    assert "worse on b (vs fuzzy: +0.200 m [+0.100, +0.300])" in text  # the mirror, flipped
+    assert ("better on a (vs fuzzy: +0.0 pp success, -0.200 m [-0.300, -0.100] tracking; "
+            "safety not distinguishable, tracking better)") in text
+    # the mirror: signs and words flipped
+    assert "worse on b (vs fuzzy: -0.0 pp success, +0.200 m [+0.100, +0.300] tracking; " \
+        "safety not distinguishable, tracking worse)" in text
     assert "not distinguishable on c" in text
     assert "less often than bare IBS (Holm-adjusted exact McNemar p < 0.05) on b (-5.0 pp)." \
         in text
 
 
-def test_success_differences_print_in_percentage_points():
+def test_a_trade_off_is_reported_in_those_words():
+    records = [_rec("a", "zero", 1.0), _rec("a", "ppo", 0.3)]
+    paired = [_pair("a", "ppo", "zero", 0.01, 0.005, 0.015, success=0.05, word="trade-off")]
+    [text] = headline(records, paired)
+    assert "trade-off on a" in text
+
+
+def test_success_differences_print_in_percentage_points_and_unadjusted_pairs_say_so():
     row = {**_pair("a", "ppo", "zero", -0.1, -0.2, 0.0, success=-0.023), "pairs": 256,
-           "unreliable": False, "score_3d_diff_iqm": 0.0, "score_3d_diff_iqm_ci95": [0, 0],
-           "probability_of_improvement": 0.5, "probability_of_improvement_ci95": [0.4, 0.6],
-           "mcnemar_p": 0.03, "rmse_3d_both_completed_diff_mean": 0.0, "both_completed": 250,
+           "unreliable": False, "score_3d_diff_mean": -0.1, "score_3d_diff_mean_ci95": [-1, 0],
+           "probability_of_improvement": 0.5, "success_rate_diff_ci95": [-0.04, -0.01],
+           "mcnemar_p": 0.03, "both_completed": 250, "tracking_diff_iqm": 0.0,
+           "tracking_p": 0.2, "tracking_p_holm": None, "holm": False,
            "both_completed_unreliable": False}
-    assert "-2.3 pp" in paired_rows([row])[0]
+    cells = paired_rows([row])[0]
+    assert "-2.3 pp" in cells and "[-4.0, -1.0]" in cells
+    assert "0.03 (unadj.)" in cells and "0.20 (unadj.)" in cells

@@ -167,6 +167,7 @@ def _coverage(label, p_a, p_b, reps, seed, cost=_COST, n_boot=400):
     new, plain = np.empty((reps, 2)), np.empty((reps, 2))
     for k in range(reps):
         new[k] = stats.paired_score_difference(a[k], b[k], a_ok[k], b_ok[k], _L,
+                                               unseen_failures=True,
                                                n_boot=n_boot, seed=k)["ci95"]
         plain[k] = paired_difference(a[k], b[k], "mean", n_boot=n_boot, seed=k)["ci95"]
     out = {}
@@ -219,11 +220,15 @@ def test_paired_score_difference_known_answers():
     # 0 failures in n; the lower limit mirrors it.
     cp0 = sps.binomtest(0, n).proportion_ci(0.95, "exact").high   # 1 - 0.025^(1/20)
     res = stats.paired_score_difference(np.full(n, 0.3), np.full(n, 0.2), ok, ok, 5.0,
-                                        n_boot=100_000)
+                                        n_boot=100_000, unseen_failures=True)
     d = 0.3 - 0.2
     assert res["estimate"] == pytest.approx(d)
     assert res["ci95"] == pytest.approx((d - (5.0 + d) * cp0, d + (5.0 - d) * cp0), rel=0.01)
     assert res["failure_cost"] == 5.0
+    # By default a pair without a failure gets no phantom: the constant difference is all.
+    plain = stats.paired_score_difference(np.full(n, 0.3), np.full(n, 0.2), ok, ok, 5.0)
+    assert plain["ci95"] == pytest.approx((d, d), abs=1e-12)
+    assert plain["failure_cost"] is None and "no phantom" in plain["method"]
     assert (res["a_only_failures"], res["b_only_failures"], res["both_failed"]) == (0, 0, 0)
     # k failures of A alone at cost c, every other score 0: the upper limit is c times the
     # Clopper-Pearson upper limit of k / n (A's weight with the phantom is Beta(k + 1, n - k)).
