@@ -154,6 +154,7 @@ def cmd_evaluate(args) -> int:
 
 def add_compare(sub) -> None:
     from experiments.compensators import DEFAULT_CONTENDERS, REGISTRY
+    from experiments.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS
 
     p = sub.add_parser("compare", help="every compensator × a scenario suite × seeds")
     p.add_argument("--policy", default=None,
@@ -165,7 +166,12 @@ def add_compare(sub) -> None:
                    help="scenarios of your own from TOML files (Scenario's field names), "
                         "added to the suite (alone unless --scenarios is given)")
     p.add_argument("--episodes", type=positive_int, default=256,
-                   help="episodes per randomised scenario (deterministic ones run once)")
+                   help="episodes per randomised scenario (deterministic ones run once), "
+                        "times the protocol's multiple where it asks for more")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=DEFAULT_PROTOCOL,
+                   help="full (the published protocol: 2x the episodes on air-breeze, 4x on "
+                        "air-turbulent, where the verdict's power needs them) or flat (the "
+                        "same on every family)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
     p.add_argument("--out", type=Path, default=None,
@@ -213,7 +219,8 @@ def cmd_compare(args) -> int:
     result = compare(CompareConfig(policy=args.policy, compensators=tuple(args.compensators),
                                    scenarios=_suite(args),
                                    episodes=args.episodes, seed=args.seed, out=out,
-                                   robustness_map=not args.no_map, sweep=args.sweep), console)
+                                   protocol=args.protocol, robustness_map=not args.no_map,
+                                   sweep=args.sweep), console)
     if args.tables:
         print_compare(result, console)
     print_compare_summary(result, console)

@@ -189,14 +189,16 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     by = {s: {r["compensator"]: r for r in records if r["scenario"] == s} for s in families}
     pairs = {s: {(p["compensator"], p["against"]): p for p in paired if p["scenario"] == s}
              for s in families}
-    n = next(iter(by[families[0]].values()))["episodes"]
+    counts = {s: next(iter(by[s].values()))["episodes"] for s in families}
+    n = min(counts.values())
+    more = "".join(f", {k} on {s}" for s, k in counts.items() if k != n)
     wins: dict[str, list[str]] = {}
     for s in families:
         best = min(by[s].values(), key=lambda r: r["score_3d_mean"])["compensator"]
         wins.setdefault(best, []).append(s)
     ranked = sorted(wins.items(), key=lambda kv: -len(kv[1]))
     out = [f"On the {len(families)} randomised families inside the IBS's authority ({n} "
-           "episodes each, the same for every contender), the lowest mean failure-aware "
+           f"episodes each{more}, the same for every contender), the lowest mean failure-aware "
            "score goes to " + _join([f"{label(c)} on {len(f)} ({', '.join(f)})"
                                      for c, f in ranked]) + "."]
     names = list(by[families[0]])
@@ -319,8 +321,21 @@ def harm_rows(harm: Sequence[dict]) -> list[list[str]]:
     return rows
 
 
+def _episodes_line(records: Sequence[dict], seeds, protocol: str) -> str:
+    """Which seeds each family flew: the base count, and the families the protocol scales."""
+    counts = {r["scenario"]: r["episodes"] for r in records
+              if not r.get("deterministic") and r["scenario"] not in BEYOND_SCENARIOS}
+    more = {s: n for s, n in counts.items() if n != len(seeds)}
+    text = (f"protocol `{protocol}`: test seeds {seeds[0]}–{seeds[-1]} ({len(seeds)} episodes "
+            "per randomised scenario")
+    if more:
+        text += "; " + ", ".join(f"{s} {n}, seeds {seeds[0]}–{seeds[0] + n - 1}"
+                                 for s, n in more.items())
+    return text
+
+
 def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
-                    elapsed: float, harm: Sequence[dict] = ()) -> str:
+                    elapsed: float, harm: Sequence[dict] = (), protocol: str = "flat") -> str:
     """The ``report.md`` of ``quadfibs compare``: conclusion, tables, captioned figures."""
     main = [r for r in records if r["scenario"] not in BEYOND_SCENARIOS]
     beyond = [r for r in records if r["scenario"] in BEYOND_SCENARIOS]
@@ -329,8 +344,8 @@ def report_markdown(records, paired, figures, out: Path, policy: str, seeds,
     except ValueError:
         pass
     lines = ["# quadfibs compare", "",
-             f"Policy `{policy}`; test seeds {seeds[0]}–{seeds[-1]} ({len(seeds)} episodes per "
-             "randomised scenario, the same episodes for every compensator; deterministic "
+             f"Policy `{policy}`; {_episodes_line(records, seeds, protocol)}, the same "
+             "episodes for every compensator; deterministic "
              f"scenarios run once); scores after the first {T_SKIP:g} s; {elapsed:.0f} s on "
              "this machine.", "",
              f"Versions: {package_versions()}; commit {git_commit()}.", "",

@@ -24,6 +24,12 @@ from experiments.compensators import (
     shipped_policy,
 )
 from experiments.evaluation.harm import harm_records
+from experiments.evaluation.protocol import (
+    DEFAULT_PROTOCOL,
+    PROTOCOLS,
+    check_protocol,
+    episodes_for,
+)
 from experiments.evaluation.records import (
     T_SKIP,
     compare_records,
@@ -61,17 +67,23 @@ __all__ = ["DEFAULT_SUITE", "CompareConfig", "EvaluateConfig", "LearningCurveCon
 
 
 def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[int],
-              console: Console | None, record: bool = False, label: str | None = None
-              ) -> dict[tuple[str, str], Rollout]:
+              console: Console | None, record: bool = False, label: str | None = None,
+              protocol: str = "flat") -> dict[tuple[str, str], Rollout]:
     """Every compensator on every scenario with the same seeds; shows progress.
 
-    A scenario without randomness is one episode whatever the seed: it runs once. Progress
-    is one bar per scenario (in a log: one line as each ends), or one for the whole suite
-    under ``label`` (the robustness map's grid).
+    A scenario without randomness is one episode whatever the seed: it runs once. Under
+    ``protocol`` a family may fly a multiple of ``len(seeds)`` episodes, the seeds going on
+    from the first (:mod:`experiments.evaluation.protocol`). Progress is one bar per scenario
+    (in a log: one line as each ends), or one for the whole suite under ``label`` (the
+    robustness map's grid).
     """
-    check_evaluation_seeds(seeds)  # before any progress bar is drawn
-    runs = [(scen, list(seeds)[:1] if scen.deterministic else list(seeds))
-            for scen in map(get_scenario, scenarios)]
+    seeds = list(seeds)
+    scens = list(map(get_scenario, scenarios))
+    counts = [episodes_for(protocol, s.name, len(seeds)) for s in scens]
+    check_evaluation_seeds(_seeds(seeds[0], max(counts, default=0)) if seeds else seeds)
+    runs = [(scen, seeds[:1] if scen.deterministic else
+             (seeds if k == len(seeds) else _seeds(seeds[0], k)))
+            for scen, k in zip(scens, counts, strict=True)]
     out = {}
     with progress_display(console, step=None) as progress:
         whole = None if label is None else progress.add_task(
@@ -110,6 +122,12 @@ def episodes_csv(rolls: Iterable[Rollout]) -> str:
 
 def _seeds(first: int, episodes: int) -> list[int]:
     return list(range(first, first + episodes))
+
+
+def _more(protocol: str) -> str:
+    """A caption's note of the families the protocol flies more often."""
+    scaled = PROTOCOLS[protocol]
+    return "".join(f"; {k}× on {s}" for s, k in scaled.items())
 
 
 @dataclass(frozen=True)
@@ -181,9 +199,12 @@ class CompareConfig:
     scenarios: tuple[str, ...] = DEFAULT_SUITE
     """The suite."""
     episodes: int = 256
-    """Episodes per randomised scenario (deterministic ones run once)."""
+    """Episodes per randomised scenario (deterministic ones run once), times the protocol's
+    multiple for the families it lists."""
     seed: int = TEST_SEED
     """First episode seed."""
+    protocol: str = DEFAULT_PROTOCOL
+    """``full`` (more episodes where the verdict's power needs them) or ``flat``."""
     out: Path | None = Path("results/compare")
     """Result folder (replaced whole); None writes nothing (and draws no figures)."""
     robustness_map: bool = True
@@ -219,9 +240,10 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         raise ValueError(f"contenders {list(cfg.compensators)} repeat a name; each needs "
                          "its own (an object's label is its `name` attribute)")
     suite = [get_scenario(s) for s in cfg.scenarios]
+    check_protocol(cfg.protocol)
     seeds = _seeds(cfg.seed, cfg.episodes)
     t0 = time.perf_counter()
-    rolls = run_suite(comps, suite, seeds, console, record=True)
+    rolls = run_suite(comps, suite, seeds, console, record=True, protocol=cfg.protocol)
     records = compare_records(rolls)
     paired = paired_records(rolls)
     harm = harm_records(rolls)
@@ -236,15 +258,17 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         figures.append((plots.bar_chart(records, tmp / "figures"),
                         "Mean failure-aware 3-D RMSE over all episodes [m] with 95 % bootstrap "
                         f"intervals, per scenario and compensator ({len(seeds)} episodes per "
-                        "randomised scenario); hatched bars rest on fewer than 10 episodes "
-                        "(the deterministic paper runs: one each) and their intervals are "
+                        f"randomised scenario{_more(cfg.protocol)}); hatched bars rest on "
+                        "fewer than 10 episodes (the deterministic paper runs: one each) and "
+                        "their intervals are "
                         "unreliable. Contenders by their CLI names (zero: the bare IBS)."
                         + (" The beyond-authority family, where every contender is expected "
                            "to fail, has its own panel and scale."
                            if any(s.name in BEYOND_SCENARIOS for s in suite) else "")))
         figures.append((plots.performance_profiles(rolls, tmp / "figures"),
                         f"Performance profiles of the randomised scenarios ({len(seeds)} "
-                        "episodes each): the share of episodes that succeed with a 3-D RMSE "
+                        f"episodes each{_more(cfg.protocol)}): the share of episodes that "
+                        "succeed with a 3-D RMSE "
                         "≤ τ, against τ [m], with pointwise 95 % Wilson bands. Higher and "
                         "further left is better; the right end of a curve is the success rate. "
                         "A curve flat at 0 means no episode succeeded."))
@@ -258,7 +282,8 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
         atomic_write_json(tmp / "paired.json", paired)
         atomic_write_json(tmp / "harm.json", harm)
         elapsed = time.perf_counter() - t0
-        report = report_markdown(records, paired, figures, tmp, policy, seeds, elapsed, harm)
+        report = report_markdown(records, paired, figures, tmp, policy, seeds, elapsed, harm,
+                                 protocol=cfg.protocol)
         if cfg.sweep is not None:
             report += "\n" + (Path(cfg.sweep) / "sweep.md").read_text()
         atomic_write_text(tmp / "report.md", report)
