@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
 
 from stable_baselines3 import PPO
@@ -16,6 +17,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from agents.checkpoints import SELECTED, list_checkpoints, vecnormalize_path
 from agents.config import TrainConfig
 from agents.policy import PPOCompensator, export_config, policy_layers, save_weights
+from agents.selection import RULE, select
 from agents.vec_env import make_env
 from baselines import FuzzyCompensator, ZeroCompensator
 from baselines.dob import default_observer
@@ -45,7 +47,7 @@ def evaluate_during_training(model, norm, cfg: TrainConfig) -> dict[str, float]:
     """
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     roll = rollout(_compensator_from(model, norm, cfg), cfg.scenario, seeds)
-    return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": float(roll.completed.mean())}
+    return {"score_3d": roll.mean_score(PAPER_T_SKIP), "success_rate": roll.success_rate}
 
 
 PHASES = ("collect", "update", "validate")
@@ -71,7 +73,7 @@ def reference_scores(cfg: TrainConfig) -> dict[str, float]:
                        ("dob-imu", default_observer(source="accelerometer"))):
         roll = rollout(comp, cfg.scenario, seeds)
         out[f"{name}_score_3d"] = roll.mean_score(PAPER_T_SKIP)
-        out[f"{name}_success_rate"] = float(roll.completed.mean())
+        out[f"{name}_success_rate"] = roll.success_rate
     return out
 
 
@@ -122,23 +124,26 @@ def validate_missing(out: Path, cfg: TrainConfig, references: dict[str, float]) 
     return [s for s, _ in missing]
 
 
-SELECTION_RULE = ("among the checkpoints whose validation success is not below bare IBS's on "
-                  "the same episodes, the lowest mean failure-aware score (ties: the later)")
-"""The rule that picks a run's checkpoint, fixed before any test scoring."""
+SELECTION_RULE = RULE
+"""The rule that picks a run's checkpoint (:data:`agents.selection.RULE`)."""
 
 
 def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
-    """The checkpoint :data:`SELECTION_RULE` picks from ``eval.csv`` (validation seeds only).
+    """The checkpoint :func:`agents.selection.select` picks from ``eval.csv``.
 
-    When no checkpoint reaches bare IBS's success, the lowest score among all of them (its
-    row's ``success_rate`` shows it). Returns its step count and its eval row.
+    Validation seeds only; bare IBS's success on the same episodes is the guard's reference.
+    Returns its step count and its eval row (its ``success_rate`` shows whether it passed).
     """
     rows = read_eval_rows(Path(out) / "eval.csv")
     if not rows:
         raise ValueError(f"{out}/eval.csv has no evaluation rows")
-    eligible = [r for r in rows if not float(r["success_rate"])
-                < float(r.get("zero_success_rate", "nan"))] or rows
-    best = min(reversed(eligible), key=lambda r: float(r["score_3d"]))
+    refs = {float(r.get("zero_success_rate", "nan")) for r in rows}
+    refs = {x for x in refs if not math.isnan(x)}
+    if len(refs) > 1:
+        raise ValueError(f"{out}/eval.csv: bare IBS's validation success differs between rows "
+                         f"({sorted(refs)}): the checkpoints were not validated alike")
+    best = select(rows, refs.pop() if refs else math.nan, score=lambda r: r["score_3d"],
+                  success=lambda r: r["success_rate"])
     return int(best["steps"]), best
 
 

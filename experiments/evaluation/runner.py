@@ -325,7 +325,7 @@ def _robustness_map(comps: dict, seeds: Sequence[int], console: Console | None,
     shape = (len(ROBUSTNESS_WINDS), len(ROBUSTNESS_MASSES))
     score = {c: np.array([rolls[(s.name, c)].mean_score(T_SKIP) for s in grid]).reshape(shape)
              for c in comps}
-    success = {c: np.array([rolls[(s.name, c)].completed.mean() for s in grid]).reshape(shape)
+    success = {c: np.array([rolls[(s.name, c)].success_rate for s in grid]).reshape(shape)
                for c in comps}
     path = plots.robustness_map(ROBUSTNESS_WINDS, ROBUSTNESS_MASSES, score, success,
                                 out / "figures")
@@ -384,14 +384,14 @@ def learning_curve(cfg: LearningCurveConfig, console: Console | None = None
             task = progress.add_task(f"checkpoints of {folder}", total=len(ckpts))
             for steps, path in ckpts:
                 roll = rollout(PPOCompensator.load(path), scen, seeds, name="ppo")
-                curve[steps] = (roll.mean_score(T_SKIP), float(roll.completed.mean()))
+                curve[steps] = (roll.mean_score(T_SKIP), roll.success_rate)
                 progress.advance(task)
         runs[str(folder)] = curve
     refs = {}
     for c in ("zero", "fuzzy"):
         roll = rollout(make_compensator(c), scen, seeds, name=c)
         refs[c] = {"score_3d_mean": roll.mean_score(T_SKIP),
-                   "success_rate": float(roll.completed.mean())}
+                   "success_rate": roll.success_rate}
     records = [{"run": k, "steps": int(s), "scenario": scen.name, "score_3d_mean": v[s][0],
                 "success_rate": v[s][1]} for k, v in runs.items() for s in sorted(v)]
     if cfg.out is None:

@@ -6,7 +6,7 @@ observer, φ ≡ 1), trains :func:`agents.basis.train_basis` with seeds 0–4, a
 at each shape rate of the grid (how fast the learned functions' coefficients may move; the
 constant always adapts at the observer's rate) on 256 validation episodes of ``train-air``,
 beside bare IBS, the observer and the plain adaptive observer ``dob-imu``. It picks by the
-learned side's rule (success ≥ bare IBS's, then the lowest mean failure-aware score), ships
+one selection rule (:func:`agents.selection.select`), ships
 the choice to ``agents/shipped/basis/basis.json`` (``--ship``), and writes ``study.json``
 (every setting, the fits' split errors, budgets, the crossed-bootstrap interval of the five
 seeds against ``dob-imu``) and ``study.md``. Never a held-out family, never the test stream.
@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from agents.basis import SHIPPED, collect, split_error, train_basis
+from agents.selection import RULE
 from baselines.adaptive import COMMAND_FEATURES, CONSTANT, STATE_FEATURES, adaptive_observer
 from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
@@ -84,7 +85,7 @@ def run(out: Path, seeds=range(5), episodes: int = 256, train_episodes: int = 25
     rows = []
     for label, roll in rolls.items():
         rows.append({"setting": label, "score_3d": roll.mean_score(PAPER_T_SKIP),
-                     "success_rate": float(roll.completed.mean()),
+                     "success_rate": roll.success_rate,
                      "scores": roll.score(PAPER_T_SKIP).tolist()})
         log(f"{label}: {rows[-1]['score_3d']:.4f} m, success "
             f"{100 * rows[-1]['success_rate']:.1f} %")
@@ -104,8 +105,7 @@ def run(out: Path, seeds=range(5), episodes: int = 256, train_episodes: int = 25
         "rows": [{k: v for k, v in r.items() if k != "scores"} for r in rows],
         "chosen": {"setting": chosen["setting"], "seed": seed, "shape_rate": rate},
         "seeds_minus_dob_imu": {"shape_rate": rate, **interval},
-        "rule": "success >= bare IBS's on the same validation episodes, then the lowest mean "
-                "failure-aware score",
+        "rule": RULE,
         "wall_s": time.perf_counter() - t0,
     }
     out = Path(out)

@@ -5,8 +5,7 @@ contender's hand-set parameters — the disturbance observer's horizontal and ve
 constants and its thrust floor, the fuzzy compensator's position and rate scalings — on the
 validation episodes of the training family with moving air and sensing (``train-air``; never
 a held-out family, never the test stream), all on the same episodes, and picks by the rule the
-learned side's checkpoints are picked by (:data:`agents.validation.SELECTION_RULE`): among the
-settings whose validation success is not below bare IBS's, the lowest mean failure-aware score.
+learned side's checkpoints are picked by (:func:`agents.selection.select`).
 It writes ``defaults.json`` (every setting's score and success) and ``defaults.md``.
 """
 
@@ -21,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agents.selection import RULE
 from baselines.dob import DEFAULT_DOB_GAINS, default_observer
 from baselines.fuzzy import PAPER_RUN_FUZZY_GAINS, FuzzyCompensator, FuzzyGains
 from baselines.tuned_gains import fuzzy_to_json
@@ -82,11 +82,10 @@ def run(cfg: DefaultsConfig, log=print) -> dict[str, Any]:
     t0 = time.perf_counter()
     zero = rollout_many({"zero": make_compensator("zero")}, cfg.scenario, seeds)["zero"]
     reference = {"score_3d": zero.mean_score(PAPER_T_SKIP),
-                 "success_rate": float(zero.completed.mean())}
+                 "success_rate": zero.success_rate}
     result: dict[str, Any] = {"scenario": cfg.scenario, "validation_seeds": [seeds[0],
                                                                              seeds[-1]],
-                              "zero": reference, "rule": "success >= bare IBS's on the same "
-                              "validation episodes, then the lowest mean failure-aware score"}
+                              "zero": reference, "rule": RULE}
     for name, grid in (("dob", _dob_grid(cfg)), ("fuzzy", _fuzzy_grid(cfg))):
         rows = []
         items = list(grid.items())
@@ -96,7 +95,7 @@ def run(cfg: DefaultsConfig, log=print) -> dict[str, Any]:
             for label, roll in rolls.items():
                 rows.append({"setting": label, "params": part[label][1],
                              "score_3d": roll.mean_score(PAPER_T_SKIP),
-                             "success_rate": float(roll.completed.mean())})
+                             "success_rate": roll.success_rate})
                 log(f"{label}: {rows[-1]['score_3d']:.4f} m, success "
                     f"{100 * rows[-1]['success_rate']:.1f} %")
         best = guarded_best(rows, reference["success_rate"], score="score_3d")

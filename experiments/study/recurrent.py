@@ -5,7 +5,7 @@ for each seed, sb3-contrib's ``RecurrentPPO`` (``MlpLstmPolicy``: an LSTM of 64 
 of 64) on the training family ``train-air`` with the observer inside the env (observation
 ``base``, the action-rate penalty and sweep-dob's learning rate and exploration), validates
 every ``--every`` steps on 256 validation episodes through the slot's ``sb3:`` path, and keeps
-the checkpoint the learned side's rule picks (success ≥ bare IBS's, then the lowest score).
+the checkpoint the one selection rule picks (:func:`agents.selection.select`).
 It writes each run's ``eval.csv`` and ``study.json``/``study.md``: the curves, the chosen
 checkpoints, and the crossed-bootstrap interval of the runs' chosen checkpoints against the
 observer on the validation episodes. Run folders (zips) stay under ``--runs``.
@@ -78,7 +78,7 @@ def train_run(seed: int, steps: int, every: int, runs: Path, val_seeds, referenc
         zip_path = _save(model, venv, runs / f"seed-{seed}" / f"step-{done}", cfg)
         roll = rollout_many({"rppo": load_sb3(zip_path)}, cfg.scenario, val_seeds)["rppo"]
         rows.append({"seed": seed, "steps": done, "score_3d": roll.mean_score(PAPER_T_SKIP),
-                     "success_rate": float(roll.completed.mean()),
+                     "success_rate": roll.success_rate,
                      "scores": roll.score(PAPER_T_SKIP).tolist(),
                      "wall_s": time.perf_counter() - t0,
                      "dob_score_3d": reference["dob"]["score_3d"]})
@@ -96,7 +96,7 @@ def run(out: Path, runs: Path, seeds=range(5), steps: int = 1_572_864, every: in
     refs = rollout_many({"zero": make_compensator("zero"), "dob": make_compensator("dob")},
                         "train-air", val)
     reference = {k: {"score_3d": v.mean_score(PAPER_T_SKIP),
-                     "success_rate": float(v.completed.mean()),
+                     "success_rate": v.success_rate,
                      "scores": v.score(PAPER_T_SKIP).tolist()} for k, v in refs.items()}
     out = Path(out)
     chosen, curves = [], {}

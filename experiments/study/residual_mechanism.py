@@ -108,7 +108,7 @@ def run(scenarios=SCENARIOS, compensators=RESIDUALS, episodes: int = 128,
                             "episodes": episodes, "success": flown["success"],
                             "channels": channel_stats(flown["base"], flown["residual"]),
                             "ablation": {k: {"score_3d": r.mean_score(PAPER_T_SKIP),
-                                             "success_rate": float(r.completed.mean())}
+                                             "success_rate": r.success_rate}
                                          for k, r in rolls.items()}})
     return records
 

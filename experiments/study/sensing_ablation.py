@@ -61,10 +61,10 @@ def ablate(scenarios=SCENARIOS, compensators=("zero", "dob"), episodes: int = 12
                 failed = np.asarray(roll.reasons)[~roll.completed]
                 records.append({"scenario": fam, "sensing": label, "compensator": name,
                                 "episodes": episodes, "score_3d_mean": roll.mean_score(2.0),
-                                "success_rate": float(roll.completed.mean()),
+                                "success_rate": roll.success_rate,
                                 "failures": dict(Counter(str(r) for r in failed))})
                 print(f"{fam:14s} {label:32s} {name:8s} {roll.mean_score(2.0):.3f} m  "
-                      f"{100 * roll.completed.mean():5.1f} %", flush=True)
+                      f"{100 * roll.success_rate:5.1f} %", flush=True)
     return records
 
 

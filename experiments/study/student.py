@@ -8,8 +8,8 @@ student flies on the same — that reads the privileged observation, trained by
 :func:`agents.student.distil` (DAgger on training-stream episodes of ``train-air``), and flies
 teachers and students on 256 validation episodes beside bare IBS and both observers. It measures
 how closely each student reproduces its teacher on the teacher's own episodes (the action RMSE
-against the teacher's action RMS), picks a student by the learned side's rule (success ≥ bare
-IBS's, then the lowest score), ships it to ``agents/shipped/student/student.json`` and writes
+against the teacher's action RMS), picks a student by the one selection rule
+(:func:`agents.selection.select`), ships it to ``agents/shipped/student/student.json`` and writes
 ``study.json``/``study.md`` with the crossed-bootstrap interval of the students against
 each observer.
 """
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from agents.policy import PPOCompensator
+from agents.selection import RULE
 from agents.student import SHIPPED, distil, fly_round
 from experiments.arguments import positive_int
 from experiments.compensators import make_compensator
@@ -72,7 +73,7 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
     val = range(VALIDATION_SEED, VALIDATION_SEED + validation)
     rolls = rollout_many(comps, "train-air", val)
     rows = {k: {"setting": k, "score_3d": v.mean_score(PAPER_T_SKIP),
-                "success_rate": float(v.completed.mean()),
+                "success_rate": v.success_rate,
                 "scores": v.score(PAPER_T_SKIP).tolist()} for k, v in rolls.items()}
     for k, r in rows.items():
         log(f"{k}: {r['score_3d']:.4f} m, success {100 * r['success_rate']:.1f} %")
@@ -94,8 +95,7 @@ def run(teachers: Path, out: Path, seeds=range(5), rounds: int = 4, episodes: in
               "base": _one_base(students.values()),
               **{f"{who}s_minus_{name}": vs(who, name) for name in OBSERVERS
                  for who in ("student", "teacher")},
-              "rule": "success >= bare IBS's on the same validation episodes, then the lowest "
-                      "mean failure-aware score",
+              "rule": RULE,
               "wall_s": time.perf_counter() - t0}
     out = Path(out)
     atomic_write_json(out / "study.json", result)

@@ -118,7 +118,7 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
             for c in cfg.references:
                 rec[f"vs_{c}"] = stats.run_level_iqm(s - ref_scores[c][None])
                 rec[f"{c}_score_3d_mean"] = float(ref_scores[c].mean())
-                rec[f"{c}_success_rate"] = float(refs[c].completed.mean())
+                rec[f"{c}_success_rate"] = refs[c].success_rate
             records.append(rec)
         for a, b in DIFFERENCES:
             if {a, b} <= set(scores):
@@ -144,8 +144,8 @@ def aggregate(cfg: AggregateConfig, console=None) -> dict[str, Any]:
     return result
 
 
-SHIPPING_RULE = ("among every run of the sweep (all variants) whose selected checkpoint's "
-                 "validation success is not below bare IBS's, the lowest validation score")
+SHIPPING_RULE = ("every run of the sweep (all variants) at its selected checkpoint, picked by "
+                 "the one selection rule (agents.selection.RULE)")
 """The rule that picks the run to ship, and with it the variant; fixed before test scoring."""
 
 
@@ -156,6 +156,7 @@ def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
     Each run's score at its own selected checkpoint, on validation seeds only (never test).
     Runs validated on different episodes are not comparable, so they raise.
     """
+    from agents.selection import select
     from agents.validation import read_eval_rows  # lazy: SB3
 
     candidates = []
@@ -184,11 +185,17 @@ def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
     if len(sets) > 1:
         raise ValueError(f"the runs were validated on different episodes {sorted(sets)}: "
                          "their scores are not comparable; choose among one set of variants")
-    eligible = [c for c in candidates
-                if not c["validation_success_rate"] < c["ibs_validation_success_rate"]]
-    best = min(eligible or candidates, key=lambda c: c["validation_score_3d"])
+    refs = {c["ibs_validation_success_rate"] for c in candidates}
+    refs = {x for x in refs if not math.isnan(x)}
+    if len(refs) > 1:
+        raise ValueError(f"bare IBS's validation success differs between the runs "
+                         f"({sorted(refs)}): they were not validated alike")
+    ref = refs.pop() if refs else math.nan
+    best = select(candidates, ref, score=lambda c: c["validation_score_3d"],
+                  success=lambda c: c["validation_success_rate"])
+    passed = math.isnan(ref) or best["validation_success_rate"] >= ref
     best = {k: v for k, v in best.items() if k != "validation"}
-    best["why"] = SHIPPING_RULE + ("" if eligible else
+    best["why"] = SHIPPING_RULE + ("" if passed else
                                    "; no run reached bare IBS's success: the lowest score")
     best["candidates"] = len(candidates)
     return best

@@ -6,9 +6,8 @@ gain spans decades) to minimise the mean failure-aware score on the validation s
 the test seeds) of the training family with moving air and sensing (``train-air``, where the
 learned side trains), the hand-designed default as the first trial. It stops when its best
 has not improved by more than 0.1 % for ``patience`` trials (or at the wall-time budget or
-trial limit, whichever comes first), and picks under the learned side's guard
-(:data:`agents.validation.SELECTION_RULE`): among the trials whose validation success is not
-below bare IBS's on the same episodes, the lowest score. The result (``<name>_tuned.json``:
+trial limit, whichever comes first), and picks by the one selection rule
+(:func:`agents.selection.select`). The result (``<name>_tuned.json``:
 gains, the study's settings; every trial in ``<name>_tuned.trials.csv``, the best-so-far
 curve in ``<name>_tuned.png``) is what ``--compensator <name>-tuned`` loads.
 
@@ -30,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agents.selection import RULE, select
 from baselines.tuned_gains import CODECS, shipped_path
 from quad_env.episodes.seeds import VALIDATION_SEED
 from quad_env.io import atomic_write_json, atomic_write_text
@@ -173,7 +173,7 @@ def scored(comp, cfg: TuneConfig, name: str) -> tuple[float, float]:
 
     seeds = range(cfg.seed, cfg.seed + cfg.episodes)
     roll = rollout(comp, cfg.scenario, seeds, name=name)
-    return roll.mean_score(PAPER_T_SKIP), float(roll.completed.mean())
+    return roll.mean_score(PAPER_T_SKIP), roll.success_rate
 
 
 def objective_score(gains, cfg: TuneConfig) -> float:
@@ -184,13 +184,9 @@ def objective_score(gains, cfg: TuneConfig) -> float:
 
 def guarded_best(trials: list[dict[str, Any]], reference_success: float,
                  score: str = "value") -> dict[str, Any]:
-    """The trial (or setting) the guard picks.
-
-    Success ≥ bare IBS's, then the lowest ``score`` (among all of them if none passes); ties:
-    the first.
-    """
-    eligible = [t for t in trials if t["success_rate"] >= reference_success] or trials
-    return min(eligible, key=lambda t: t[score])
+    """The trial (or setting) :func:`agents.selection.select` picks, by ``score``."""
+    return select(trials, reference_success, score=lambda t: t[score],
+                  success=lambda t: t["success_rate"])
 
 
 def settings_table(rows: list[dict[str, Any]], chosen: str) -> list[str]:
@@ -299,8 +295,7 @@ def tune(cfg: TuneConfig, console=None) -> dict[str, Any]:
         "best_trial": chosen["number"],
         "default_score_3d_mean": trials[0]["value"],
         "study": {"sampler": "optuna CmaEsSampler", "sampler_seed": cfg.sampler_seed,
-                  "rule": "among trials whose validation success is not below bare IBS's on "
-                          "the same episodes, the lowest mean failure-aware score",
+                  "rule": RULE,
                   "reference_success_rate": reference, "patience": cfg.patience,
                   "stopped": guard["stopped"],
                   "optuna": optuna.__version__, "budget_s": cfg.budget_s,

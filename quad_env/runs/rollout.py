@@ -64,6 +64,11 @@ class Rollout:
         return (np.arange(self.errors.shape[1]) + 1) * self.dt
 
     @property
+    def success_rate(self) -> float:
+        """Share of the episodes that ran to their end (a float in [0, 1])."""
+        return float(self.completed.mean())
+
+    @property
     def failed(self) -> np.ndarray:
         """Episode ended early (crash, non-finite state, tilt or divergence) ``(n,)``."""
         return self.code != 0

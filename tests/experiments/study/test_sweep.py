@@ -176,7 +176,7 @@ def test_aggregate_scores_runs_and_joins_the_compare_report(tmp_path, shared_ray
                                            "smoothness_not_above_fuzzy"}
     shipped = result["shipped_candidate"]
     assert shipped["trial"].split("/")[0] in ("full", "errors") and shipped["candidates"] == 4
-    assert "validation success is not below bare IBS's" in shipped["why"]
+    assert "agents.selection.RULE" in shipped["why"]
     on_disk = json.loads((out / "aggregate.json").read_text())
     assert on_disk["records"][0]["scenario"] == "hover"
     section = (out / "sweep.md").read_text()
@@ -219,7 +219,7 @@ def test_a_checkpoint_less_successful_than_bare_ibs_is_not_selected(tmp_path):
     run = tmp_path / "v" / "seed-0"
     _fake_run(run, [(1, 0.5, 0.98, 1.0), (2, 0.7, 1.0, 1.0), (3, 0.6, 1.0, 1.0),
                     (4, 0.6, 1.0, 1.0)], 4)
-    assert select_checkpoint(run)[0] == 4  # 0.5 fails 2 %; of the rest the lowest, the later
+    assert select_checkpoint(run)[0] == 3  # 0.5 fails 2 %; of the rest the lowest, the earlier
     other = tmp_path / "w" / "seed-0"
     _fake_run(other, [(1, 0.5, 0.9, 1.0), (2, 0.4, 0.95, 1.0)], 2)
     assert select_checkpoint(other)[0] == 2  # none as successful as IBS: the lowest score
@@ -230,10 +230,13 @@ def test_the_shipped_run_is_chosen_across_variants_by_the_stated_rule(tmp_path):
 
     trials = [_fake_run(tmp_path / "a" / "seed-0", [(1, 0.40, 0.99, 1.0)], 1),
               _fake_run(tmp_path / "b" / "seed-0", [(1, 0.55, 1.0, 1.0)], 1),
-              _fake_run(tmp_path / "b" / "seed-1", [(1, 0.50, 1.0, 0.99)], 1)]
+              _fake_run(tmp_path / "b" / "seed-1", [(1, 0.50, 1.0, 1.0)], 1)]
     best = select_shipped(trials)
     assert best["trial"] == "b/seed-1" and best["why"] == SHIPPING_RULE
     assert select_shipped(trials, variants=("a",))["why"].endswith("the lowest score")
+    odd = [*trials, _fake_run(tmp_path / "d" / "seed-0", [(1, 0.45, 1.0, 0.99)], 1)]
+    with pytest.raises(ValueError, match="bare IBS's validation success differs"):
+        select_shipped(odd)
     trials.append(_fake_run(tmp_path / "c" / "seed-0", [(1, 0.3, 1.0, 1.0)], 1, "train-air"))
     with pytest.raises(ValueError, match="validated on different episodes"):
         select_shipped(trials)

@@ -106,9 +106,10 @@ def test_metrics_and_failures():
     roll = rollout(ZeroCompensator(), TIGHT, [0, 1])
     m = roll.metrics()
     assert m["crashed"].tolist() == [1.0, 1.0]
-    assert roll.failed.all()
+    assert roll.failed.all() and roll.success_rate == 0.0
     ok = rollout(ZeroCompensator(), TINY, [0, 1])
     assert not ok.failed.any() and ok.reasons == ["", ""]
+    assert ok.success_rate == 1.0 and isinstance(ok.success_rate, float)
     m = ok.metrics()
     # The headline score of a completed episode is its RMSE; a failed one's is held at the
     # limit after the failure (and its errors are capped there).
