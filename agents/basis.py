@@ -211,6 +211,6 @@ def shipped_basis(action_scale=None, path: str | Path = SHIPPED) -> AdaptiveComp
     """The adaptive compensator with the shipped learned basis, as it was chosen."""
     basis = Basis.load(path)
     flight = basis.meta.get("flight", {})
-    gains = DOBGains(**flight.get("gains", {})) if flight.get("gains") else DEFAULT_DOB_GAINS
+    gains = DOBGains.from_dict(flight["gains"]) if flight.get("gains") else DEFAULT_DOB_GAINS
     return adaptive_observer(action_scale, basis=basis, gains=gains,
                              shape_rate=float(flight.get("shape_rate", 0.0)), name="basis")

@@ -72,8 +72,7 @@ def write_manifest(out: Path, cfg: TrainConfig, extra: dict | None = None) -> No
         and p.name != "manifest.json"
     }
     manifest = {
-        "config": {**cfg.to_dict(), "action_scale": list(DEFAULT_ACTION_SCALE),
-                   **({"base_gains": cfg.base_spec()["gains"]} if cfg.base != "none" else {})},
+        "config": {**cfg.to_dict(), "action_scale": list(DEFAULT_ACTION_SCALE)},
         "nominal_params": describe(DEFAULT_PARAMS),
         "seed": cfg.seed,
         "versions": package_versions(),

@@ -13,7 +13,7 @@ import numpy as np
 
 from agents.action_filter import filter_alpha
 from quad_env.envs.observation import modes_with
-from quad_env.envs.observer import DEFAULT_DOB_GAINS, SOURCES
+from quad_env.envs.observer import SOURCES, DOBGains
 from quad_env.envs.task import BASE_SOURCES, BASES, OBSERVATION_MODES
 from quad_env.episodes.scenarios import get_scenario
 from quad_env.episodes.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE, VALIDATION_SEED
@@ -32,9 +32,13 @@ class TrainConfig:
     base: str = "none"
     """``none``: the policy's action is the compensation; ``dob`` (``dob-imu``): it is a
     residual on the disturbance observer (its filter on the accelerometer) run inside the env
-    (``TrackingTask(base="dob")``, at the observer's shipped gains, which the manifest and the
-    exported policy record). Needs observation ``extended`` or wider (``imu`` for
-    ``dob-imu``); ``base`` (39) shows the observer's estimate and action."""
+    (``TrackingTask(base="dob")``, at :attr:`base_gains`, which the manifest and the exported
+    policy record). Needs observation ``extended`` or wider (``imu`` for ``dob-imu``);
+    ``base`` (39) shows the observer's estimate and action."""
+    base_gains: dict[str, float] = field(default_factory=dict)
+    """The base observer's gains (``DOBGains`` fields, e.g. ``{tau_xy = 0.3}`` in TOML); the
+    fields not given keep the observer's shipped defaults. Stored whole once checked; empty
+    without a base."""
     asymmetric_critic: bool = False
     """An asymmetric actor-critic (agents.asymmetric): with observation ``privileged`` the
     critic reads all of it and the actor only its ``base`` prefix (39 entries), so the
@@ -117,6 +121,15 @@ class TrainConfig:
             )
         if self.base not in ("none", *BASES):
             raise ValueError(f"TrainConfig.base = {self.base!r}; valid: none, {', '.join(BASES)}")
+        if self.base == "none" and self.base_gains:
+            raise ValueError(f"TrainConfig.base_gains = {self.base_gains!r} needs a base; valid: "
+                             f"base = one of {', '.join(BASES)}, or no base_gains")
+        if self.base != "none":
+            try:
+                gains = DOBGains.from_dict(dict(self.base_gains))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"TrainConfig.base_gains: {exc}") from None
+            object.__setattr__(self, "base_gains", gains.to_dict())
         if self.base != "none":
             width = SOURCES[BASE_SOURCES[self.base]].width
             if OBSERVATION_MODES[self.observation] < width:
@@ -151,12 +164,12 @@ class TrainConfig:
         """The base as the exported policy records it: ``{"name", "gains"}``, or None."""
         if self.base == "none":
             return None
-        return {"name": self.base, "gains": dataclasses.asdict(DEFAULT_DOB_GAINS)}
+        return {"name": self.base, "gains": dict(self.base_gains)}
 
     def task_kwargs(self) -> dict[str, Any]:
         """The env's ``base``/``base_gains`` arguments for this run (empty without a base)."""
-        return {} if self.base == "none" else {"base": self.base,
-                                               "base_gains": DEFAULT_DOB_GAINS}
+        return {} if self.base == "none" else {
+            "base": self.base, "base_gains": DOBGains.from_dict(self.base_gains)}
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -215,7 +228,8 @@ def resumed_config(out: str | Path, overrides: dict[str, Any] | None = None
         raise ValueError(f"cannot resume {str(out)!r}: no manifest.json (not a training run)")
     saved = json.loads(manifest.read_text())["config"]
     saved.pop("action_scale", None)
-    saved.pop("base_gains", None)
+    if saved.get("base", "none") == "none":
+        saved.pop("base_gains", None)  # older manifests wrote it beside a base only
     base = TrainConfig.from_dict(saved)
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(overrides or {}) - names)

@@ -302,7 +302,7 @@ def _base_of(spec) -> tuple[str | None, Any]:
         raise CheckpointError(f"policy config: base {spec!r} is invalid; valid: "
                               f'{{"name": one of {BASES}, "gains": {{DOBGains fields}}}}')
     try:
-        gains = DOBGains(**spec["gains"])
+        gains = DOBGains.from_dict(spec["gains"])
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"policy config: base gains invalid ({exc})") from None
     return spec["name"], gains

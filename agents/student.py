@@ -19,7 +19,6 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -29,11 +28,12 @@ from quad_env.envs.observation import OBS_BASE
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
 from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, TrackingTask
 from quad_env.episodes.seeds import training_seeds
-from quad_env.io import atomic_write_text
+from quad_env.io import atomic_write_json, atomic_write_npz, read_npz
 from quad_env.jit import kernel
 from quad_env.runs.rollout import fly
 
-FORMAT = "quadfibs-gru-student-1"
+FORMAT = "quadfibs-gru-student-2"
+"""2: the weights in an ``.npz`` beside the JSON (1 held them in the JSON)."""
 SHIPPED = Path(__file__).resolve().parent / "shipped" / "student" / "student.json"
 """The shipped student (``python -m experiments.study.student`` chose it)."""
 
@@ -100,11 +100,12 @@ class GRUWeights:
         dense(new_t, self.head_w, self.head_b, 0, out_t)
         return out_t.T, new_t.T
 
-    def to_json(self) -> dict[str, Any]:
-        return {k: getattr(self, k).tolist() for k in self.__dataclass_fields__}
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The weights by field name, as the weights file holds them."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> GRUWeights:
+    def from_arrays(cls, data: dict[str, np.ndarray]) -> GRUWeights:
         return cls(**{k: np.ascontiguousarray(data[k], dtype=np.float64)
                       for k in cls.__dataclass_fields__})
 
@@ -152,25 +153,31 @@ class StudentCompensator:
         return action[0] if single else action
 
     def save(self, path: str | Path) -> Path:
-        data = {"format": FORMAT, "weights": self.weights.to_json(),
-                "base_gains": dict(zip(DOBGains.__dataclass_fields__,
-                                       (getattr(self.base_gains, f)
-                                        for f in DOBGains.__dataclass_fields__), strict=True)),
+        """Write ``path`` (JSON: format, base, gains, meta) and its weights beside it (``.npz``).
+
+        The weights file is written first, so a config only ever exists with its weights.
+        """
+        path = Path(path)
+        atomic_write_npz(path.with_suffix(".npz"), self.weights.arrays())
+        data = {"format": FORMAT, "weights": path.with_suffix(".npz").name,
+                "base_gains": self.base_gains.to_dict(),
                 "action_scale": self.action_scale.tolist(), "base": self.base,
                 "meta": self.meta}
-        return atomic_write_text(Path(path), json.dumps(data) + "\n")
+        return atomic_write_json(path, data)
 
     @classmethod
     def load(cls, path: str | Path, name: str = "student") -> StudentCompensator:
-        """Read a student :meth:`save` wrote.
+        """Read a student :meth:`save` wrote; its weights without pickle.
 
         Raises:
-            ValueError: for a file of another format.
+            ValueError: for a file of another format, or weights that are missing or malformed.
         """
-        data = json.loads(Path(path).read_text())
+        path = Path(path)
+        data = json.loads(path.read_text())
         if data.get("format") != FORMAT:
             raise ValueError(f"{path}: format {data.get('format')!r}; valid: {FORMAT!r}")
-        return cls(GRUWeights.from_json(data["weights"]), DOBGains(**data["base_gains"]),
+        arrays = read_npz(path.parent / data["weights"], GRUWeights.__dataclass_fields__)
+        return cls(GRUWeights.from_arrays(arrays), DOBGains.from_dict(data["base_gains"]),
                    data.get("meta", {}), name, data.get("action_scale", DEFAULT_ACTION_SCALE),
                    data.get("base", "dob"))
 

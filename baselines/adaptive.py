@@ -43,7 +43,7 @@ from quad_env.envs.observer import (
     ObserverState,
     accelerometer_force,
 )
-from quad_env.io import atomic_write_text
+from quad_env.io import atomic_write_json, atomic_write_npz, read_npz
 from quad_env.physics import portable
 
 FEATURES = ("ref_ddx", "ref_ddy", "ref_ddz")
@@ -59,6 +59,9 @@ COMMAND_FEATURES = (*STATE_FEATURES, "ibs_thrust_minus_weight", "rotor_force_x",
 _U1 = OBS_INDEX["ibs_thrust_minus_weight"]
 _PREV_Z = OBS_INDEX["prev_action_z"]
 
+
+BASIS_FORMAT = "quadfibs-basis-2"
+"""2: the weights in an ``.npz`` beside the JSON (1 held them in the JSON)."""
 
 @dataclass(frozen=True)
 class Basis:
@@ -130,26 +133,38 @@ class Basis:
         return np.concatenate([x.reshape(lead + (-1,)), ones], axis=-1)
 
     def save(self, path: str | Path) -> Path:
-        """Write the basis as one JSON file (atomically)."""
-        data = {"mean": self.mean.tolist(), "std": self.std.tolist(),
-                "layers": [[w.tolist(), b.tolist()] for w, b in self.layers],
-                "prior": self.prior.tolist(), "features": list(self.features), "meta": self.meta}
-        return atomic_write_text(Path(path), json.dumps(data) + "\n")
+        """Write ``path`` (JSON: features, meta) and the weights beside it (``.npz``).
+
+        The weights file is written first, so a basis config only ever exists with its weights.
+        """
+        path = Path(path)
+        arrays = {"mean": self.mean, "std": self.std, "prior": self.prior}
+        for k, (w, b) in enumerate(self.layers):
+            arrays[f"layer{k}_w"], arrays[f"layer{k}_b"] = w, b
+        atomic_write_npz(path.with_suffix(".npz"), arrays)
+        return atomic_write_json(path, {"format": BASIS_FORMAT,
+                                        "weights": path.with_suffix(".npz").name,
+                                        "layers": len(self.layers),
+                                        "features": list(self.features), "meta": self.meta})
 
     @classmethod
     def load(cls, path: str | Path) -> Basis:
-        """Read a basis :meth:`save` wrote.
+        """Read a basis :meth:`save` wrote; its weights without pickle.
 
         Raises:
-            ValueError: for unknown features or malformed weights.
+            ValueError: for another format, unknown features, or missing or malformed weights.
         """
-        data = json.loads(Path(path).read_text())
-        return cls(features=tuple(data["features"]),
-                   mean=np.asarray(data["mean"], dtype=np.float64),
-                   std=np.asarray(data["std"], dtype=np.float64),
-                   layers=tuple((np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64))
-                                for w, b in data["layers"]),
-                   prior=np.asarray(data["prior"], dtype=np.float64), meta=data.get("meta", {}))
+        path = Path(path)
+        data = json.loads(path.read_text())
+        if data.get("format") != BASIS_FORMAT:
+            raise ValueError(f"{path}: format {data.get('format')!r}; valid: {BASIS_FORMAT!r}")
+        names = ["mean", "std", "prior"] + [f"layer{k}_{p}" for k in range(int(data["layers"]))
+                                            for p in "wb"]
+        a = read_npz(path.parent / data["weights"], names)
+        return cls(features=tuple(data["features"]), mean=a["mean"], std=a["std"],
+                   layers=tuple((a[f"layer{k}_w"], a[f"layer{k}_b"])
+                                for k in range(int(data["layers"]))),
+                   prior=a["prior"], meta=data.get("meta", {}))
 
 
 CONSTANT = Basis()

@@ -8,7 +8,6 @@ the tuner both), so that loading a tuned contender needs nothing from the tuner.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -29,13 +28,9 @@ def fuzzy_from_json(data: dict) -> FuzzyGains:
     return FuzzyGains(g1=tuple(data["g1"]), g2=tuple(data["g2"]), g3=tuple(data["g3"]))
 
 
-def dob_from_json(data: dict) -> DOBGains:
-    return DOBGains(**data)
-
-
 CODECS: dict[str, tuple[Callable[[Any], dict], Callable[[dict], Any]]] = {
     "fuzzy": (fuzzy_to_json, fuzzy_from_json),
-    "dob": (dataclasses.asdict, dob_from_json),
+    "dob": (DOBGains.to_dict, DOBGains.from_dict),
 }
 """Per tunable contender: its gains → JSON, and back."""
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import math
 import os
@@ -15,10 +16,13 @@ import platform
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Iterable, Iterator
 from importlib import metadata
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 
 @contextlib.contextmanager
@@ -139,6 +143,39 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
+
+
+def atomic_write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
+    """Arrays as one uncompressed ``.npz`` (weights only: no object arrays, no pickle)."""
+    buffer = io.BytesIO()
+    for name, a in arrays.items():
+        if np.asarray(a).dtype == object:
+            raise ValueError(f"array {name!r} holds Python objects; weights files hold numbers")
+    np.savez(buffer, **{k: np.asarray(v) for k, v in arrays.items()})
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def read_npz(path: str | Path, names: Iterable[str]) -> dict[str, np.ndarray]:
+    """The arrays ``names`` of a weights file :func:`atomic_write_npz` wrote, as float64.
+
+    Loaded without pickle (``allow_pickle=False``): a file holding objects is refused.
+
+    Raises:
+        ValueError: for a missing or unreadable file, or one without every array of ``names``.
+    """
+    path, names = Path(path), list(names)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            held = sorted(data.files)
+            arrays = {n: np.ascontiguousarray(data[n], dtype=np.float64)
+                      for n in names if n in held}
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        # absent, truncated, pickled, or not an npz at all
+        raise ValueError(f"{path}: not a readable weights file ({exc})") from exc
+    missing = [n for n in names if n not in arrays]
+    if missing:
+        raise ValueError(f"{path}: weights file lacks {missing}; it holds {held}")
+    return arrays
 
 
 def strict_json(obj: Any) -> Any:

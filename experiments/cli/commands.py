@@ -370,11 +370,26 @@ def add_train(sub) -> None:
         elif f.name == "net_arch":
             p.add_argument(flag, dest=f.name, type=int, nargs="+", default=None,
                            help=docs.get(f.name, ""))
+        elif f.name == "base_gains":
+            p.add_argument(flag, dest=f.name, type=_gain, nargs="+", default=None,
+                           metavar="FIELD=VALUE", help=docs.get(f.name, ""))
         else:
             kind = {"int": int, "float": float, "str": str}[str(f.type)]
             p.add_argument(flag, dest=f.name, type=kind, default=None,
                            help=f"{docs.get(f.name, '')} (default: {f.default})")
     p.set_defaults(func=cmd_train)
+
+
+def _gain(text: str) -> tuple[str, float]:
+    """``FIELD=VALUE`` of ``--base-gains`` (an observer gain)."""
+    name, sep, value = text.partition("=")
+    try:
+        if not sep:
+            raise ValueError
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not FIELD=VALUE with a number, e.g. "
+                                         "tau_xy=0.3") from None
 
 
 def cmd_train(args) -> int:
@@ -384,7 +399,8 @@ def cmd_train(args) -> int:
     for f in dataclasses.fields(TrainConfig):
         value = getattr(args, f.name, None)
         if value is not None:
-            options[f.name] = tuple(value) if f.name == "net_arch" else value
+            options[f.name] = (tuple(value) if f.name == "net_arch" else
+                               dict(value) if f.name == "base_gains" else value)
     if args.resume and list_checkpoints(args.out):
         # A resumed run continues its saved config; the options given here are overrides.
         policy = train(resumed_config(args.out)[0], args.out, resume=True, overrides=options)

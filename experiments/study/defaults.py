@@ -61,7 +61,7 @@ def _dob_grid(cfg: DefaultsConfig) -> dict[str, Any]:
         gains = dataclasses.replace(DEFAULT_DOB_GAINS, tau_xy=tau_xy, tau_z=tau_z,
                                     thrust_floor=floor)
         out[f"dob tau_xy={tau_xy:g} tau_z={tau_z:g} floor={floor:g}"] = (
-            default_observer(gains=gains), dataclasses.asdict(gains))
+            default_observer(gains=gains), gains.to_dict())
     return out
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import json
 import sys
 import time
@@ -49,7 +48,7 @@ def _save(model, venv, folder: Path, cfg: TrainConfig) -> Path:
     model.save(folder / "model.zip")
     venv.save(str(folder / "model_vecnormalize.pkl"))
     task = cfg.task_kwargs()
-    base = ({"base": task["base"], "base_gains": dataclasses.asdict(task["base_gains"])}
+    base = ({"base": task["base"], "base_gains": task["base_gains"].to_dict()}
             if task else {})
     meta = {"config": {"observation": cfg.observation, "scenario": cfg.scenario,
                        "action_scale": [float(x) for x in venv.venv.action_scale], **base}}

@@ -315,6 +315,26 @@ class DOBGains:
         """Cancellation share k per channel (x, y, z, ψ) [-]."""
         return (self.gain_xy, self.gain_xy, self.gain_z, self.gain_psi)
 
+    def to_dict(self) -> dict[str, float]:
+        """The one serialised form of the gains: field → value (:meth:`from_dict` reads it)."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: Any) -> DOBGains:
+        """Gains from :meth:`to_dict`'s form; missing fields keep their defaults.
+
+        Raises:
+            ValueError: for a value that is not a mapping, an unknown field, or a value out of
+                its range.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"observer gains must be a table of fields, got {data!r}")
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(set(data) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown observer gains {unknown}; valid: {', '.join(valid)}")
+        return cls(**data)
+
 
 DEFAULT_DOB_GAINS = DOBGains()
 """τ = 0.2 s (x, y), 0.05 s (z), 0.1 s (ψ), full cancellation (k = 1), thrust floor 0.4 m g:

@@ -63,6 +63,25 @@ def test_config_round_trips_through_a_dict():
         TrainConfig.from_dict({"n_env": 4})
 
 
+def test_the_base_observers_gains_come_from_the_config(tmp_path):
+    from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
+
+    p = tmp_path / "c.toml"
+    p.write_text('base = "dob-imu"\nobservation = "base"\n[base_gains]\ntau_xy = 0.3\n')
+    cfg = TrainConfig.from_dict(load_toml(p))
+    gains = cfg.task_kwargs()["base_gains"]
+    assert gains == DOBGains(tau_xy=0.3) and gains != DEFAULT_DOB_GAINS
+    assert cfg.base_spec() == {"name": "dob-imu", "gains": gains.to_dict()}
+    assert TrainConfig(base="dob", observation="base").base_spec()["gains"] == \
+        DEFAULT_DOB_GAINS.to_dict()  # nothing given: the shipped defaults, stored whole
+    with pytest.raises(ValueError, match="unknown observer gains \\['tau'\\]"):
+        TrainConfig(base="dob", observation="base", base_gains={"tau": 0.3})
+    with pytest.raises(ValueError, match="tau_xy"):
+        TrainConfig(base="dob", observation="base", base_gains={"tau_xy": -1.0})
+    with pytest.raises(ValueError, match="needs a base"):
+        TrainConfig(base_gains={"tau_xy": 0.3})
+
+
 def test_load_toml(tmp_path):
     p = tmp_path / "train.toml"
     p.write_text("[train]\nn_envs = 4\nnet_arch = [8, 8]\n")

@@ -808,3 +808,14 @@ def test_progress_in_a_log_can_be_one_line_per_task_when_it_ends():
     lines = buf.getvalue().splitlines()
     assert [line.split(" (")[0] for line in lines] == ["2 contenders × hover: 40/40",
                                                         "2 contenders × train: 40/40"]
+
+
+def test_train_takes_the_base_observers_gains_as_field_value_pairs():
+    import argparse
+
+    from experiments.cli.commands import _gain
+
+    assert _gain("tau_xy=0.3") == ("tau_xy", 0.3)
+    for bad in ("tau_xy", "tau_xy=fast"):
+        with pytest.raises(argparse.ArgumentTypeError, match="FIELD=VALUE"):
+            _gain(bad)
