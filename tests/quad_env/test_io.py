@@ -56,3 +56,25 @@ def test_exception_inside_atomic_path_keeps_the_old_file(tmp_path):
         tmp.write_bytes(b"new")
     assert target.read_bytes() == b"new"
     _no_temp_files(tmp_path)
+
+
+def test_weights_files_round_trip_bit_for_bit_and_refuse_what_is_not_weights(tmp_path):
+    import pickle
+
+    import numpy as np
+
+    from quad_env.io import atomic_write_npz, read_npz
+
+    w = {"a": np.random.default_rng(0).standard_normal((3, 4)), "b": np.arange(3.0)}
+    path = atomic_write_npz(tmp_path / "w.npz", w)
+    back = read_npz(path, ["a", "b"])
+    assert all(np.array_equal(back[k], w[k]) and back[k].dtype == np.float64 for k in w)
+    with pytest.raises(ValueError, match=r"lacks \['c'\]; it holds \['a', 'b'\]"):
+        read_npz(path, ["a", "c"])
+    with pytest.raises(ValueError, match="holds Python objects"):
+        atomic_write_npz(tmp_path / "o.npz", {"x": np.array([{"k": 1}], dtype=object)})
+    (tmp_path / "p.npz").write_bytes(pickle.dumps({"a": 1}))
+    (tmp_path / "t.npz").write_bytes(path.read_bytes()[:40])
+    for bad in ("p.npz", "t.npz", "missing.npz"):
+        with pytest.raises(ValueError, match="not a readable weights file"):
+            read_npz(tmp_path / bad, ["a"])
