@@ -16,11 +16,11 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.checkpoints import SELECTED, list_checkpoints, vecnormalize_path
 from agents.config import TrainConfig
+from agents.contenders import REFERENCES as CONTENDER_REFERENCES
+from agents.contenders import REGISTRY
 from agents.policy import PPOCompensator, export_config, policy_layers, save_weights
 from agents.selection import RULE, select
 from agents.vec_env import make_env
-from baselines import FuzzyCompensator, ZeroCompensator
-from baselines.dob import default_observer
 from quad_env.envs.task import DEFAULT_ACTION_SCALE
 from quad_env.io import atomic_write_text
 from quad_env.runs.metrics import PAPER_T_SKIP
@@ -58,20 +58,17 @@ their sum."""
 PHASE_COLUMNS = tuple(f"{p}_s" for p in PHASES)
 """eval.csv's phase columns (seconds so far, resumes included; absent in older runs)."""
 
-REFERENCES = ("zero", "fuzzy", "dob", "dob-imu")
-"""The hand-designed lines of a learning curve: bare IBS, the paper's fuzzy, the observers
-(the score a residual on either starts at)."""
+REFERENCES = CONTENDER_REFERENCES
+"""The hand-designed lines of a learning curve (the registry's ``reference`` entries: bare IBS,
+the paper's fuzzy, the observers, whose score a residual on either starts at)."""
 
 
 def reference_scores(cfg: TrainConfig) -> dict[str, float]:
     """The :data:`REFERENCES` on the same validation seeds (the learning curve's lines)."""
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     out = {}
-    for name, comp in (("zero", ZeroCompensator()),
-                       ("fuzzy", FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE)),
-                       ("dob", default_observer()),
-                       ("dob-imu", default_observer(source="accelerometer"))):
-        roll = rollout(comp, cfg.scenario, seeds)
+    for name in REFERENCES:
+        roll = rollout(REGISTRY[name].build(DEFAULT_ACTION_SCALE), cfg.scenario, seeds)
         out[f"{name}_score_3d"] = roll.mean_score(PAPER_T_SKIP)
         out[f"{name}_success_rate"] = roll.success_rate
     return out

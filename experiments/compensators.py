@@ -2,6 +2,7 @@
 
 A name is one of :data:`CHOICES`; an import path is ``module:attr`` (Gymnasium's convention);
 an installed package lists its contenders under the entry-point group :data:`ENTRY_POINTS`.
+The built-in contenders and every list of them are one registry, :mod:`agents.contenders`.
 Anything that satisfies :class:`baselines.compensator.Compensator` can contend: it is checked
 once, before any simulation, on two zero observations of its mode.
 """
@@ -13,137 +14,35 @@ import importlib
 import inspect
 import os
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
 from importlib import metadata
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import agents
-from agents.basis import shipped_basis
-from agents.student import shipped_student
-from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
+from agents.contenders import (  # noqa: F401  (re-exported: the registry's public names)
+    DEFAULT_CONTENDERS,
+    REFERENCES,
+    REGISTRY,
+    REPORT_ORDER,
+    SHIPPED_POLICIES,
+    Contender,
+    is_learned,
+    label,
+    lists,
+    load_policy,
+    shipped_policy,
+)
 from baselines.compensator import ACTION_DIM, Compensator
-from baselines.dob import default_observer
-from baselines.tuned_gains import load_tuned
 from quad_env.envs.task import DEFAULT_ACTION_SCALE, OBSERVATION_MODES
 
 ENTRY_POINTS = "quadfibs.compensators"
 """Entry-point group under which an installed package lists its contenders by name."""
 
 
-def shipped_policy(name: str = "ppo") -> Path:
-    """A policy shipped with the package (weights-only), by name.
-
-    ``ppo`` is the residual on bare IBS (``agents/shipped/policy.pt``), ``ppo-dob`` the residual
-    on the disturbance observer (``agents/shipped/ppo-dob/policy.pt``), ``ppo-asym`` the
-    asymmetric actor-critic's actor on the observer on the accelerometer
-    (``agents/shipped/ppo-asym/policy.pt``).
-    """
-    root = Path(agents.__file__).resolve().parent / "shipped"
-    if name not in SHIPPED_POLICIES:
-        raise ValueError(f"no shipped policy {name!r}; valid: {', '.join(SHIPPED_POLICIES)}")
-    return root / SHIPPED_POLICIES[name]
-
-
-SHIPPED_POLICIES = {"ppo": "policy.pt", "ppo-dob": "ppo-dob/policy.pt",
-                    "ppo-asym": "ppo-asym/policy.pt"}
-"""Shipped policies by contender name, relative to ``agents/shipped/``."""
-
-
-def load_policy(path: str | Path):
-    """A weights-only (or SB3 zip) PPO policy file as a compensator (torch loads here)."""
-    from agents.policy import PPOCompensator
-
-    return PPOCompensator.load(Path(path))
-
-
-def _named(comp, name: str):
-    comp.name = name
-    return comp
-
-
-@dataclass(frozen=True)
-class Contender:
-    """One built-in contender: how to build it and how the report and figures show it."""
-
-    name: str
-    """Command-line name (``--compensators NAME``)."""
-    build: Callable[[Any], Any]
-    """Action scale (4,) [N, N, N, N·m] → a fresh compensator."""
-    label: str
-    """Name in the report's sentences."""
-    colour: str
-    """Matplotlib colour in every figure."""
-    learned: bool
-    """Trained from data (the report sets it against the best hand-designed contender)."""
-    pairs: tuple[str, ...] = ()
-    """Contenders the report's per-family conclusion sets it against (when both ran)."""
-    description: str = ""
-
-
-REGISTRY: dict[str, Contender] = {c.name: c for c in (
-    Contender("zero", lambda s: ZeroCompensator(), "bare IBS", "C0", False,
-              description="no compensation: the IBS alone"),
-    Contender("fuzzy", lambda s: FuzzyCompensator(action_scale=s), "fuzzy", "C1", False,
-              ("zero",), "the paper's Sugeno fuzzy compensator, retuned gains"),
-    Contender("fuzzy-paper",
-              lambda s: _named(FuzzyCompensator(action_scale=s, gains=PAPER_FUZZY_GAINS),
-                               "fuzzy-paper"),
-              "fuzzy-paper", "C7", False, ("zero",),
-              "the fuzzy compensator with the paper's own gains"),
-    Contender("fuzzy-tuned",
-              lambda s: _named(FuzzyCompensator(action_scale=s, gains=load_tuned("fuzzy")),
-                               "fuzzy-tuned"),
-              "fuzzy-tuned", "C4", False, (),
-              "the fuzzy compensator with gains tuned by `quadfibs tune`"),
-    Contender("dob", lambda s: default_observer(s), "dob", "C3", False, ("zero", "fuzzy-tuned"),
-              "a disturbance observer on the nominal model"),
-    Contender("dob-tuned", lambda s: _named(default_observer(s, load_tuned("dob")), "dob-tuned"),
-              "dob-tuned", "C5", False, (),
-              "the disturbance observer with gains tuned by `quadfibs tune`"),
-    Contender("ppo", lambda s: load_policy(shipped_policy()), "PPO", "C2", True,
-              ("fuzzy", "zero", "dob"), "the shipped PPO residual (`--policy` replaces it)"),
-    Contender("ppo-dob", lambda s: _named(load_policy(shipped_policy("ppo-dob")), "ppo-dob"),
-              "PPO on dob", "C6", True, ("dob", "zero", "ppo"),
-              "the shipped PPO residual on the disturbance observer (issue 33)"),
-    Contender("dob-imu", lambda s: default_observer(s, source="accelerometer"), "dob-imu", "C8",
-              False, ("dob", "zero"), "the observer's filter on the accelerometer "
-              "(quad_env.envs.observer, source accelerometer; baselines.adaptive's constant "
-              "basis)"),
-    Contender("basis", shipped_basis, "learned basis", "C9", True,
-              ("dob-imu", "dob", "zero"), "the shipped learned basis with online adaptation "
-              "(agents.basis, issue 34)"),
-    Contender("ppo-asym", lambda s: _named(load_policy(shipped_policy("ppo-asym")), "ppo-asym"),
-              "PPO on dob-imu, asymmetric", "teal", True, ("dob-imu", "dob", "zero"),
-              "the shipped actor of an asymmetric actor-critic (the critic read the privileged "
-              "observation), a residual on the observer on the accelerometer (issue 34)"),
-    Contender("student", shipped_student, "history student", "gold", True,
-              ("dob-imu", "dob", "zero"), "the shipped GRU student of a privileged teacher, a "
-              "residual on the observer on the accelerometer (agents.student, issue 34)"),
-)}
-"""The built-in contenders by name: a new one is one entry here."""
-REPORT_ORDER = (("ppo-dob", "dob"), ("basis", "dob-imu"), ("ppo-asym", "dob-imu"),
-                ("student", "dob-imu"), ("dob-imu", "dob"),
-                ("ppo", "fuzzy"), ("ppo", "zero"), ("fuzzy", "zero"), ("dob", "zero"),
-                ("dob", "fuzzy-tuned"), ("ppo", "dob"), ("ppo-dob", "zero"), ("ppo-dob", "ppo"))
-"""The order in which the report's per-family conclusion sets pairs against each other
-(pairs of the registry not listed follow in registry order)."""
 CHOICES = (*REGISTRY, "ppo:PATH", "sb3:PATH", "MODULE:ATTR")
-DEFAULT_CONTENDERS = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "ppo", "ppo-dob",
-                      "dob-imu", "basis", "ppo-asym", "student")
-"""``quadfibs compare``'s contenders, in order: each is paired with every one before it."""
 _SPARE_COLOURS = [c for c in (*(f"C{k}" for k in range(10)), "navy", "teal", "salmon",
                               "orchid", "black")
                   if c not in {e.colour for e in REGISTRY.values()}]
-
-
-def label(name: str) -> str:
-    """How the report's sentences name contender ``name`` (its own name if not built in)."""
-    entry = REGISTRY.get(name)
-    return entry.label if entry else name
 
 
 def colour(name: str, index: int) -> str:
@@ -152,17 +51,9 @@ def colour(name: str, index: int) -> str:
     return entry.colour if entry else _SPARE_COLOURS[index % len(_SPARE_COLOURS)]
 
 
-def is_learned(name: str) -> bool:
-    """A contender trained from data: built in as such, or a policy file (ppo:, sb3:)."""
-    entry = REGISTRY.get(name)
-    return entry.learned if entry else name.startswith(("ppo", "sb3"))
-
-
 def report_pairs() -> list[tuple[str, str]]:
     """Every (contender, against) pair the registry asks the report to state, in order."""
-    listed = [(a, b) for a, c in REGISTRY.items() for b in c.pairs]
-    return [p for p in REPORT_ORDER if p in listed] + [p for p in listed
-                                                       if p not in REPORT_ORDER]
+    return list(lists().report_order)
 
 
 def make_compensator(spec: str, action_scale=DEFAULT_ACTION_SCALE):
@@ -265,13 +156,13 @@ def _build(obj: Any, spec: str, action_scale) -> Any:
                              f"failed ({type(exc).__name__}: {exc})") from None
 
 
-def checked(comp: Any, label: str) -> Any:
+def checked(comp: Any, shown: str) -> Any:
     """``comp`` if it fits the Compensator contract on two zero observations of its mode.
 
     Raises:
         ContenderError: naming what does not fit (before any simulation).
     """
-    what = f"contender {label!r} ({type(comp).__name__})"
+    what = f"contender {shown!r} ({type(comp).__name__})"
     if isinstance(comp, type) or not isinstance(comp, Compensator):
         raise ContenderError(f"{what} is not a Compensator: it needs reset() and "
                              "__call__(obs of shape (n, obs_dim)) -> actions of shape (n, 4) "
@@ -305,5 +196,5 @@ def contender(entry: Any, policy: str | None = None) -> tuple[str, Any]:
     if isinstance(entry, str):
         spec = f"ppo:{policy}" if entry == "ppo" and policy else entry
         return entry, make_compensator(spec)
-    label = str(getattr(entry, "name", "") or type(entry).__name__)
-    return label, checked(entry, label)
+    shown = str(getattr(entry, "name", "") or type(entry).__name__)
+    return shown, checked(entry, shown)

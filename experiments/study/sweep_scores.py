@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from agents.checkpoints import SELECTED
+from agents.contenders import HAND_DESIGNED_DEFAULTS
 from agents.policy import PPOCompensator
 from experiments.compensators import make_compensator
 from experiments.evaluation import stats
@@ -47,7 +48,7 @@ class AggregateConfig:
     """Test episodes per scenario, the same for every run and for the references."""
     seed: int = TEST_SEED
     """First test seed."""
-    references: tuple[str, ...] = ("zero", "fuzzy", "fuzzy-tuned", "dob", "dob-tuned", "dob-imu")
+    references: tuple[str, ...] = HAND_DESIGNED_DEFAULTS
     """Fixed compensators every variant is paired with (zero: the bare IBS)."""
 
 

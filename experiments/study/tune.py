@@ -24,98 +24,20 @@ import csv
 import io
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agents.contenders import REGISTRY
 from agents.selection import RULE, select
-from baselines.tuned_gains import CODECS, shipped_path
+from baselines.tuned_gains import AXES, Bound, Tunable, shipped_path  # noqa: F401
 from quad_env.episodes.seeds import VALIDATION_SEED
 from quad_env.io import atomic_write_json, atomic_write_text
 
-AXES = ("x", "y", "z", "psi")
-
-
-@dataclass(frozen=True)
-class Bound:
-    """A searched gain's range."""
-
-    low: float
-    high: float
-    log: bool = True
-    """Searched log-uniformly (else uniformly)."""
-
-
-@dataclass(frozen=True)
-class Tunable:
-    """What the tuner needs to know about one contender."""
-
-    name: str
-    """Command-line name of the untuned contender; ``<name>-tuned`` loads the result."""
-    bounds: dict[str, Bound]
-    """Searched parameters in the study's (and the trials table's) order."""
-    default: Callable[[], dict[str, float]]
-    """The hand-designed gains as parameters: the study's first trial."""
-    gains: Callable[[dict[str, float]], Any]
-    """Parameters → the contender's gains object."""
-    compensator: Callable[[Any], Any]
-    """Gains → a compensator for the default action scale."""
-    description: str
-
-    @property
-    def shipped(self) -> Path:
-        """The shipped result ``baselines/tuned/<name>_tuned.json``."""
-        return shipped_path(self.name)
-
-    def gains_json(self, gains: Any) -> dict:
-        """Gains object → the JSON stored under ``"gains"`` (:mod:`baselines.tuned_gains`)."""
-        return CODECS[self.name][0](gains)
-
-
-def _fuzzy() -> Tunable:
-    from baselines.fuzzy import RETUNED_FUZZY_GAINS, FuzzyCompensator, FuzzyGains
-    from quad_env.envs.task import DEFAULT_ACTION_SCALE
-
-    # G3 stops at the action scale (5 N, 0.1 N·m): a larger output is clipped anyway.
-    ranges = {"g1": ((0.1, 100.0),) * 4, "g2": ((0.05, 20.0),) * 4,
-              "g3": ((0.2, 5.0), (0.2, 5.0), (0.2, 5.0), (0.001, 0.1))}
-    bounds = {f"{g}_{a}": Bound(*ranges[g][i]) for g in ranges for i, a in enumerate(AXES)}
-
-    def default() -> dict[str, float]:
-        return {f"{g}_{a}": getattr(RETUNED_FUZZY_GAINS, g)[i]
-                for g in ranges for i, a in enumerate(AXES)}
-
-    def gains(params: dict[str, float]) -> FuzzyGains:
-        return FuzzyGains(**{g: tuple(params[f"{g}_{a}"] for a in AXES) for g in ranges})
-
-    return Tunable(
-        name="fuzzy", bounds=bounds, default=default, gains=gains,
-        compensator=lambda g: FuzzyCompensator(action_scale=DEFAULT_ACTION_SCALE, gains=g),
-        description="the fuzzy compensator's 12 gains G1, G2, G3 for (x, y, z, ψ)")
-
-
-def _dob() -> Tunable:
-    from dataclasses import replace
-
-    from baselines.dob import DEFAULT_DOB_GAINS, default_observer
-
-    # τ from two control periods to 2 s; k from off to 1.5× cancellation (it may lead a lag).
-    bounds = {**{f"tau_{c}": Bound(0.04, 2.0) for c in ("xy", "z", "psi")},
-              **{f"gain_{c}": Bound(0.0, 1.5, log=False) for c in ("xy", "z", "psi")}}
-
-    def default() -> dict[str, float]:
-        return {k: getattr(DEFAULT_DOB_GAINS, k) for k in bounds}
-
-    return Tunable(
-        name="dob", bounds=bounds, default=default,
-        gains=lambda params: replace(DEFAULT_DOB_GAINS, **params),
-        compensator=lambda g: default_observer(gains=g),
-        description="the disturbance observer's τ and k for (xy, z, ψ)")
-
-
-TUNABLES: dict[str, Callable[[], Tunable]] = {"fuzzy": _fuzzy, "dob": _dob}
-"""The contenders ``quadfibs tune`` knows, by name."""
+TUNABLES: dict[str, Tunable] = {c.tunable.name: c.tunable for c in REGISTRY.values()
+                                if c.tunable is not None}  # lists().tunables, with the objects
+"""The contenders ``quadfibs tune`` knows, by name: every registry entry that names a
+:class:`~baselines.tuned_gains.Tunable` (:mod:`agents.contenders`)."""
 
 
 def get_tunable(name: str) -> Tunable:
@@ -126,7 +48,7 @@ def get_tunable(name: str) -> Tunable:
     """
     if name not in TUNABLES:
         raise ValueError(f"cannot tune {name!r}; valid: {', '.join(TUNABLES)}")
-    return TUNABLES[name]()
+    return TUNABLES[name]
 
 
 @dataclass(frozen=True)

@@ -91,10 +91,10 @@ def test_a_result_loads_only_as_the_contender_it_was_made_for(tmp_path):
     path = tmp_path / "dob_tuned.json"
     path.write_text(json.dumps({"compensator": "dob", "gains": {"tau_xy": 0.2}}))
     with pytest.raises(ValueError, match="holds 'dob' gains, not 'fuzzy'"):
-        load_tuned("fuzzy", path)
-    assert load_tuned("dob", path).tau_xy == 0.2
+        load_tuned(tune.get_tunable("fuzzy"), path)
+    assert load_tuned(tune.get_tunable("dob"), path).tau_xy == 0.2
     with pytest.raises(ValueError, match="not found: run `quadfibs tune --compensator dob`"):
-        load_tuned("dob", tmp_path / "missing.json")
+        load_tuned(tune.get_tunable("dob"), tmp_path / "missing.json")
 
 
 @pytest.mark.parametrize("name", ["fuzzy", "dob"])
@@ -107,7 +107,8 @@ def test_the_shipped_tuned_gains_load_and_evaluate(tmp_path, name):
         2_000_000, 2_000_063]  # never the test stream
     assert result["best_score_3d_mean"] < result["default_score_3d_mean"]
     assert result["best_success_rate"] >= study["reference_success_rate"]  # the guard
-    assert load_tuned(name) != tune.get_tunable(name).gains(tune.get_tunable(name).default())
+    spec = tune.get_tunable(name)
+    assert load_tuned(spec) != spec.gains(spec.default())
     assert main(["evaluate", "--compensator", f"{name}-tuned", "--scenario", "hover",
                  "--episodes", "1", "--out", str(tmp_path / "ev")]) == 0
     rec = json.loads((tmp_path / "ev" / "summary.json").read_text())[0]
