@@ -57,8 +57,10 @@ SENSE = Layout("SE", (
                                                                            strict=True)),
     *(Field(f"{g}_bias", u, f"constant bias per axis, {g}", 3) for g, u in zip(GROUPS, UNITS,
                                                                               strict=True)),
-    Field("estimator_delay", "steps", "position and velocity latency, physics steps"),
-    Field("imu_delay", "steps", "attitude, gyro and accelerometer latency, physics steps"),
+    # Seconds as an episode draws them; whole physics steps in the closed loop's rows, once
+    # latency_steps has converted them (the loop reads steps).
+    Field("estimator_delay", "s, then steps", "position and velocity latency"),
+    Field("imu_delay", "s, then steps", "attitude, gyro and accelerometer latency"),
 ))
 """A vehicle's drawn sensing grade (``EpisodeSpec.sense``)."""
 SE = SENSE.index
