@@ -14,7 +14,7 @@ import numpy as np
 from agents.action_filter import filter_alpha
 from quad_env.envs.observation import modes_with
 from quad_env.envs.observer import SOURCES, DOBGains
-from quad_env.envs.task import BASE_SOURCES, BASES, OBSERVATION_MODES
+from quad_env.envs.task import BASE_SOURCES, BASES, OBSERVATION_MODES, ObserverBase
 from quad_env.episodes.scenarios import get_scenario
 from quad_env.episodes.seeds import STREAM_SIZE, TEST_SEED, TRAIN_SEED_BASE, VALIDATION_SEED
 
@@ -164,7 +164,7 @@ class TrainConfig:
         """The base as the exported policy records it: ``{"name", "gains"}``, or None."""
         if self.base == "none":
             return None
-        return {"name": self.base, "gains": dict(self.base_gains)}
+        return ObserverBase(self.base, DOBGains.from_dict(self.base_gains)).to_dict()
 
     def task_kwargs(self) -> dict[str, Any]:
         """The env's ``base``/``base_gains`` arguments for this run (empty without a base)."""

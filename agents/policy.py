@@ -283,7 +283,10 @@ class PPOCompensator:
 
 
 def run_base(meta: dict) -> dict[str, Any] | None:
-    """The base a run's manifest config names (``base`` and ``base_gains``), or None."""
+    """The base a run's manifest names, in :class:`~quad_env.envs.task.ObserverBase`'s form.
+
+    From the config's ``base`` and ``base_gains`` fields; None without a base.
+    """
     name = meta.get("base", "none")
     if name == "none":
         return None
@@ -294,18 +297,13 @@ def _base_of(spec) -> tuple[str | None, Any]:
     """``(base, DOBGains)`` of a policy config's ``base`` entry, or ``(None, None)``."""
     if spec is None:
         return None, None
-    from quad_env.envs.observer import DOBGains
-    from quad_env.envs.task import BASES
+    from quad_env.envs.task import ObserverBase
 
-    if not (isinstance(spec, dict) and spec.get("name") in BASES
-            and isinstance(spec.get("gains"), dict)):
-        raise CheckpointError(f"policy config: base {spec!r} is invalid; valid: "
-                              f'{{"name": one of {BASES}, "gains": {{DOBGains fields}}}}')
     try:
-        gains = DOBGains.from_dict(spec["gains"])
+        base = ObserverBase.from_dict(spec)
     except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"policy config: base gains invalid ({exc})") from None
-    return spec["name"], gains
+        raise CheckpointError(f"policy config: base invalid ({exc})") from None
+    return base.name, base.gains
 
 
 def observation_mode(obs_dim: int, meta: dict, history: int, source: str) -> str:

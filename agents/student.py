@@ -26,7 +26,7 @@ from baselines.compensator import observation_rows, resolve_action_scale
 from baselines.dense import dense
 from quad_env.envs.observation import OBS_BASE
 from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
-from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, TrackingTask
+from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, ObserverBase, TrackingTask
 from quad_env.episodes.seeds import training_seeds
 from quad_env.io import atomic_write_json, atomic_write_npz, read_npz
 from quad_env.jit import kernel
@@ -160,9 +160,8 @@ class StudentCompensator:
         path = Path(path)
         atomic_write_npz(path.with_suffix(".npz"), self.weights.arrays())
         data = {"format": FORMAT, "weights": path.with_suffix(".npz").name,
-                "base_gains": self.base_gains.to_dict(),
-                "action_scale": self.action_scale.tolist(), "base": self.base,
-                "meta": self.meta}
+                "base": ObserverBase(self.base, self.base_gains).to_dict(),
+                "action_scale": self.action_scale.tolist(), "meta": self.meta}
         return atomic_write_json(path, data)
 
     @classmethod
@@ -177,9 +176,9 @@ class StudentCompensator:
         if data.get("format") != FORMAT:
             raise ValueError(f"{path}: format {data.get('format')!r}; valid: {FORMAT!r}")
         arrays = read_npz(path.parent / data["weights"], GRUWeights.__dataclass_fields__)
-        return cls(GRUWeights.from_arrays(arrays), DOBGains.from_dict(data["base_gains"]),
-                   data.get("meta", {}), name, data.get("action_scale", DEFAULT_ACTION_SCALE),
-                   data.get("base", "dob"))
+        base = ObserverBase.from_dict(data["base"])
+        return cls(GRUWeights.from_arrays(arrays), base.gains, data.get("meta", {}), name,
+                   data.get("action_scale", DEFAULT_ACTION_SCALE), base.name)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
@@ -59,6 +60,7 @@ from quad_env.physics.params import DEFAULT_PARAMS, N, QuadParams
 from quad_env.physics.sensing import MS, SE, SENSING
 
 __all__ = ["BASES", "BASE_SOURCES", "DEFAULT_ACTION_SCALE", "END", "OBSERVATION_MODES",
+           "ObserverBase",
            "OBS_ERRORS", "OBS_EXTENDED", "OBS_FULL", "OBS_INDEX", "OBS_NAMES", "OBS_UNITS", "OB",
            "TERMINATION_REASONS", "TERM_KEYS", "TrackingTask"]
 
@@ -67,6 +69,51 @@ BASE_SOURCES = {s.contender: name for name, s in SOURCES.items()}
 the observer's force sample each uses (quad_env.envs.observer.SOURCES): the differenced
 velocity (``dob``) or the accelerometer (``dob-imu``)."""
 BASES = tuple(BASE_SOURCES)
+
+
+@dataclass(frozen=True)
+class ObserverBase:
+    """A residual's base: the observer the task runs inside the loop, and its gains.
+
+    Its one serialised form is :meth:`to_dict`, ``{"name": ..., "gains": {DOBGains
+    fields}}``: the exported policy, the student and the evaluator's grouping all use it.
+    A compensator names its base by the slot's optional attributes ``base`` (a name of
+    :data:`BASES`) and ``base_gains`` (:meth:`of` reads them).
+    """
+
+    name: str
+    gains: DOBGains = DEFAULT_DOB_GAINS
+
+    def __post_init__(self) -> None:
+        if self.name not in BASES:
+            raise ValueError(f"observer base {self.name!r} is unknown; valid: "
+                             f"{', '.join(BASES)}")
+        if not isinstance(self.gains, DOBGains):
+            raise ValueError(f"observer base gains must be DOBGains, got {self.gains!r}")
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "gains": self.gains.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data) -> ObserverBase:
+        """The base :meth:`to_dict` wrote (missing gains keep their defaults).
+
+        Raises:
+            ValueError: for anything but ``{"name": one of BASES, "gains": {fields}}``.
+        """
+        if not (isinstance(data, dict) and set(data) <= {"name", "gains"} and "name" in data):
+            raise ValueError(f"observer base {data!r} is invalid; valid: "
+                             f'{{"name": one of {BASES}, "gains": {{DOBGains fields}}}}')
+        return cls(data["name"], DOBGains.from_dict(data.get("gains", {})))
+
+    @classmethod
+    def of(cls, compensator) -> ObserverBase | None:
+        """The base a compensator flies on (its ``base``/``base_gains``), or None."""
+        name = getattr(compensator, "base", None)
+        if name is None:
+            return None
+        return cls(name, getattr(compensator, "base_gains", None) or DEFAULT_DOB_GAINS)
+
 DEFAULT_ACTION_SCALE = (5.0, 5.0, 5.0, 0.1)
 """Physical compensation at action ±1: ΔFx, ΔFy, ΔFz [N, world frame], ΔMψ [N·m]."""
 TERM_KEYS = tuple(f"reward_{term}" for term in TERMS)

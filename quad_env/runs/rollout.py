@@ -19,6 +19,7 @@ from quad_env.envs.task import (
     END,
     OBSERVATION_MODES,
     TERMINATION_REASONS,
+    ObserverBase,
     TrackingTask,
 )
 from quad_env.episodes.scenarios import Scenario, get_scenario
@@ -193,12 +194,11 @@ def rollout_many(
     # fly in a task running that base; rows are independent, so grouping changes nothing.
     groups: dict[tuple, dict[str, tuple[Any, str]]] = {}
     for label, (comp, mode) in comps.items():
-        key = (getattr(comp, "base", None), getattr(comp, "base_gains", None))
-        groups.setdefault(key, {})[label] = (comp, mode)
-    for (base, base_gains), group in groups.items():
+        groups.setdefault(ObserverBase.of(comp), {})[label] = (comp, mode)
+    for base, group in groups.items():
         kwargs = dict(task_kwargs)
         if base is not None:
-            kwargs.update(base=base, base_gains=base_gains)
+            kwargs.update(base=base.name, base_gains=base.gains)
         per_chunk = max(1, batch_size // len(group))
         for start in range(0, seeds.size, per_chunk):
             chunk = seeds[start:start + per_chunk]

@@ -423,9 +423,9 @@ def test_an_untrained_residual_on_the_observer_flies_as_the_observer(tmp_path):
 
 
 @pytest.mark.parametrize("base, fragment", [
-    ({"name": "pid", "gains": {}}, "base {'name': 'pid'"),
-    ({"name": "dob", "gains": {"tau_xy": -1}}, "base gains invalid"),
-    ("dob", "is invalid; valid"),
+    ({"name": "pid", "gains": {}}, "base invalid (observer base 'pid' is unknown; valid: dob"),
+    ({"name": "dob", "gains": {"tau_xy": -1}}, "base invalid (DOBGains.tau_xy"),
+    ("dob", "base invalid (observer base 'dob' is invalid; valid"),
 ])
 def test_a_config_with_a_bad_base_is_refused(untrained, base, fragment):
     from agents.policy import export_config, policy_layers

@@ -525,3 +525,22 @@ def test_the_privileged_entries_are_the_true_state_and_what_the_episode_drew():
     for _ in range(400):
         base.step(np.zeros((3, 4)))
     np.testing.assert_array_equal(o[:, :39], base.obs)
+
+
+def test_an_observer_base_has_one_serialised_form():
+    from types import SimpleNamespace
+
+    from quad_env.envs.observer import DEFAULT_DOB_GAINS, DOBGains
+    from quad_env.envs.task import ObserverBase
+
+    base = ObserverBase("dob-imu", DOBGains(tau_xy=0.3))
+    assert ObserverBase.from_dict(base.to_dict()) == base
+    assert base.to_dict() == {"name": "dob-imu", "gains": DOBGains(tau_xy=0.3).to_dict()}
+    assert ObserverBase.from_dict({"name": "dob"}).gains == DEFAULT_DOB_GAINS
+    assert ObserverBase.of(SimpleNamespace(base="dob", base_gains=None)) == ObserverBase("dob")
+    assert ObserverBase.of(object()) is None
+    for bad, match in (({"name": "pid"}, "unknown; valid: dob"), ("dob", "is invalid; valid"),
+                       ({"name": "dob", "gains": {"tau": 1}}, "unknown observer gains"),
+                       ({"name": "dob", "extra": 1}, "is invalid; valid")):
+        with pytest.raises(ValueError, match=match):
+            ObserverBase.from_dict(bad)
