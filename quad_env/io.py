@@ -16,6 +16,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import time
 import zipfile
 from collections.abc import Iterable, Iterator
 from importlib import metadata
@@ -91,6 +92,40 @@ def check_output_dir(path: str | Path) -> Path:
                          "result set; valid: a new or empty folder, or a previous result set")
     check_writable_place(target, target.parent)
     return target
+
+
+@contextlib.contextmanager
+def exclusive(path: str | Path, what: str = "a quadfibs run") -> Iterator[Path]:
+    """Hold the one writer's lock of ``path`` (a hidden ``.NAME.lock`` beside it) meanwhile.
+
+    A second writer of the same ``path`` is refused at once, in one line naming the first
+    one's process, instead of both writing and the later one silently replacing the other's
+    result (POSIX ``flock``; released when the holder exits, however it exits).
+
+    Raises:
+        ValueError: while another process (or another open lock) holds it.
+    """
+    import fcntl
+
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    lock = target.parent / f".{target.name}.lock"
+    with open(lock, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            raise ValueError(f"{str(target)!r} is being written by {what} ({holder}); wait "
+                             "for it to finish or choose another folder") from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}, since {time.strftime('%H:%M:%S')}\n")
+        f.flush()
+        try:
+            yield target
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 @contextlib.contextmanager

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 
 EXIT_USAGE = 2
+EXIT_FAILURE = 1
 
 
 class UsageError(ValueError):
@@ -59,6 +60,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " ".join(str(exc).split())  # one line, whatever raised it
         print(f"quadfibs {args.command}: error: {message}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:  # a full disk, a folder that vanished, no permission …
+        where = f" writing {exc.filename}" if exc.filename else ""
+        reason = exc.strerror or " ".join(str(exc).split())
+        print(f"quadfibs {args.command}: error: {reason}{where} (every file is written whole "
+              "or not at all: nothing half-written is left)", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         what = ("the last checkpoint is kept; continue with --resume" if args.command == "train"
                 else "finished trials are kept; run it again to continue"

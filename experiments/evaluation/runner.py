@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import csv
 import io
+import math
+import os
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -53,7 +55,13 @@ from quad_env.episodes.scenarios import (
     get_scenario,
 )
 from quad_env.episodes.seeds import TEST_SEED, check_evaluation_seeds
-from quad_env.io import atomic_dir, atomic_write_json, atomic_write_text, check_output_dir
+from quad_env.io import (
+    atomic_dir,
+    atomic_write_json,
+    atomic_write_text,
+    check_output_dir,
+    exclusive,
+)
 from quad_env.physics.disturbance import air_velocity
 from quad_env.runs.metrics import METRIC_NAMES
 from quad_env.runs.rollout import Rollout, rollout, rollout_many
@@ -225,12 +233,67 @@ class CompareResult:
     """Do-no-harm figures per compensator (experiments.evaluation.harm), when paper-nominal ran."""
 
 
+BYTES_PER_SAMPLE = 2 * (8 * (4 + 4 + 1) + 1)
+"""Peak memory of one contender-episode's control step in ``compare`` [bytes]: its errors,
+compensation, saturation and valid flag (73 bytes), twice over (the batch's copies as it is
+assembled; 4,000 ``hover`` episodes of one contender were measured at 657 MB)."""
+MEMORY_SHARE = 0.8
+"""The share of the machine's memory a compare may plan to use."""
+
+
+def memory_estimate(n_contenders: int, suite: Sequence[Scenario], episodes: int,
+                    protocol: str) -> int:
+    """Bytes ``compare`` would hold for the rollouts of ``suite`` (the time series it keeps)."""
+    from quad_env.control.simulator import Rates
+
+    dt = Rates().control_dt
+    total = 0
+    for scen in suite:
+        n = 1 if scen.deterministic else episodes_for(protocol, scen.name, episodes)
+        total += n * n_contenders * math.ceil(scen.duration / dt) * BYTES_PER_SAMPLE
+    return total
+
+
+def _machine_memory() -> int:
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_memory(n_contenders: int, suite: Sequence[Scenario], episodes: int,
+                 protocol: str) -> None:
+    """Refuse, before any work, a compare whose rollouts would not fit in memory.
+
+    Raises:
+        ValueError: with the estimate, the machine's memory and the largest ``--episodes``
+            that would fit.
+    """
+    need = memory_estimate(n_contenders, suite, episodes, protocol)
+    have = _machine_memory()
+    if need <= MEMORY_SHARE * have:
+        return
+    per_episode = memory_estimate(n_contenders, suite, 1, protocol)
+    fits = int(MEMORY_SHARE * have // max(per_episode, 1))
+    raise ValueError(f"{episodes:,} episodes a family × {n_contenders} contenders × "
+                     f"{len(suite)} scenarios would keep about {need / 2**30:,.1f} GiB of time "
+                     f"series; this machine has {have / 2**30:.1f} GiB: valid --episodes up "
+                     f"to about {fits:,}")
+
+
 def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult:
-    """Run ``cfg``; write the result set (report, JSON, CSV, figures) to ``cfg.out``."""
+    """Run ``cfg``; write the result set (report, JSON, CSV, figures) to ``cfg.out``.
+
+    Checks before any work: the output folder, the memory the rollouts would need, and that
+    no other compare is writing the same folder (it holds the folder's lock while it runs).
+    """
+    if cfg.out is None:
+        return _compare(cfg, console)
+    check_output_dir(cfg.out)
+    with exclusive(cfg.out, "another quadfibs compare"):
+        return _compare(cfg, console)
+
+
+def _compare(cfg: CompareConfig, console: Console | None) -> CompareResult:
     from experiments.evaluation import plots  # lazy: matplotlib only where a figure is drawn
 
-    if cfg.out is not None:
-        check_output_dir(cfg.out)
     if cfg.sweep is not None and not (Path(cfg.sweep) / "sweep.md").exists():
         raise ValueError(f"--sweep {str(cfg.sweep)!r} holds no scored sweep (no sweep.md): "
                          "score it first (quadfibs sweep --aggregate-only --out DIR)")
@@ -241,6 +304,7 @@ def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult
                          "its own (an object's label is its `name` attribute)")
     suite = [get_scenario(s) for s in cfg.scenarios]
     check_protocol(cfg.protocol)
+    check_memory(len(comps), suite, cfg.episodes, cfg.protocol)
     seeds = _seeds(cfg.seed, cfg.episodes)
     t0 = time.perf_counter()
     rolls = run_suite(comps, suite, seeds, console, record=True, protocol=cfg.protocol)

@@ -819,3 +819,52 @@ def test_train_takes_the_base_observers_gains_as_field_value_pairs():
     for bad in ("tau_xy", "tau_xy=fast"):
         with pytest.raises(argparse.ArgumentTypeError, match="FIELD=VALUE"):
             _gain(bad)
+
+
+def _errors(capsys) -> str:
+    """compare's error: exactly one line (a first run's compile notice aside)."""
+    lines = [x for x in capsys.readouterr().err.splitlines()
+             if not x.startswith("quadfibs: compiling")]
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+def test_compare_refuses_a_request_too_large_for_the_machine_before_any_work(tmp_path, capsys):
+    import time
+
+    t0 = time.perf_counter()
+    assert main(["compare", "--episodes", "1000000000", "--scenarios", "hover", "--no-map",
+                 "--compensators", "zero", "--out", str(tmp_path / "cmp")]) == 2
+    err = _errors(capsys)
+    assert "GiB of time series" in err, err
+    assert "valid --episodes up to about" in err
+    assert time.perf_counter() - t0 < 60 and not (tmp_path / "cmp").exists()
+
+
+def test_a_second_compare_on_the_same_folder_is_refused_in_one_line(tmp_path, capsys):
+    from quad_env.io import exclusive
+
+    out = tmp_path / "cmp"
+    with exclusive(out, "another quadfibs compare"):
+        assert main(["compare", "--episodes", "1", "--scenarios", "hover", "--no-map",
+                     "--compensators", "zero", "--out", str(out)]) == 2
+    err = _errors(capsys)
+    assert "is being written by another quadfibs compare (pid" in err, err
+    assert not out.exists()
+    assert main(["compare", "--episodes", "1", "--scenarios", "hover", "--no-map",
+                 "--compensators", "zero", "--out", str(out)]) == 0  # released
+
+
+def test_a_full_disk_is_one_line_naming_the_file(tmp_path, monkeypatch, capsys):
+    import errno
+
+    out = tmp_path / "cmp"
+    hits = _write_half_then_fail(monkeypatch, OSError(errno.ENOSPC, "No space left on device",
+                                                      str(out / "episodes.csv")), ".episodes.csv.")
+    assert main(["compare", "--episodes", "1", "--scenarios", "hover", "--no-map",
+                 "--compensators", "zero", "--out", str(out)]) == 1
+    assert hits
+    err = _errors(capsys)
+    assert "No space left on device writing " in err, err
+    assert str(out / "episodes.csv") in err and not out.exists()
+    _no_temp_files(tmp_path)
