@@ -12,7 +12,14 @@ from __future__ import annotations
 import time
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 
 class LineProgress:
@@ -31,10 +38,11 @@ class LineProgress:
     def __exit__(self, *exc) -> None:
         return None
 
-    def add_task(self, description: str, total: float) -> int:
+    def add_task(self, description: str, total: float, suffix=None, **_) -> int:
+        """A task; ``suffix()``, if given, is appended to its last line (e.g. the time left)."""
         task = len(self.tasks)
         self.tasks[task] = {"description": description, "total": float(total), "done": 0.0,
-                            "shown": 0.0, "t0": time.perf_counter()}
+                            "shown": 0.0, "t0": time.perf_counter(), "suffix": suffix}
         if self.step is not None:
             self.console.print(f"{description}: 0/{total:,.0f}")
         return task
@@ -53,8 +61,9 @@ class LineProgress:
         if finished or (self.step is not None
                         and t["done"] - t["shown"] >= self.step * t["total"]):
             t["shown"] = t["done"]
+            tail = t["suffix"]() if finished and t["suffix"] is not None else ""
             self.console.print(f"{t['description']}: {t['done']:,.0f}/{t['total']:,.0f} "
-                               f"({time.perf_counter() - t['t0']:.0f} s)")
+                               f"({time.perf_counter() - t['t0']:.0f} s){tail}")
 
 
 def progress_display(console: Console | None, step: float | None = 0.1
@@ -66,5 +75,5 @@ def progress_display(console: Console | None, step: float | None = 0.1
     if console is not None and not console.is_terminal:
         return LineProgress(console, step)
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=False,
-                    disable=console is None)
+                    TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                    transient=False, disable=console is None)

@@ -96,7 +96,9 @@ def check_output_dir(path: str | Path) -> Path:
 
 @contextlib.contextmanager
 def exclusive(path: str | Path, what: str = "a quadfibs run") -> Iterator[Path]:
-    """Hold the one writer's lock of ``path`` (a hidden ``.NAME.lock`` beside it) meanwhile.
+    """Hold the one writer's lock of ``path`` meanwhile (a hidden ``.NAME.lock`` beside it).
+
+    The lock file is removed on release.
 
     A second writer of the same ``path`` is refused at once, in one line naming the first
     one's process, instead of both writing and the later one silently replacing the other's
@@ -110,22 +112,32 @@ def exclusive(path: str | Path, what: str = "a quadfibs run") -> Iterator[Path]:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     lock = target.parent / f".{target.name}.lock"
-    with open(lock, "a+") as f:
+    while True:
+        f = open(lock, "a+")  # noqa: SIM115  (held open for the whole block)
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             f.seek(0)
             holder = f.read().strip() or "another process"
+            f.close()
             raise ValueError(f"{str(target)!r} is being written by {what} ({holder}); wait "
                              "for it to finish or choose another folder") from None
+        try:  # the holder before us may have removed the file we opened: lock the new one
+            same = os.fstat(f.fileno()).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        f.close()
+    try:
         f.seek(0)
         f.truncate()
         f.write(f"pid {os.getpid()}, since {time.strftime('%H:%M:%S')}\n")
         f.flush()
-        try:
-            yield target
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+        yield target
+    finally:
+        lock.unlink(missing_ok=True)  # removed while held, so no stale file stays behind
+        f.close()
 
 
 @contextlib.contextmanager

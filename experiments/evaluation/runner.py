@@ -93,14 +93,18 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
              (seeds if k == len(seeds) else _seeds(seeds[0], k)))
             for scen, k in zip(scens, counts, strict=True)]
     out = {}
+    # Time left is estimated from the contender-steps flown so far (episodes × duration).
+    work = [len(s) * len(comps) * scen.duration for scen, s in runs]
+    t0 = time.perf_counter()
     with progress_display(console, step=None) as progress:
         whole = None if label is None else progress.add_task(
             label, total=len(comps) * sum(len(s) for _, s in runs))
         done = 0
-        for scen, run_seeds in runs:
+        for i, (scen, run_seeds) in enumerate(runs):
             total = len(run_seeds) * len(comps)
             task = whole if whole is not None else progress.add_task(
-                f"{len(comps)} contenders × {scen.name}", total=total)
+                f"{len(comps)} contenders × {scen.name}", total=total,
+                suffix=lambda i=i: _time_left(time.perf_counter() - t0, work, i))
             # Every contender on the same episodes in one batch (each equals its own rollout).
             rolls = rollout_many(comps, scen, run_seeds, record=record and scen.deterministic,
                                  progress=lambda k, task=task: progress.advance(task, k))
@@ -108,6 +112,15 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
             progress.update(task, completed=done)
             out.update({(scen.name, c): r for c, r in rolls.items()})
     return out
+
+
+def _time_left(elapsed: float, work: Sequence[float], finished: int) -> str:
+    """``; about N left`` after ``finished + 1`` of the ``work`` items, at the rate so far."""
+    rest = sum(work[finished + 1:])
+    if rest <= 0 or elapsed <= 0:
+        return ""
+    left = elapsed * rest / max(sum(work[:finished + 1]), 1e-9)
+    return f"; about {left / 60:.0f} min left" if left >= 90 else f"; about {left:.0f} s left"
 
 
 def episodes_csv(rolls: Iterable[Rollout]) -> str:

@@ -78,3 +78,17 @@ def test_weights_files_round_trip_bit_for_bit_and_refuse_what_is_not_weights(tmp
     for bad in ("p.npz", "t.npz", "missing.npz"):
         with pytest.raises(ValueError, match="not a readable weights file"):
             read_npz(tmp_path / bad, ["a"])
+
+
+def test_one_writer_at_a_time_and_no_lock_file_left(tmp_path):
+    from quad_env.io import exclusive
+
+    out = tmp_path / "res"
+    with exclusive(out, "a test"):
+        assert (tmp_path / ".res.lock").read_text().startswith("pid ")
+        with pytest.raises(ValueError, match=r"'.*res' is being written by a test \(pid \d+"):
+            with exclusive(out, "a test"):
+                pass
+    assert list(tmp_path.iterdir()) == []
+    with exclusive(out):  # free again
+        pass

@@ -868,3 +868,11 @@ def test_a_full_disk_is_one_line_naming_the_file(tmp_path, monkeypatch, capsys):
     assert "No space left on device writing " in err, err
     assert str(out / "episodes.csv") in err and not out.exists()
     _no_temp_files(tmp_path)
+
+
+def test_compare_says_how_long_is_left_after_each_family(tmp_path, capsys):
+    assert main(["compare", "--episodes", "2", "--scenarios", "hover", "train", "--no-map",
+                 "--compensators", "zero", "--out", str(tmp_path / "cmp")]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if " contenders × " in x]
+    assert lines[0].startswith("1 contenders × hover: 2/2 (") and lines[0].endswith(" s left")
+    assert lines[1].startswith("1 contenders × train: 2/2 (") and "left" not in lines[1]
