@@ -246,25 +246,29 @@ class CompareResult:
     """Do-no-harm figures per compensator (experiments.evaluation.harm), when paper-nominal ran."""
 
 
-BYTES_PER_SAMPLE = 2 * (8 * (4 + 4 + 1) + 1)
-"""Peak memory of one contender-episode's control step in ``compare`` [bytes]: its errors,
-compensation, saturation and valid flag (73 bytes), twice over (the batch's copies as it is
-assembled; 4,000 ``hover`` episodes of one contender were measured at 657 MB)."""
+BYTES_KEPT = 8 * (4 + 4 + 1) + 1
+"""What a rollout keeps per contender-episode and control step [bytes]: its errors,
+compensation, saturation and valid flag (73), for every family until the report is written."""
+BYTES_WORKING = 256
+"""The working set of the family being flown, per contender-episode and control step
+[bytes], on top of what is kept: 4,000 ``hover`` episodes (10 s, 500 steps) of one contender
+peaked at 657 MB (issue 44's measurement), 329 bytes a step."""
 MEMORY_SHARE = 0.8
 """The share of the machine's memory a compare may plan to use."""
 
 
 def memory_estimate(n_contenders: int, suite: Sequence[Scenario], episodes: int,
                     protocol: str) -> int:
-    """Bytes ``compare`` would hold for the rollouts of ``suite`` (the time series it keeps)."""
+    """Peak bytes ``compare`` would need for its time series.
+
+    Every family's kept series, plus the largest family's working set while it flies.
+    """
     from quad_env.control.simulator import Rates
 
     dt = Rates().control_dt
-    total = 0
-    for scen in suite:
-        n = 1 if scen.deterministic else episodes_for(protocol, scen.name, episodes)
-        total += n * n_contenders * math.ceil(scen.duration / dt) * BYTES_PER_SAMPLE
-    return total
+    steps = [(1 if scen.deterministic else episodes_for(protocol, scen.name, episodes))
+             * n_contenders * math.ceil(scen.duration / dt) for scen in suite]
+    return BYTES_KEPT * sum(steps) + BYTES_WORKING * max(steps, default=0)
 
 
 def _machine_memory() -> int:
@@ -286,9 +290,9 @@ def check_memory(n_contenders: int, suite: Sequence[Scenario], episodes: int,
     per_episode = memory_estimate(n_contenders, suite, 1, protocol)
     fits = int(MEMORY_SHARE * have // max(per_episode, 1))
     raise ValueError(f"{episodes:,} episodes a family × {n_contenders} contenders × "
-                     f"{len(suite)} scenarios would keep about {need / 2**30:,.1f} GiB of time "
-                     f"series; this machine has {have / 2**30:.1f} GiB: valid --episodes up "
-                     f"to about {fits:,}")
+                     f"{len(suite)} scenarios would need about {need / 2**30:,.1f} GiB for "
+                     f"their time series; this machine has {have / 2**30:.1f} GiB: valid "
+                     f"--episodes up to about {fits:,}")
 
 
 def compare(cfg: CompareConfig, console: Console | None = None) -> CompareResult:

@@ -836,7 +836,7 @@ def test_compare_refuses_a_request_too_large_for_the_machine_before_any_work(tmp
     assert main(["compare", "--episodes", "1000000000", "--scenarios", "hover", "--no-map",
                  "--compensators", "zero", "--out", str(tmp_path / "cmp")]) == 2
     err = _errors(capsys)
-    assert "GiB of time series" in err, err
+    assert "GiB for their time series" in err, err
     assert "valid --episodes up to about" in err
     assert time.perf_counter() - t0 < 60 and not (tmp_path / "cmp").exists()
 
