@@ -22,6 +22,7 @@ from agents.basis import shipped_basis
 from agents.student import shipped_student
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from baselines.dob import default_observer
+from baselines.l1 import default_l1
 from baselines.tuned_gains import DOB_TUNABLE, FUZZY_TUNABLE, Tunable, load_tuned
 
 SHIPPED = Path(__file__).resolve().parent / "shipped"
@@ -118,6 +119,9 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
               False, (("dob", 4), "zero"), "the observer's filter on the accelerometer "
               "(quad_env.envs.observer, source accelerometer; baselines.adaptive's constant "
               "basis)", default=True, reference=True),
+    Contender("l1", lambda s: default_l1(s), "L1", "salmon", False, ("dob", "zero"),
+              "the L1 adaptive augmentation of the translational dynamics (baselines.l1): the "
+              "observer with τ = 1/ω_c and share e^{−aT}, no thrust floor, yaw off; untuned"),
     Contender("basis", shipped_basis, "learned basis", "C9", True,
               (("dob-imu", 1), "dob", "zero"), "the shipped learned basis with online "
               "adaptation (agents.basis, issue 34)", default=True),
