@@ -98,6 +98,8 @@ _ROTOR_FORCE = OBS_INDEX["rotor_force_x"]
 _SPIN = (1.0, -1.0, 1.0, -1.0)
 """Rotor spin signs s_i (quad_env.physics.dynamics.SPIN): Ω_r = Σ s_i Ω_i."""
 
+NOISE_WINDOW = 1.0
+"""Time constant of the force innovation's running mean square [s] (the noise guard)."""
 MEMORY = Layout("M", (
     Field("de", "m/s", "the previous sample's ė (x, y, z)", 3),
     Field("acc", "m/s²", "its reference acceleration", 3),
@@ -105,6 +107,8 @@ MEMORY = Layout("M", (
     Field("yaw", "kg·m²/s", "its yaw angular momentum of body and rotors"),
     Field("u4", "N·m", "its applied U4"),
     Field("gyro", "N·m", "its (Ixx − Iyy)φ̇θ̇"),
+    Field("innovation", "N²", "running mean square of the force innovation d_k − d̂ (x, y, z)",
+          3),
 ))
 """Per-row memory of the observer between calls."""
 M = MEMORY.index
@@ -124,6 +128,9 @@ MODEL = Layout("DP", (
     Field("floor", "N", "smallest commanded thrust the observer's downward ΔFz may leave"),
     Field("scale_z", "N", "the z channel's action scale"),
     Field("source", "-", "the force sample: 0 the differenced velocity, 1 the accelerometer"),
+    Field("bound", "N", "largest |d̂| of each force channel (inf: no bound)"),
+    Field("noise_ref", "N", "RMS force innovation above which the bandwidth falls (inf: never)"),
+    Field("noise_alpha", "-", "weight 1 − e^{−Δt/1 s} of the innovation's running mean square"),
 ))
 """The packed model and gains the observer's kernel reads."""
 DP = MODEL.index
@@ -231,7 +238,16 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
                     raw = m * dv / dt - 0.5 * (o[_ROTOR_FORCE + a] + mem[M.F + a])
                     if a == 2:
                         raw += m * g
-                estimate[r, a] += p[DP.ALPHA + a] * (raw - estimate[r, a])
+                # Guards (both off by default, then this is d̂ += α (d − d̂) exactly): the
+                # bandwidth falls as the innovation's RMS rises above noise_ref (the Kalman
+                # trade-off), and |d̂| is bounded so that one bad sample cannot tilt the vehicle.
+                innovation = raw - estimate[r, a]
+                mem[M.INNOVATION + a] += p[DP.NOISE_ALPHA] * (innovation * innovation
+                                                              - mem[M.INNOVATION + a])
+                level = math.sqrt(mem[M.INNOVATION + a]) / p[DP.NOISE_REF]
+                weight = p[DP.ALPHA + a] / level if level > 1.0 else p[DP.ALPHA + a]
+                estimate[r, a] += weight * innovation
+                estimate[r, a] = min(max(estimate[r, a], -p[DP.BOUND]), p[DP.BOUND])
             raw = ((yaw - mem[M.YAW]) / dt - 0.5 * (o[_U4] + mem[M.U4])
                    - 0.5 * (gyro + mem[M.GYRO]))
             estimate[r, 3] += p[DP.ALPHA + 3] * (raw - estimate[r, 3])
@@ -294,6 +310,13 @@ class DOBGains:
     thrust_floor: float = 0.4
     """The observer's downward ΔFz never takes the commanded thrust below this fraction of
     the nominal weight m g [-] (0: no floor); it never pushes up."""
+    estimate_bound: float = 0.0
+    """Guard: each force estimate is bounded to this fraction of the nominal weight m g [-],
+    so that one bad sample cannot tilt the vehicle (0: no bound)."""
+    noise_reference: float = 0.0
+    """Guard: where the force innovation's RMS (over about 1 s) exceeds this [N], each force
+    filter's weight falls in proportion, a lower bandwidth for noisier measurements — the
+    Kalman trade-off (0: a fixed bandwidth)."""
 
     def __post_init__(self) -> None:
         for name in ("tau_xy", "tau_z", "tau_psi"):
@@ -304,6 +327,10 @@ class DOBGains:
                                                      0.0, 2.0, include_low=True))
         object.__setattr__(self, "thrust_floor", _in_range(
             "DOBGains", "thrust_floor", self.thrust_floor, 0.0, 1.0, include_low=True))
+        object.__setattr__(self, "estimate_bound", _in_range(
+            "DOBGains", "estimate_bound", self.estimate_bound, 0.0, 10.0, include_low=True))
+        object.__setattr__(self, "noise_reference", _in_range(
+            "DOBGains", "noise_reference", self.noise_reference, 0.0, 1e3, include_low=True))
 
     @property
     def time_constants(self) -> tuple[float, float, float, float]:
@@ -416,7 +443,10 @@ def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray,
         arm=model.arm_length, alpha=alpha,
         out=[-k / action_scale[c] for c, k in enumerate(gains.shares)],
         floor=gains.thrust_floor * model.weight, scale_z=action_scale[2],
-        source=SOURCES[source].code)
+        source=SOURCES[source].code,
+        bound=gains.estimate_bound * model.weight if gains.estimate_bound > 0 else math.inf,
+        noise_ref=gains.noise_reference if gains.noise_reference > 0 else math.inf,
+        noise_alpha=-math.expm1(-model.control_period / NOISE_WINDOW))
 
 
 class ObserverState:

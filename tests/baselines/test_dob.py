@@ -249,6 +249,7 @@ def test_bad_input_is_refused_with_the_valid_shapes_named():
 @pytest.mark.parametrize("field, value, valid", [
     ("tau_xy", 0.0, r"\(0, 10\]"), ("tau_z", math.nan, r"\(0, 10\]"),
     ("gain_psi", -0.1, r"\[0, 2\]"), ("thrust_floor", 1.5, r"\[0, 1\]"),
+    ("estimate_bound", -0.1, r"\[0, 10\]"), ("noise_reference", math.inf, r"\[0, 1000\]"),
 ])
 def test_gains_outside_their_range_are_refused(field, value, valid):
     with pytest.raises(ValueError, match=f"DOBGains.{field}.*valid: {valid}"):
@@ -302,3 +303,42 @@ def test_the_noise_gain_is_the_velocity_sources_only():
     assert default_observer().noise_gain(0.2) > 0
     with pytest.raises(ValueError, match="velocity source"):
         default_observer(source="accelerometer").noise_gain(0.2)
+
+
+def test_the_noise_guard_lowers_the_bandwidth_as_the_measured_noise_rises():
+    """Under velocity noise the guard's estimate spreads less, the more so the lower its
+    reference; without noise it is the fixed filter's (a constant force: the same estimate)."""
+    noise = 0.01  # m/s on the velocity estimate: a raw sample's noise m/Δt·√2·noise
+    innovation = DEFAULT_PARAMS.vehicle.mass / DT * math.sqrt(2.0) * noise  # ≈ 0.71 N RMS
+    noisy = hover(duration=8.0, velocity_noise=(noise, noise))
+    spread = {}
+    for ref in (0.0, innovation / 2, innovation / 4):  # off; the bandwidth halved; quartered
+        comp = default_observer(gains=DOBGains(noise_reference=ref))
+        t, est, _, _, _ = fly(noisy, comp, n=8)
+        spread[ref] = est[t > 2.0].std(axis=0).mean(axis=0)[:3].mean()
+    assert spread[innovation / 4] < spread[innovation / 2] < 0.9 * spread[0.0], spread
+    calm = hover(wind=(1.0, -0.5, 0.0))
+    _, fixed, _, _, _ = fly(calm, default_observer())
+    _, guarded, _, _, _ = fly(calm, default_observer(gains=DOBGains(noise_reference=1.0)))
+    np.testing.assert_allclose(guarded[-1], fixed[-1], atol=2e-3)
+
+
+def test_the_estimate_bound_guard_caps_every_force_channel():
+    """A force beyond the bound is estimated at the bound (a fraction of m g), no further."""
+    windy = hover(wind=(4.0, 0.0, 0.0))
+    _, free, _, _, _ = fly(windy, default_observer())
+    comp = default_observer(gains=DOBGains(estimate_bound=0.2))
+    _, capped, _, _, _ = fly(windy, comp)
+    bound = 0.2 * comp.model.weight
+    assert free[-1, 0, 0] > 1.2 * bound  # the wind is beyond the bound
+    assert np.abs(capped[..., :3]).max() <= bound + 1e-12
+    assert capped[-1, 0, 0] == pytest.approx(bound)
+
+
+def test_with_the_guards_off_the_observer_is_unchanged_bit_for_bit():
+    scen = hover(duration=3.0, wind=(1.0, 0.5, -0.5), velocity_noise=(0.01, 0.01))
+    _, base, actions, _, _ = fly(scen, default_observer(), n=4)
+    _, off, actions_off, _, _ = fly(scen, default_observer(
+        gains=DOBGains(estimate_bound=0.0, noise_reference=0.0)), n=4)
+    np.testing.assert_array_equal(base, off)
+    np.testing.assert_array_equal(actions, actions_off)
