@@ -8,7 +8,7 @@ studies (their settings), and shipping all pick with :func:`select`; its rule is
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -26,6 +26,25 @@ def _number(value: Any, what: str) -> float:
         return float(value)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{what} must be a number, got {value!r}") from exc
+
+
+def passes_guard(success: Any, reference_success: float) -> bool:
+    """Whether a candidate's success passes the guard (always, where the reference is NaN)."""
+    return math.isnan(reference_success) or _number(success, "a success rate") >= \
+        reference_success
+
+
+def common_reference(values: Iterable[Any], where: str) -> float:
+    """Bare IBS's one validation success among ``values`` (NaN where none is known).
+
+    Raises:
+        ValueError: naming ``where`` if the known values differ (not validated alike).
+    """
+    known = {x for x in (_number(v, "a reference success") for v in values) if not math.isnan(x)}
+    if len(known) > 1:
+        raise ValueError(f"{where}: bare IBS's validation success differs ({sorted(known)}): "
+                         "the candidates were not validated alike")
+    return known.pop() if known else math.nan
 
 
 def select(candidates: Sequence[T], reference_success: float,
@@ -49,8 +68,7 @@ def select(candidates: Sequence[T], reference_success: float,
     scored = [(c, s) for c, s in scored if not math.isnan(s)]
     if not scored:
         raise ValueError("no candidate has a score (every one is NaN)")
-    passed = [(c, s) for c, s in scored
-              if math.isnan(ref) or _number(success(c), "a success rate") >= ref]
+    passed = [(c, s) for c, s in scored if passes_guard(success(c), ref)]
     pool = passed or scored
     best = min(range(len(pool)), key=lambda i: (pool[i][1], i))
     return pool[best][0]

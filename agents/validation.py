@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from pathlib import Path
 
 from stable_baselines3 import PPO
@@ -19,7 +18,7 @@ from agents.config import TrainConfig
 from agents.contenders import REFERENCES as CONTENDER_REFERENCES
 from agents.contenders import REGISTRY
 from agents.policy import PPOCompensator, export_config, policy_layers, save_weights
-from agents.selection import RULE, select
+from agents.selection import RULE, common_reference, select
 from agents.vec_env import make_env
 from quad_env.envs.task import DEFAULT_ACTION_SCALE
 from quad_env.io import atomic_write_text
@@ -134,13 +133,9 @@ def select_checkpoint(out: str | Path) -> tuple[int, dict[str, str]]:
     rows = read_eval_rows(Path(out) / "eval.csv")
     if not rows:
         raise ValueError(f"{out}/eval.csv has no evaluation rows")
-    refs = {float(r.get("zero_success_rate", "nan")) for r in rows}
-    refs = {x for x in refs if not math.isnan(x)}
-    if len(refs) > 1:
-        raise ValueError(f"{out}/eval.csv: bare IBS's validation success differs between rows "
-                         f"({sorted(refs)}): the checkpoints were not validated alike")
-    best = select(rows, refs.pop() if refs else math.nan, score=lambda r: r["score_3d"],
-                  success=lambda r: r["success_rate"])
+    ref = common_reference((r.get("zero_success_rate", "nan") for r in rows),
+                           f"{out}/eval.csv")
+    best = select(rows, ref, score=lambda r: r["score_3d"], success=lambda r: r["success_rate"])
     return int(best["steps"]), best
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_scale
 from baselines.dob import DisturbanceObserver
+from quad_env.envs.observation import OBS_EXTENDED
 from quad_env.envs.observer import DOBGains, NominalModel
 
 PASS_EVERY_SAMPLE = DOBGains(tau_xy=1e-5, tau_z=1e-5, tau_psi=1e-5, thrust_floor=0.0)
@@ -94,7 +95,7 @@ class L1Augmentation:
         self._state = None
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        arr, single = observation_rows(obs, 28, "L1Augmentation", self.observation)
+        arr, single = observation_rows(obs, OBS_EXTENDED, "L1Augmentation", self.observation)
         self._samples(arr)  # raises for NaN/inf or a batch size that changed without reset
         d = self._samples.estimate[:, :3]
         if self._state is None:

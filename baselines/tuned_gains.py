@@ -72,9 +72,6 @@ class Tunable:
         """The shipped result ``baselines/tuned/<name>_tuned.json``."""
         return shipped_path(self.name)
 
-    def gains_json(self, gains: Any) -> dict:
-        return self.to_json(gains)
-
 
 def _fuzzy_tunable() -> Tunable:
     from baselines.fuzzy import RETUNED_FUZZY_GAINS, FuzzyCompensator

@@ -144,7 +144,8 @@ _PART_KEY = {"safety": "safety_verdict", "tracking": "tracking_verdict", "verdic
 def wrong_claims(text: str, test: Path = TEST, repl: Path = REPLICATION) -> list[str]:
     """Every verdict tag in ``text`` that either stream's ``paired.json`` does not bear out."""
     streams = [_index(_load(test, "paired.json")), _index(_load(repl, "paired.json"))]
-    mirror = {"better": "worse", "worse": "better"}
+    from experiments.evaluation.verdict import mirror
+
     bad = []
     for m in CLAIM.finditer(text):
         key, flip = (m["family"], m["a"], m["b"]), False
@@ -154,7 +155,7 @@ def wrong_claims(text: str, test: Path = TEST, repl: Path = REPLICATION) -> list
         for stream in streams:
             rec = stream.get(key)
             w = None if rec is None else rec[_PART_KEY[m["part"]]]
-            words.append(mirror.get(w, w) if flip else w)
+            words.append(mirror(w) if flip else w)
         if words != [m["word"], m["word"]]:
             bad.append(f"{m[0]} (test: {words[0]}, replication: {words[1]})")
     return bad

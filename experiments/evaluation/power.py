@@ -44,9 +44,13 @@ pairs disagree on success."""
 _Z = NormalDist().inv_cdf
 
 
+def _factor(alpha: float = ALPHA, power: float = POWER) -> float:
+    return _Z(1 - alpha / 2) + _Z(power)
+
+
 def detectable(se: float, alpha: float = ALPHA, power: float = POWER) -> float:
     """The smallest true difference detected with ``power`` at two-sided ``alpha``."""
-    return (_Z(1 - alpha / 2) + _Z(power)) * se
+    return _factor(alpha, power) * se
 
 
 def _read(folder: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
@@ -87,7 +91,7 @@ def power_table(folder: Path, pairs: Sequence[tuple[str, str]], families: Sequen
         if n is None:
             continue
         sd, q = worst["tracking_sd"], worst["discordant"]
-        z = _Z(1 - ALPHA / 2) + _Z(POWER)
+        z = _factor()
         out.append({
             "family": fam, "episodes": n, "tracking_sd": sd, "discordant": q,
             "tracking_detectable": detectable(sd / math.sqrt(n)),

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.evaluation.report import markdown_table
+from experiments.evaluation.verdict import mirror
 from quad_env.io import atomic_write_json, atomic_write_text
 
 
@@ -34,7 +35,6 @@ def _load(folder: Path, name: str) -> list[dict]:
 
 PARTS = ("safety", "tracking", "verdict", "summary")
 """What is compared across the streams: each part's word, the pair's, the summary's side."""
-_OPPOSITE = {("better", "worse"), ("worse", "better")}
 
 
 def _side(ci: list[float | None]) -> str:
@@ -53,7 +53,7 @@ def verdict(test: str, replication: str) -> str:
     """``finding``, ``contradicts`` or ``not distinguishable`` for one part's two words."""
     if test == replication and test != "not distinguishable":
         return "finding"
-    if (test, replication) in _OPPOSITE:
+    if test in ("better", "worse") and replication == mirror(test):
         return "contradicts"
     return "not distinguishable"
 

@@ -16,7 +16,7 @@ from rich.table import Table
 from experiments.compensators import is_learned, label, report_pairs
 from experiments.evaluation.harm import harm_verdict
 from experiments.evaluation.records import MIN_RELIABLE, T_SKIP
-from experiments.evaluation.verdict import MARGIN, WORDS
+from experiments.evaluation.verdict import MARGIN, WORDS, mirror
 from quad_env.episodes.scenarios import BEYOND_SCENARIOS
 from quad_env.io import git_commit, package_versions
 
@@ -135,13 +135,10 @@ def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]]) -> lis
     return out
 
 
-_MIRROR = {"better": "worse", "worse": "better"}
-
-
 def _difference(pairs: dict, a: str, b: str) -> dict | None:
     """The paired record of ``a − b`` (the stored one, or its mirror: signs and words flipped)."""
     def words(p, flip):
-        return {k: (_MIRROR.get(p[k], p[k]) if flip else p[k])
+        return {k: (mirror(p[k]) if flip else p[k])
                 for k in ("safety_verdict", "tracking_verdict", "verdict")}
 
     if (a, b) in pairs:
@@ -157,10 +154,6 @@ def _difference(pairs: dict, a: str, b: str) -> dict | None:
                 "success": -p["success_rate_diff"], "p_holm": p.get("mcnemar_p_holm"),
                 **words(p, True)}
     return None
-
-
-def _verdict(diff: dict) -> str:
-    return diff["verdict"]
 
 
 def _parts(diff: dict) -> str:
@@ -213,7 +206,7 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
             if diff is None:
                 continue
             lo, hi = diff["ci"]
-            verdicts.setdefault(_verdict(diff), []).append(
+            verdicts.setdefault(diff["verdict"], []).append(
                 f"{s} (vs {label(best)}: {_pp(diff['success'])} success, "
                 f"{num(diff['d'], 3, True)} m [{num(lo, 3, True)}, {num(hi, 3, True)}] "
                 f"tracking; {_parts(diff)})")
@@ -239,7 +232,7 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
             for s in families:
                 diff = _difference(pairs[s], c, base)
                 if diff is not None:
-                    v.setdefault(_verdict(diff), []).append(s)
+                    v.setdefault(diff["verdict"], []).append(s)
             tuning.append(f"{c} against {base} is " + ", ".join(
                 f"{word} on {len(v[word])}" for word in WORDS if word in v))
     if tuning:

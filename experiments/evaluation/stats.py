@@ -333,6 +333,9 @@ def paired_score_difference(
     }
     if n < 2:
         return result
+    if phantom:
+        up = max(cost, float(diff.max()))      # A failed alone: a <= c, b >= 0
+        down = min(-cost, float(diff.min()))   # B failed alone
     rng = np.random.default_rng(seed)
     upper = np.empty(n_boot)
     lower = np.empty(n_boot)
@@ -343,8 +346,6 @@ def paired_score_difference(
         w /= w.sum(axis=1, keepdims=True)  # Dirichlet(1, ..., 1) over the n pairs + phantom
         observed = w[:, :n] @ diff
         if phantom:
-            up = max(cost, float(diff.max()))      # A failed alone: a <= c, b >= 0
-            down = min(-cost, float(diff.min()))   # B failed alone
             upper[start:start + rows] = observed + w[:, n] * up
             lower[start:start + rows] = observed + w[:, n] * down
         else:

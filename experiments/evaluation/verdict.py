@@ -39,6 +39,11 @@ WORDS = (BETTER, WORSE, TRADE_OFF, OPEN)
 """Every verdict word, in the order reports list them."""
 
 
+def mirror(word: str | None) -> str | None:
+    """The word of B − A given A − B's: better and worse swap, the others stay."""
+    return {BETTER: WORSE, WORSE: BETTER}.get(word, word)
+
+
 def check_margin(margin: Any) -> float:
     """``margin`` as a float in [0, 1] (a success-rate difference), or one clear error."""
     try:

@@ -157,7 +157,7 @@ def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
     Each run's score at its own selected checkpoint, on validation seeds only (never test).
     Runs validated on different episodes are not comparable, so they raise.
     """
-    from agents.selection import select
+    from agents.selection import common_reference, passes_guard, select
     from agents.validation import read_eval_rows  # lazy: SB3
 
     candidates = []
@@ -186,15 +186,11 @@ def select_shipped(trials: list[dict], variants: tuple[str, ...] | None = None
     if len(sets) > 1:
         raise ValueError(f"the runs were validated on different episodes {sorted(sets)}: "
                          "their scores are not comparable; choose among one set of variants")
-    refs = {c["ibs_validation_success_rate"] for c in candidates}
-    refs = {x for x in refs if not math.isnan(x)}
-    if len(refs) > 1:
-        raise ValueError(f"bare IBS's validation success differs between the runs "
-                         f"({sorted(refs)}): they were not validated alike")
-    ref = refs.pop() if refs else math.nan
+    ref = common_reference((c["ibs_validation_success_rate"] for c in candidates),
+                           "the sweep's runs")
     best = select(candidates, ref, score=lambda c: c["validation_score_3d"],
                   success=lambda c: c["validation_success_rate"])
-    passed = math.isnan(ref) or best["validation_success_rate"] >= ref
+    passed = passes_guard(best["validation_success_rate"], ref)
     best = {k: v for k, v in best.items() if k != "validation"}
     best["why"] = SHIPPING_RULE + ("" if passed else
                                    "; no run reached bare IBS's success: the lowest score")

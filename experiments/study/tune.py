@@ -30,7 +30,7 @@ from typing import Any
 
 from agents.contenders import REGISTRY
 from agents.selection import RULE, select
-from baselines.tuned_gains import AXES, Bound, Tunable, shipped_path  # noqa: F401
+from baselines.tuned_gains import Tunable
 from quad_env.episodes.seeds import VALIDATION_SEED
 from quad_env.io import atomic_write_json, atomic_write_text
 
@@ -211,7 +211,7 @@ def tune(cfg: TuneConfig, console=None) -> dict[str, Any]:
     best = spec.gains({k: chosen[k] for k in spec.bounds})
     result = {
         "compensator": spec.name,
-        "gains": spec.gains_json(best),
+        "gains": spec.to_json(best),
         "best_score_3d_mean": chosen["value"],
         "best_success_rate": chosen["success_rate"],
         "best_trial": chosen["number"],

@@ -242,10 +242,13 @@ def _observe(obs, rows, memory, estimate, count, p, out) -> int:
                 # bandwidth falls as the innovation's RMS rises above noise_ref (the Kalman
                 # trade-off), and |d̂| is bounded so that one bad sample cannot tilt the vehicle.
                 innovation = raw - estimate[r, a]
-                mem[M.INNOVATION + a] += p[DP.NOISE_ALPHA] * (innovation * innovation
-                                                              - mem[M.INNOVATION + a])
-                level = math.sqrt(mem[M.INNOVATION + a]) / p[DP.NOISE_REF]
-                weight = p[DP.ALPHA + a] / level if level > 1.0 else p[DP.ALPHA + a]
+                weight = p[DP.ALPHA + a]
+                if p[DP.NOISE_REF] < math.inf:
+                    mem[M.INNOVATION + a] += p[DP.NOISE_ALPHA] * (innovation * innovation
+                                                                  - mem[M.INNOVATION + a])
+                    level = math.sqrt(mem[M.INNOVATION + a]) / p[DP.NOISE_REF]
+                    if level > 1.0:
+                        weight /= level
                 estimate[r, a] += weight * innovation
                 estimate[r, a] = min(max(estimate[r, a], -p[DP.BOUND]), p[DP.BOUND])
             raw = ((yaw - mem[M.YAW]) / dt - 0.5 * (o[_U4] + mem[M.U4])

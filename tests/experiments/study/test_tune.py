@@ -41,7 +41,7 @@ def test_a_two_trial_study_writes_gains_no_worse_than_the_default(tmp_path, monk
     monkeypatch.setattr(tuned_gains, "SHIPPED", tmp_path)
     comp = make_compensator(f"{name}-tuned")
     assert comp.name == f"{name}-tuned"
-    assert spec.gains_json(comp.gains) == result["gains"]
+    assert spec.to_json(comp.gains) == result["gains"]
     score = tune.objective_score(comp.gains, tune.TuneConfig(compensator=name, episodes=2))
     assert score == pytest.approx(result["best_score_3d_mean"], rel=1e-12)
 
