@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from quad_env.episodes.field_checks import show
-from quad_env.episodes.scenarios import SCENARIOS, Scenario
+from quad_env.episodes.scenarios import SCENARIOS, Scenario, ScenarioBase
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -94,18 +94,20 @@ def _range(value: Any) -> str:
     return str(value)
 
 
-DESCRIBED = ("trajectories", "wind", "wind_magnitude", "wind_box", "gust_std", "air_speed",
-             "turbulence_wind6", "mass_scale", "mass_time", "thrust_scale", "torque_scale",
-             "motor_time_constant", "position_noise", "velocity_noise", "estimator_latency",
-             "yaw_offset", "authority")
-"""Fields the listing shows when they differ from a plain ``Scenario``'s."""
+def described(cls: type[ScenarioBase] = Scenario) -> tuple[str, ...]:
+    """Fields the listing shows where a family differs from a plain scenario of ``cls``.
+
+    The settings its kinds mark ``listed``, in draw order, then ``authority``.
+    """
+    return (*(name for k in cls.DRAWS for name, s in k.settings.items() if s.listed),
+            "authority")
 
 
-def draws(s: Scenario) -> str:
+def draws(s: ScenarioBase) -> str:
     """What a family draws: each field that differs from the defaults, with its range."""
-    plain = Scenario("plain")
+    plain = type(s)("plain")
     parts = []
-    for name in DESCRIBED:
+    for name in described(type(s)):
         value = getattr(s, name)
         if value != getattr(plain, name):
             shown = "/".join(dict.fromkeys(value)) if name == "trajectories" else _range(value)

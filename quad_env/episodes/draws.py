@@ -4,28 +4,29 @@ An episode's generator is a ``np.random.Generator`` (the env's ``np_random``, on
 or ``seeding.np_random(seed)`` in the evaluator). numba draws from it exactly as numpy does
 (``uniform``, ``normal``, ``integers``: the same algorithms, the same state, tested), so the
 draws run compiled, for every row of a batch in one call, and give the episodes the Python
-draws gave. What a scenario's draws read is packed once per scenario (:func:`pack`); what
-they draw is one row of variates per episode and draw, which the draws' ``apply`` turn into
-the episode (vectorised numpy, :mod:`quad_env.episodes.scenarios`).
+draws gave. What a scenario's draws read is packed once per scenario (each kind's
+``pack``); what they draw is one row of variates per episode and draw, which the draws'
+``apply`` turn into the episode (vectorised numpy, :mod:`quad_env.episodes.scenarios`).
 
-The order is :data:`quad_env.episodes.scenarios.DRAWS`: the trajectory, the coefficient
-errors, the force wind, the gusts, the payload, the start offset, the moving air and the
-sensing (the last two only in families that have them). :func:`draw_batch` calls them in
-that order.
+The order is the scenario's draws, :data:`quad_env.episodes.scenarios.DRAWS` (the
+trajectory, the coefficient errors, the force wind, the gusts, the payload, the start offset,
+the moving air and the sensing, the last two only in families that have them, then any kind a
+derived ``Scenario`` adds). :func:`draw_all` runs each kind's compiled draw in that order, one
+kernel call per kind (:func:`run_draw`, compiled once per kind: numba takes the draw as an
+argument). Kind after kind over the rows is the per-generator order of row after row, since
+each row draws from a generator of its own.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
-from numba.experimental import structref
 
 from quad_env.control.references import REF_SIZE, smooth_random_into
-from quad_env.jit import RecordType, define_record, inline, kernel
+from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
-from quad_env.physics import sensing
-from quad_env.physics.disturbance import air, coefficients, payload, wind
 
 TRAJECTORIES = ("paper", "paper-steps", "hover", "circle", "helix", "figure8", "random")
 """Trajectory families a scenario can draw from, in code order (``TRAJECTORY_CODE``)."""
@@ -38,8 +39,12 @@ MAX_STEP_HEIGHT = 10.0
 TRAJECTORY_PARAMS = Layout("TP", (
     Field("yaw", "rad", "yaw_offset range", 2),
     Field("two", "-", "the exponent 2.0, read at run time (see draw_trajectory)"),
+    Field("count", "-", "how many families Scenario.trajectories lists"),
 ))
+"""What the trajectory draw reads; the listed families' codes follow (:data:`TP_CODES`)."""
 TP = TRAJECTORY_PARAMS.index
+TP_CODES = TRAJECTORY_PARAMS.size
+"""Where the codes (``TRAJECTORY_CODE``) of ``Scenario.trajectories`` start in its params."""
 TRAJECTORY_VARIATES = Layout("TV", (
     Field("family", "-", "index into Scenario.trajectories"),
     Field("yaw", "rad", "yaw offset"),
@@ -57,9 +62,9 @@ _PAPER_STEPS, _HOVER, _CIRCLE, _HELIX, _FIGURE8, _RANDOM = (
 
 
 @inline
-def draw_trajectory(rng, n, codes, p, v):
+def draw_trajectory(rng, n, p, v):
     """Each episode's family, yaw offset, then row by row its family's parameters."""
-    family = rng.integers(0, codes.shape[0], size=n)
+    family = rng.integers(0, int(p[TP.COUNT]), size=n)
     yaw = rng.uniform(p[TP.YAW], p[TP.YAW + 1], size=n)
     for i in range(n):
         v[i, TV.FAMILY] = float(family[i])
@@ -67,7 +72,7 @@ def draw_trajectory(rng, n, codes, p, v):
         for j in range(6):
             v[i, TV.PARAMS + j] = 0.0
     for i in range(n):
-        code = codes[family[i]]
+        code = int(p[TP_CODES + family[i]])
         q = TV.PARAMS
         if code == _PAPER_STEPS:
             v[i, q] = rng.uniform(0.0, 2 * math.pi)
@@ -113,71 +118,49 @@ def draw_start(rng, n, p, v):
             v[i, SV.OFFSET + a] = u[i, a]
 
 
-DRAW_FIELDS = ("codes", "trajectory_p", "trajectory_v", "coefficients_p", "coefficients_v",
-               "wind_p", "wind_v", "gusts_p", "gusts_v", "payload_p", "payload_v", "start_p",
-               "start_v", "air_p", "air_v", "sensing_p", "sensing_v", "air_on", "sensing_on")
-"""A batch's draws: the scenario's packed numbers and the variate rows of every draw."""
-
-
-@structref.register
-class DrawRecordType(RecordType):
-    """numba type of :class:`DrawRecord`."""
-
-
-class DrawRecord(structref.StructRefProxy):
-    """One scenario's packed draws and ``n`` rows of variates per draw (:data:`DRAW_FIELDS`)."""
-
-
-define_record(DrawRecord, DrawRecordType, DRAW_FIELDS)
-
-
-@inline
-def draw_batch(rng, n, rec, k0):
-    """Rows ``k0`` … ``k0 + n − 1`` of every draw, from ``rng``, in the declared order."""
-    k1 = k0 + n
-    draw_trajectory(rng, n, rec.codes, rec.trajectory_p, rec.trajectory_v[k0:k1])
-    coefficients.draw(rng, n, rec.coefficients_p, rec.coefficients_v[k0:k1])
-    wind.draw_wind(rng, n, rec.wind_p, rec.wind_v[k0:k1])
-    wind.draw_gusts(rng, n, rec.gusts_p, rec.gusts_v[k0:k1])
-    payload.draw(rng, n, rec.payload_p, rec.payload_v[k0:k1])
-    draw_start(rng, n, rec.start_p, rec.start_v[k0:k1])
-    if rec.air_on:
-        air.draw(rng, n, rec.air_p, rec.air_v[k0:k1])
-    if rec.sensing_on:
-        sensing.draw(rng, n, rec.sensing_p, rec.sensing_v[k0:k1])
-
-
 @kernel
-def draw_from_one(rng, n, rec):
-    """``n`` episodes from one generator: every draw for all of them, draw after draw."""
-    draw_batch(rng, n, rec, 0)
+def run_draw(draw, gens, rows, m, p, v):
+    """``draw(rng, m, p, rows)`` for each generator ``gens[rows[k]]``, into ``v[k m:(k + 1) m]``.
 
-
-@kernel
-def draw_from_each(gens, rows, rec):
-    """One episode from each generator ``gens[rows[k]]`` into row ``k`` (a numba typed list)."""
+    ``gens`` a numba typed list of ``np.random.Generator``; ``rows (R,)`` int64; ``p`` what the
+    kind packed of the scenario; ``v (R m, variates)``.
+    """
     for k in range(rows.shape[0]):
-        draw_batch(gens[rows[k]], 1, rec, k)
+        draw(gens[rows[k]], m, p, v[k * m:(k + 1) * m])
+
+
+_run_draw_uncached = nb.njit(error_model="numpy")(run_draw.py_func)
+""":func:`run_draw` for a kind declared outside this package (a plug-in, a test): numba's
+cache index of a function taking functions keeps a key per function it was compiled for, and
+saving it again in a process that does not hold that function fails; the package's own kinds
+are always imported with it."""
+
+
+def _runner(draw):
+    return run_draw if draw.py_func.__module__.startswith("quad_env.") else _run_draw_uncached
 
 
 _PACKED: dict = {}
 """What each scenario's draws read, packed once (scenarios are frozen: it never goes stale)."""
 
 
-def record(scenario, n: int, kinds) -> tuple[DrawRecord, list[np.ndarray]]:
-    """The draw record of ``scenario`` for ``n`` rows, and its variate arrays, one per kind.
+def draw_all(scenario, kinds, gens, rows: np.ndarray, m: int) -> list[np.ndarray]:
+    """Every kind's variates ``(rows.size m, kind.variates.size)``, drawn in ``kinds``' order.
 
-    ``kinds``: the scenario's draws in order (the compiled kernels fill the arrays).
+    ``m`` episodes from each of the generators ``gens[rows]`` (a numba typed list), which must
+    be distinct: kind after kind over the rows is then each generator's own order. A kind the
+    scenario does not have (``active``) draws nothing and leaves zeros.
     """
     if scenario not in _PACKED:
         if len(_PACKED) > 64:
             _PACKED.clear()
-        codes = np.array([TRAJECTORY_CODE[t] for t in scenario.trajectories], dtype=np.int64)
-        _PACKED[scenario] = (codes, tuple(k.pack(scenario) for k in kinds),
-                             tuple(bool(k.active(scenario)) for k in kinds[-2:]))
-    codes, packed, (air_on, sensing_on) = _PACKED[scenario]
-    parts, variates = [], []
-    for k, p in zip(kinds, packed, strict=True):
-        variates.append(np.zeros((n, k.variates.size)))
-        parts += [p, variates[-1]]
-    return DrawRecord(codes, *parts, air_on, sensing_on), variates
+        _PACKED[scenario] = tuple((bool(k.active(scenario)) and k.draw is not None,
+                                   np.ascontiguousarray(k.pack(scenario), dtype=np.float64))
+                                  for k in kinds)
+    out = []
+    for kind, (on, p) in zip(kinds, _PACKED[scenario], strict=True):
+        v = np.zeros((rows.size * m, kind.variates.size))
+        if on:
+            _runner(kind.draw)(kind.draw, gens, rows, m, p, v)
+        out.append(v)
+    return out

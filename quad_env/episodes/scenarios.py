@@ -22,6 +22,7 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -37,8 +38,10 @@ from quad_env.physics.disturbance import (
     GUSTS,
     MOVING_AIR,
     PAYLOAD,
+    RANGES,
     Domain,
     Kind,
+    Setting,
     no_disturbance,
 )
 from quad_env.physics.dynamics import INFLOW, OMEGA, STATE_SIZE, S, static_inflow
@@ -82,102 +85,37 @@ STEP_MARGIN = 5.0
 
 
 @dataclass(frozen=True)
-class Scenario:
-    """Distribution of episodes: trajectory, wind, payload, parameter errors, sensor noise."""
+class ScenarioBase:
+    """What every family states beside its kinds' settings (see :class:`Scenario`)."""
 
     name: str
     duration: float = 20.0
     """Episode length [s]."""
-    trajectories: tuple[str, ...] = ("circle",)
-    """Families drawn uniformly (see :data:`TRAJECTORIES`)."""
-    wind: tuple[float, float, float] | None = None
-    """Fixed world-frame wind force (N); None draws a random direction with ``wind_magnitude``."""
-    wind_magnitude: Range = (0.0, 0.0)
-    """Random-direction wind force magnitude [N] (vertical part scaled by 0.5)."""
-    wind_box: tuple[Range, Range, Range] | None = None
-    """Per-axis uniform wind force ranges (x, y, z) [N], added to the above when given."""
-    wind_on: Range = (0.0, 0.0)
-    """Wind start time [s]."""
-    wind_duration: Range = (math.inf, math.inf)
-    """How long the wind blows [s]."""
-    gust_std: Range = (0.0, 0.0)
-    """Standard deviation of the gust force per axis [N] (sum of random sinusoids)."""
-    gust_frequency: Range = (0.2, 3.0)
-    """Gust sinusoid frequencies, drawn log-uniformly [rad/s]."""
-    air_speed: Range = (0.0, 0.0)
-    """Mean horizontal air velocity (airspeed wind, through the aerodynamics) [m/s], in a
-    uniformly random heading; it blows in the wind window (``wind_on``, ``wind_duration``)."""
-    air_vertical: Range = (0.0, 0.0)
-    """Mean vertical air velocity [m/s] (positive: updraft)."""
-    turbulence_wind6: Range = (0.0, 0.0)
-    """Wind speed at 6 m, W20 [m/s], setting the MIL-F-8785C low-altitude Dryden intensities
-    and scale lengths (quad_env.physics.turbulence) at the reference's starting altitude; 0: none.
-    Light ≈ 7.7, moderate ≈ 15, severe ≈ 23 m/s."""
-    mass_scale: Range = (1.0, 1.0)
-    """Mass multiplier after the payload change [-]."""
-    inertia_scale: Range = (1.0, 1.0)
-    """Inertia multiplier after the payload change [-]."""
-    mass_time: Range = (math.inf, math.inf)
-    """Time of the payload change [s]."""
-    thrust_scale: Range = (1.0, 1.0)
-    """True thrust / nominal thrust (coefficient error) [-]."""
-    torque_scale: Range = (1.0, 1.0)
-    """True drag torque / nominal [-]."""
-    motor_time_constant: Range | None = None
-    """Per-rotor motor lag range [s]; None keeps the nominal value."""
-    position_noise: Range = (0.0, 0.0)
-    """Sensing (quad_env.physics.sensing): white noise deviation of the estimated position
-    [m], drawn per episode; held over each control period (the estimator's output rate)."""
-    velocity_noise: Range = (0.0, 0.0)
-    """Velocity estimate noise deviation [m/s] (held over the control period)."""
-    attitude_noise: Range = (0.0, 0.0)
-    """Attitude estimate noise deviation [rad] (held over the control period)."""
-    rate_noise: Range = (0.0, 0.0)
-    """Gyro noise deviation [rad/s], at every physics step (the IMU rate)."""
-    accel_noise: Range = (0.0, 0.0)
-    """Accelerometer noise deviation [m/s²], at every physics step."""
-    position_bias: Range = (0.0, 0.0)
-    """Magnitude of the constant position bias per axis [m] (a random sign per axis)."""
-    velocity_bias: Range = (0.0, 0.0)
-    """Velocity bias magnitude per axis [m/s]."""
-    attitude_bias: Range = (0.0, 0.0)
-    """Attitude bias magnitude per axis [rad]."""
-    rate_bias: Range = (0.0, 0.0)
-    """Gyro bias magnitude per axis [rad/s]."""
-    accel_bias: Range = (0.0, 0.0)
-    """Accelerometer bias magnitude per axis [m/s²]."""
-    estimator_latency: Range = (0.0, 0.0)
-    """Latency of the position and velocity estimates [s] (≤ 0.12 s, in physics steps)."""
-    imu_latency: Range = (0.0, 0.0)
-    """Latency of the attitude, gyro and accelerometer [s]."""
-    start: str = "reference"
-    """``reference``: start on the reference — its position and velocity, the attitude and
-    rotor speeds that produce its acceleration (nominal model, no wind); ``rest``: at rest,
-    hovering at the reference's initial point (the paper's start)."""
-    start_offset: float = 0.0
-    """Largest random start offset from the reference's initial point, per axis [m]."""
-    yaw_offset: Range = (0.0, 0.0)
-    """Constant yaw reference offset [rad]."""
     max_error: float = 5.0
     """Position error beyond which the episode terminates [m]; at least the largest reference
     step the family can meet plus :data:`STEP_MARGIN`, so that a step never ends an episode."""
     authority: str = "inside"
     """Which draws are kept (quad_env.episodes.authority): ``inside`` the IBS's authority with
-    margin,
-    deliberately ``beyond`` it, or ``any`` (deterministic paper runs, tests)."""
+    margin, deliberately ``beyond`` it, or ``any`` (deterministic paper runs, tests)."""
     held_out: str = ""
     """For evaluation families: the axis on which they lie outside the training distribution."""
     version: int = 0
     """Bumped whenever the distribution changes."""
+
+    DRAWS: ClassVar[tuple[Kind, ...]] = ()
+    """What an episode draws, in the order it draws it (the class's kinds)."""
+    DOMAINS: ClassVar[dict[str, Domain]] = {}
+    """Every kind setting's valid values."""
 
     def __post_init__(self) -> None:
         from quad_env.episodes.field_checks import DURATION_VALID, MAX_DURATION, check_fields
 
         # Shapes and sizes first (a string, a one-element range, 1e9 s): nothing below, nor
         # any draw, then meets a value it cannot compare, unpack or allocate.
-        check_fields(self, {name: domain.inf_ok for name, domain in DOMAINS.items()},
-                     {"trajectories": TRAJECTORIES, "start": START_MODES,
-                      "authority": AUTHORITY_MODES})
+        choices = {name: s.choices for k in self.DRAWS for name, s in k.settings.items()
+                   if s.choices}
+        check_fields(self, {name: domain.inf_ok for name, domain in self.DOMAINS.items()},
+                     {**choices, "authority": AUTHORITY_MODES})
         if not (math.isfinite(self.max_error) and self.max_error > 0):
             raise ValueError(
                 f"Scenario.max_error = {self.max_error!r} is invalid; valid: finite > 0 m"
@@ -186,43 +124,39 @@ class Scenario:
             raise ValueError(
                 f"Scenario.duration = {self.duration!r} is invalid; valid: {DURATION_VALID}"
             )
-        if self.start not in START_MODES:
-            raise ValueError(f"Scenario.start = {self.start!r} is invalid; valid: {START_MODES}")
         if self.authority not in AUTHORITY_MODES:
             raise ValueError(
                 f"Scenario.authority = {self.authority!r} is invalid; valid: {AUTHORITY_MODES}"
             )
-        bad = [t for t in self.trajectories if t not in TRAJECTORIES]
-        if bad or not self.trajectories:
-            raise ValueError(
-                f"Scenario.trajectories {self.trajectories!r} invalid; valid: {TRAJECTORIES}"
-            )
+        for k in self.DRAWS:
+            for name, setting in k.settings.items():
+                if setting.choices:
+                    _check_choices(name, getattr(self, name), setting.choices)
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, tuple) and len(value) == 2 and f.name != "trajectories":
+            if isinstance(value, tuple) and len(value) == 2 and f.type in RANGES:
                 lo, hi = value
                 if not (lo <= hi) or math.isnan(lo) or math.isnan(hi):
                     raise ValueError(f"Scenario.{f.name} = {value!r}: need low <= high")
-        for name, domain in DOMAINS.items():
+        for name, domain in self.DOMAINS.items():
             domain.check(name, getattr(self, name))
-        SENSING.check(self)
-        if self.wind is not None and len(self.wind) != 3:
-            raise ValueError(f"Scenario.wind = {self.wind!r}: need three forces (N)")
-        if self.wind_box is not None:
-            box = np.asarray(self.wind_box, dtype=np.float64)
-            if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] > box[:, 1]):
-                raise ValueError(
-                    f"Scenario.wind_box = {self.wind_box!r} is invalid; valid: three finite "
-                    "(low, high) ranges in N with low <= high"
-                )
-        if self.motor_time_constant is not None and self.motor_time_constant[1] > 10.0:
-            raise ValueError("Scenario.motor_time_constant is invalid; valid range is [0, 10] s")
+        for k in self.DRAWS:
+            k.check(self)
         if self.max_step > 0 and self.max_error < self.max_step + STEP_MARGIN:
             raise ValueError(
                 f"Scenario.max_error = {self.max_error!r} m would end episodes at the "
                 f"{self.max_step:g} m reference step itself; valid: >= {self.max_step:g} + "
                 f"{STEP_MARGIN:g} m"
             )
+
+    @classmethod
+    def extend(cls, *kinds: Kind) -> type[ScenarioBase]:
+        """A ``Scenario`` class that draws ``kinds`` after this one's (a plug-in's entry).
+
+        Every family of the new class draws what it drew before, then the new kinds, each only
+        where the family has it (:meth:`Kind.active`).
+        """
+        return scenario_class(cls.DRAWS + tuple(kinds))
 
     @property
     def max_step(self) -> float:
@@ -247,13 +181,14 @@ class Scenario:
         Raises:
             ValueError: if :data:`MAX_ATTEMPTS` rounds of draws leave rows unfilled.
         """
-        out = self._draw(n, params, lambda rec: draws.draw_from_one(rng, n, rec))
+        one = Generators([rng]).typed
+        first = np.zeros(1, dtype=np.int64)
+        out = self._draw(one, first, n, params)
         todo = np.flatnonzero(~self._keep(out, max_tilt))
         for _ in range(MAX_ATTEMPTS):
             if todo.size == 0:
                 return out
-            m = todo.size
-            cand = self._draw(m, params, lambda rec, m=m: draws.draw_from_one(rng, m, rec))
+            cand = self._draw(one, first, todo.size, params)
             keep = self._keep(cand, max_tilt)
             rows = todo[: int(keep.sum())]
             out.assign(rows, cand, keep)
@@ -283,15 +218,15 @@ class Scenario:
         gens = rngs if isinstance(rngs, Generators) else Generators(rngs)
         rows = np.arange(len(gens), dtype=np.int64) if rows is None else np.asarray(
             rows, dtype=np.int64)
-        out = self._draw(rows.size, params,
-                         lambda rec: draws.draw_from_each(gens.typed, rows, rec))
+        if rows.ndim != 1 or np.unique(rows).size != rows.size:
+            raise ValueError(f"rows must name distinct generators; got {rows.tolist()[:8]}")
+        out = self._draw(gens.typed, rows, 1, params)
         todo = np.flatnonzero(~self._keep(out, max_tilt))
         for _ in range(MAX_ATTEMPTS):
             if todo.size == 0:
                 return out
             redraw = rows[todo]
-            cand = self._draw(redraw.size, params,
-                              lambda rec, r=redraw: draws.draw_from_each(gens.typed, r, rec))
+            cand = self._draw(gens.typed, redraw, 1, params)
             keep = self._keep(cand, max_tilt)
             out.assign(todo[keep], cand, keep)
             todo = todo[~keep]
@@ -312,19 +247,19 @@ class Scenario:
             return inside(spec, self.duration, max_tilt)
         return requirement(spec, self.duration).beyond(max_tilt)
 
-    def _draw(self, n: int, params: QuadParams, run) -> EpisodeSpec:
-        """``n`` episodes: ``run(record)`` fills the draws' variates, then they are applied."""
-        rec, variates = draws.record(self, n, DRAWS)
-        run(rec)
+    def _draw(self, gens, rows: np.ndarray, m: int, params: QuadParams) -> EpisodeSpec:
+        """``m`` episodes from each generator ``gens[rows]``: drawn, then applied in order."""
+        variates = draws.draw_all(self, self.DRAWS, gens, rows, m)
+        n = rows.size * m
         nominal = pack_plant(params)
         spec = EpisodeSpec(ref=references.empty(n), plant=np.tile(nominal, (n, 1)),
                            dist=no_disturbance(n), state0=np.empty((n, STATE_SIZE)))
         TRAJECTORY.apply(self, variates[0], spec, None)
         start = references.evaluate(spec.ref, 0.0)
-        for d, v in zip(DRAWS[1:], variates[1:], strict=True):
+        for d, v in zip(self.DRAWS[1:], variates[1:], strict=True):
             if d.active(self):
                 d.apply(self, v, spec, start)
-        spec.state0[:] = _start_state(start, variates[DRAWS.index(START)], nominal,
+        spec.state0[:] = _start_state(start, variates[self.DRAWS.index(START)], nominal,
                                       self.start == "reference")
         return spec
 
@@ -335,26 +270,32 @@ class Scenario:
 
     @property
     def deterministic(self) -> bool:
-        """True if every seed draws the same episode (no random family, range or noise)."""
-        skip = {"trajectories", "wind", "wind_box"}
-        if self.gust_std == (0.0, 0.0):
-            skip.add("gust_frequency")  # frequencies of zero-amplitude gusts change nothing
-        ranges = [getattr(self, f.name) for f in dataclasses.fields(self)
-                  if f.name not in skip and isinstance(getattr(self, f.name), tuple)]
-        fixed = all(lo == hi for lo, hi in ranges)
-        return (set(self.trajectories) == {"paper"} and fixed and self.wind_box is None
-                and self.start_offset == 0.0 and not SENSING.active(self)
-                # a random heading, and turbulence noise, differ with every seed
-                and self.air_speed == (0.0, 0.0) and self.turbulence_wind6 == (0.0, 0.0)
-                and (self.wind is not None or self.wind_magnitude == (0.0, 0.0)))
+        """True if every seed draws the same episode (no kind of it draws anything random)."""
+        return not any(k.random(self) for k in self.DRAWS if k.active(self))
 
+
+def _check_choices(name: str, value, choices: tuple[str, ...]) -> None:
+    names = (value,) if isinstance(value, str) else value
+    if not names or any(v not in choices for v in names):
+        raise ValueError(f"Scenario.{name} = {value!r} is invalid; valid: {choices}")
 
 
 class Trajectory(Kind):
     """The reference: a family drawn from ``trajectories``, its parameters, a yaw offset."""
 
+    def check(self, s) -> None:
+        if not s.trajectories:
+            raise ValueError(f"Scenario.trajectories {s.trajectories!r} invalid; valid: "
+                             f"{TRAJECTORIES}")
+
+    def random(self, s) -> bool:
+        return set(s.trajectories) != {"paper"} or super().random(s)
+
     def pack(self, s):
-        return draws.TRAJECTORY_PARAMS.pack(yaw=s.yaw_offset, two=2.0)
+        codes = [draws.TRAJECTORY_CODE[t] for t in s.trajectories]
+        return np.concatenate([draws.TRAJECTORY_PARAMS.pack(yaw=s.yaw_offset, two=2.0,
+                                                            count=len(codes)),
+                               np.asarray(codes, dtype=np.float64)])
 
     def apply(self, s, v, spec, start):
         kinds = np.asarray(s.trajectories)[v[:, TV.FAMILY].astype(np.int64)]
@@ -386,18 +327,68 @@ class Trajectory(Kind):
 class StartOffset(Kind):
     """A random start offset from the reference's initial point, per axis (``start_offset``)."""
 
+    def random(self, s) -> bool:
+        return s.start_offset != 0.0
+
     def pack(self, s):
         return draws.START_PARAMS.pack(offset=s.start_offset)
 
 
-TRAJECTORY = Trajectory("trajectory", {"yaw_offset": Domain(-math.inf)},
-                        draws.TRAJECTORY_PARAMS, draws.TRAJECTORY_VARIATES)
-START = StartOffset("start_offset", {"start_offset": Domain()}, draws.START_PARAMS,
-                    draws.START_VARIATES)
+TRAJECTORY = Trajectory("trajectory", {
+    # a family listed twice is drawn twice as often
+    "trajectories": Setting(("circle",), "Families drawn uniformly (see :data:`TRAJECTORIES`).",
+                            "tuple[str, ...]", None, listed=True, choices=TRAJECTORIES),
+    "yaw_offset": Setting((0.0, 0.0), "Constant yaw reference offset [rad].",
+                          domain=Domain(-math.inf), listed=True),
+}, draws.TRAJECTORY_PARAMS, draws.TRAJECTORY_VARIATES, draws.draw_trajectory)
+START = StartOffset("start_offset", {
+    "start": Setting("reference", "``reference``: start on the reference — its position and "
+                     "velocity, the attitude and rotor speeds that produce its acceleration "
+                     "(nominal model, no wind); ``rest``: at rest, hovering at the reference's "
+                     "initial point (the paper's start).", "str", None, choices=START_MODES),
+    "start_offset": Setting(0.0, "Largest random start offset from the reference's initial "
+                            "point, per axis [m].", "float"),
+}, draws.START_PARAMS, draws.START_VARIATES, draws.draw_start)
 DRAWS = (TRAJECTORY, COEFFICIENTS, FORCE_WIND, GUSTS, PAYLOAD, START, MOVING_AIR, SENSING)
 """What an episode draws, in the order it draws it (tested, ``test_scenarios``): a new kind
-goes last and draws only in the families that have it, so the others keep their episodes."""
-DOMAINS: dict[str, Domain] = {k: dom for d in DRAWS for k, dom in d.fields.items()}
+goes last and draws only in the families that have it, so the others keep their episodes.
+:class:`Scenario`'s fields are the settings of these kinds."""
+
+
+def scenario_class(kinds: tuple[Kind, ...]) -> type[ScenarioBase]:
+    """The frozen ``Scenario`` dataclass that draws ``kinds``, in that order.
+
+    Its fields are :class:`ScenarioBase`'s, then every kind's settings in draw order, each with
+    its default, annotation and domain.
+
+    Raises:
+        ValueError: if two kinds (or a kind and the base) declare one field.
+    """
+    own = {f.name for f in dataclasses.fields(ScenarioBase)}
+    fields, domains, lines = [], {}, []
+    for k in kinds:
+        for name, s in k.settings.items():
+            if name in own:
+                raise ValueError(f"kind {k.name!r}: Scenario already has a field {name!r}")
+            own.add(name)
+            fields.append((name, s.annotation, dataclasses.field(
+                default=s.default, metadata={"doc": s.doc, "kind": k.name})))
+            if s.domain is not None:
+                domains[name] = s.domain
+            lines.append(f"    {name}: {s.doc} ({k.name})")
+    doc = ("Distribution of episodes: a trajectory, disturbances, parameter errors, sensing.\n\n"
+           "Besides :class:`ScenarioBase`'s fields, every kind's settings (the kind in "
+           "brackets):\n\n" + "\n".join(lines))
+    return dataclasses.make_dataclass(
+        "Scenario", fields, bases=(ScenarioBase,), frozen=True,
+        namespace={"DRAWS": tuple(kinds), "DOMAINS": domains, "__doc__": doc,
+                   "__module__": __name__, "__qualname__": "Scenario"})
+
+
+Scenario = scenario_class(DRAWS)
+"""The scenario of the built-in kinds (:func:`scenario_class`); ``Scenario.extend(kind)`` one
+that draws a plug-in kind too."""
+DOMAINS: dict[str, Domain] = Scenario.DOMAINS
 """Every scenario field's valid values, from the draws that own them."""
 
 
@@ -574,7 +565,7 @@ def get_scenario(name: str | Scenario) -> Scenario:
     Raises:
         ValueError: for an unknown name, listing the valid ones.
     """
-    if isinstance(name, Scenario):
+    if isinstance(name, ScenarioBase):
         return name
     try:
         return SCENARIOS[name]

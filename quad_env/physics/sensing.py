@@ -28,7 +28,7 @@ import numpy as np
 
 from quad_env.jit import inline
 from quad_env.layout import Field, Layout
-from quad_env.physics.disturbance.kind import Domain, Kind
+from quad_env.physics.disturbance.kind import Kind, Setting
 from quad_env.physics.dynamics import S, rotation_entries
 from quad_env.physics.noise import KEY_LIMIT, gaussian_pair
 
@@ -120,6 +120,9 @@ class Sensing(Kind):
     def active(self, s) -> bool:
         return any(getattr(s, name) != (0.0, 0.0) for name in FIELDS)
 
+    def random(self, s) -> bool:
+        return self.active(s)  # the noise itself differs with every seed
+
     def pack(self, s):
         return PARAMS.pack(**{name: getattr(s, name) for name in FIELDS})
 
@@ -143,7 +146,23 @@ class Sensing(Kind):
                                  f"latencies in [0, {MAX_LATENCY}] s")
 
 
-SENSING = Sensing("sensing", {name: Domain() for name in FIELDS}, PARAMS, VARIATES)
+_DOCS = {
+    "position_noise": "White noise deviation of the estimated position [m], drawn per "
+                      "episode; held over each control period (the estimator's output rate).",
+    "velocity_noise": "Velocity estimate noise deviation [m/s] (held over the control period).",
+    "attitude_noise": "Attitude estimate noise deviation [rad] (held over the control period).",
+    "rate_noise": "Gyro noise deviation [rad/s], at every physics step (the IMU rate).",
+    "accel_noise": "Accelerometer noise deviation [m/s²], at every physics step.",
+    **{f"{g}_bias": f"Magnitude of the constant {g} bias per axis [{u}] (a random sign per "
+                    "axis)." for g, u in zip(GROUPS, UNITS, strict=True)},
+    "estimator_latency": "Latency of the position and velocity estimates [s] (≤ 0.12 s, in "
+                         "physics steps).",
+    "imu_latency": "Latency of the attitude, gyro and accelerometer [s].",
+}
+SENSING = Sensing("sensing", {
+    name: Setting((0.0, 0.0), _DOCS[name],
+                  listed=name in ("position_noise", "velocity_noise", "estimator_latency"))
+    for name in FIELDS}, PARAMS, VARIATES, draw)
 
 
 def latency_steps(sense: np.ndarray, physics_dt: float) -> np.ndarray:

@@ -22,7 +22,7 @@ from quad_env.physics.disturbance.air import (
     turbulence_coef,
 )
 from quad_env.physics.disturbance.coefficients import COEFFICIENTS
-from quad_env.physics.disturbance.kind import Balance, Domain, Kind
+from quad_env.physics.disturbance.kind import RANGES, Balance, Domain, Kind, Setting
 from quad_env.physics.disturbance.layout import (
     DIST,
     DIST_SIZE,
@@ -43,7 +43,8 @@ KINDS = (COEFFICIENTS, FORCE_WIND, GUSTS, PAYLOAD, MOVING_AIR)
 """Every disturbance kind, in the order the scenarios draw them."""
 
 __all__ = ["COEFFICIENTS", "DIST", "DIST_SIZE", "FORCE_WIND", "GUSTS", "KINDS", "MOVING_AIR",
-           "N_GUST_SINES", "PAYLOAD", "Balance", "D", "Domain", "Kind", "air_force",
+           "N_GUST_SINES", "PAYLOAD", "RANGES", "Balance", "D", "Domain", "Kind", "Setting",
+           "air_force",
            "air_velocity", "air_velocity_row", "external_force", "external_force_times",
            "init_turbulence", "no_disturbance", "pack_disturbance", "payload_scales",
            "turbulence_coef"]

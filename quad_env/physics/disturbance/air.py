@@ -15,7 +15,7 @@ import numpy as np
 from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
 from quad_env.physics import portable, turbulence
-from quad_env.physics.disturbance.kind import Domain, Kind
+from quad_env.physics.disturbance.kind import Domain, Kind, Setting
 from quad_env.physics.disturbance.layout import D
 from quad_env.physics.noise import KEY_LIMIT
 from quad_env.physics.params import P
@@ -145,6 +145,9 @@ class MovingAir(Kind):
     def active(self, s) -> bool:
         return any(r != (0.0, 0.0) for r in (s.air_speed, s.air_vertical, s.turbulence_wind6))
 
+    def random(self, s) -> bool:
+        return super().random(s) or self.active(s)  # a random heading, turbulence noise
+
     def pack(self, s):
         return PARAMS.pack(speed=s.air_speed, vertical=s.air_vertical,
                            wind6=s.turbulence_wind6)
@@ -167,5 +170,15 @@ class MovingAir(Kind):
         balance.air_force = air_force(spec, balance.air_trim)  # held over the wind window
 
 
-MOVING_AIR = MovingAir("moving_air", {"air_speed": Domain(), "air_vertical": Domain(-math.inf),
-                                      "turbulence_wind6": Domain()}, PARAMS, VARIATES)
+MOVING_AIR = MovingAir("moving_air", {
+    "air_speed": Setting((0.0, 0.0), "Mean horizontal air velocity (airspeed wind, through the "
+                         "aerodynamics) [m/s], in a uniformly random heading; it blows in the "
+                         "wind window (``wind_on``, ``wind_duration``).", listed=True),
+    "air_vertical": Setting((0.0, 0.0), "Mean vertical air velocity [m/s] (positive: "
+                            "updraft).", domain=Domain(-math.inf)),
+    "turbulence_wind6": Setting((0.0, 0.0), "Wind speed at 6 m, W20 [m/s], setting the "
+                                "MIL-F-8785C low-altitude Dryden intensities and scale lengths "
+                                "(quad_env.physics.turbulence) at the reference's starting "
+                                "altitude; 0: none. Light ≈ 7.7, moderate ≈ 15, severe ≈ 23 "
+                                "m/s.", listed=True),
+}, PARAMS, VARIATES, draw)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from quad_env.jit import inline
 from quad_env.layout import Field, Layout
-from quad_env.physics.disturbance.kind import Domain, Kind
+from quad_env.physics.disturbance.kind import Domain, Kind, Setting
 from quad_env.physics.params import P
 
 PARAMS = Layout("CP", (
@@ -57,11 +57,20 @@ class Coefficients(Kind):
         if s.motor_time_constant is not None:
             spec.plant[:, P.TAU:P.TAU + 4] = v[:, CV.TAU:CV.TAU + 4]
 
+    def check(self, s) -> None:
+        if s.motor_time_constant is not None and s.motor_time_constant[1] > 10.0:
+            raise ValueError("Scenario.motor_time_constant is invalid; valid range is [0, 10] s")
+
     def authority(self, spec, balance):
         p = spec.plant
         balance.thrust_max = 4.0 * p[:, P.B] * p[:, P.THRUST_SCALE] * p[:, P.OMEGA_MAX] ** 2
 
 
 COEFFICIENTS = Coefficients("coefficients", {
-    "thrust_scale": Domain(strict=True), "torque_scale": Domain(strict=True),
-    "motor_time_constant": Domain()}, PARAMS, VARIATES)
+    "thrust_scale": Setting((1.0, 1.0), "True thrust / nominal thrust (coefficient error) [-].",
+                            domain=Domain(strict=True), listed=True),
+    "torque_scale": Setting((1.0, 1.0), "True drag torque / nominal [-].",
+                            domain=Domain(strict=True), listed=True),
+    "motor_time_constant": Setting(None, "Per-rotor motor lag range [s]; None keeps the "
+                                   "nominal value.", "Range | None", listed=True),
+}, PARAMS, VARIATES, draw)

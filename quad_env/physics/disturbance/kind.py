@@ -2,10 +2,14 @@
 
 Every kind of disturbance is one module of this package holding all of it:
 
-* the :class:`~quad_env.episodes.scenarios.Scenario` fields it reads, each with its valid
-  domain (:attr:`Kind.fields`, checked when a scenario is made);
-* its draws (:meth:`Kind.draw`: every call to the episode's generator, in order) and how they
-  fill an episode (:meth:`Kind.apply`: its slots of the disturbance row or the plant vector);
+* the :class:`~quad_env.episodes.scenarios.Scenario` fields it reads, each a
+  :class:`Setting` (annotation, default, unit and meaning, valid domain, whether the
+  ``quadfibs scenarios`` listing shows it): ``Scenario`` is built from them
+  (:func:`quad_env.episodes.scenarios.scenario_class`), with the kind's own checks
+  (:meth:`Kind.check`) and its say on whether a family is random (:meth:`Kind.random`);
+* its draw (:attr:`Kind.draw`: every call to the episode's generator, in order, compiled) and
+  how it fills an episode (:meth:`Kind.apply`: its slots of the disturbance row or the plant
+  vector);
 * its plant channel: the compiled function the closed loop reads it through (a force, an air
   velocity, a mass scale, a plant coefficient);
 * its share of the authority balance (:meth:`Kind.authority`): what it asks of the rotors.
@@ -71,6 +75,32 @@ class Balance:
     air_trim: tuple[np.ndarray, np.ndarray] | None = None
 
 
+RANGES = ("Range", "Range | None")
+"""Annotations of a (low, high) setting, drawn uniformly."""
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One :class:`~quad_env.episodes.scenarios.Scenario` field, declared by the kind reading it.
+
+    Attributes:
+        default: its value in a plain scenario (a kind at its default draws nothing that acts).
+        doc: what it is, with its unit.
+        annotation: its type, as the field checks read it (``Range``, ``Range | None``,
+            ``float``, ``tuple[float, float, float] | None`` …; quad_env.episodes.field_checks).
+        domain: the numbers it may hold (None: no numbers, e.g. names).
+        listed: shown by ``quadfibs scenarios`` where a family differs from the default.
+        choices: the names a field of names may take.
+    """
+
+    default: Any = (0.0, 0.0)
+    doc: str = ""
+    annotation: str = "Range"
+    domain: Domain | None = field(default_factory=Domain)
+    listed: bool = False
+    choices: tuple[str, ...] = ()
+
+
 @dataclass(frozen=True)
 class Kind:
     """One kind of disturbance (see the module docstring); subclasses override the methods.
@@ -83,16 +113,28 @@ class Kind:
     """
 
     name: str
-    fields: dict[str, Domain] = field(default_factory=dict)
-    """The scenario fields it reads, with their valid domains."""
+    settings: dict[str, Setting] = field(default_factory=dict)
+    """The scenario fields it reads, in the order ``Scenario`` lists them."""
     params: Layout | None = None
     """What its compiled draw reads of the scenario (:meth:`pack` fills it)."""
     variates: Layout | None = None
     """What its compiled draw writes, per episode."""
+    draw: Any = None
+    """Its compiled draw ``draw(rng, n, params, out)``: ``n`` episodes' variates into ``out
+    (n, variates.size)``, from ``rng`` (None: it draws nothing)."""
 
     def active(self, scenario) -> bool:
         """Whether the family draws this kind at all (else it draws nothing, not even zeros)."""
         return True
+
+    def check(self, scenario) -> None:
+        """Raise a one-line ValueError for a value of its fields that the domains let pass."""
+
+    def random(self, scenario) -> bool:
+        """Whether its draws differ between seeds: by default, a range of its with low < high."""
+        return any(getattr(scenario, name) is not None and getattr(scenario, name)[0]
+                   != getattr(scenario, name)[1]
+                   for name, s in self.settings.items() if s.annotation in RANGES)
 
     def pack(self, scenario) -> np.ndarray:
         """:attr:`params` of ``scenario``."""

@@ -6,11 +6,13 @@ its margin the larger mass the rotors must carry.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from quad_env.jit import inline
 from quad_env.layout import Field, Layout
-from quad_env.physics.disturbance.kind import Domain, Kind, uniform_or_never_into
+from quad_env.physics.disturbance.kind import Domain, Kind, Setting, uniform_or_never_into
 from quad_env.physics.disturbance.layout import D
 
 PARAMS = Layout("PP", (
@@ -68,6 +70,11 @@ class Payload(Kind):
     # compiled balance evaluates on the time grid.
 
 
-PAYLOAD = Payload("payload", {"mass_scale": Domain(strict=True),
-                              "inertia_scale": Domain(strict=True),
-                              "mass_time": Domain(inf_ok=True)}, PARAMS, VARIATES)
+PAYLOAD = Payload("payload", {
+    "mass_scale": Setting((1.0, 1.0), "Mass multiplier after the payload change [-].",
+                          domain=Domain(strict=True), listed=True),
+    "inertia_scale": Setting((1.0, 1.0), "Inertia multiplier after the payload change [-].",
+                             domain=Domain(strict=True)),
+    "mass_time": Setting((math.inf, math.inf), "Time of the payload change [s].",
+                         domain=Domain(inf_ok=True), listed=True),
+}, PARAMS, VARIATES, draw)

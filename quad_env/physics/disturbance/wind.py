@@ -15,7 +15,7 @@ import numpy as np
 from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
 from quad_env.physics import portable, trig
-from quad_env.physics.disturbance.kind import Domain, Kind, uniform_or_never_into
+from quad_env.physics.disturbance.kind import Domain, Kind, Setting, uniform_or_never_into
 from quad_env.physics.disturbance.layout import DIST_SIZE, N_GUST_SINES, D
 
 WIND_PARAMS = Layout("WP", (
@@ -157,6 +157,21 @@ class ForceWind(Kind):
             box=np.zeros(6) if s.wind_box is None else np.ravel(s.wind_box),
             on=s.wind_on, duration=s.wind_duration)
 
+    def check(self, s) -> None:
+        if s.wind is not None and len(s.wind) != 3:
+            raise ValueError(f"Scenario.wind = {s.wind!r}: need three forces (N)")
+        if s.wind_box is not None:
+            box = np.asarray(s.wind_box, dtype=np.float64)
+            if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] > box[:, 1]):
+                raise ValueError(
+                    f"Scenario.wind_box = {s.wind_box!r} is invalid; valid: three finite "
+                    "(low, high) ranges in N with low <= high"
+                )
+
+    def random(self, s) -> bool:
+        return (super().random(s) or s.wind_box is not None
+                or (s.wind is None and s.wind_magnitude != (0.0, 0.0)))  # a random direction
+
     def apply(self, s, v, spec, start):
         spec.dist[:, D.WIND:D.WIND + 3] = v[:, WV.WIND:WV.WIND + 3]
         spec.dist[:, D.WIND_ON] = v[:, WV.ON]
@@ -172,20 +187,38 @@ class Gusts(Kind):
     def pack(self, s):
         return GUST_PARAMS.pack(std=s.gust_std, log_frequency=portable.log(s.gust_frequency))
 
+    def random(self, s) -> bool:
+        return s.gust_std != (0.0, 0.0)  # random phases (zero-amplitude gusts change nothing)
+
     def apply(self, s, v, spec, start):
         n = spec.dist.shape[0]
         k = (n, 3, N_GUST_SINES)
         amp = v[:, GV.STD].reshape(n, 1, 1) * math.sqrt(2.0 / N_GUST_SINES) * np.ones(k)
         freq = portable.exp(v[:, GV.LOG_FREQUENCY:GV.PHASE].reshape(k))
         phase = v[:, GV.PHASE:GV.PHASE + 3 * N_GUST_SINES].reshape(k)
-        spec.dist[:, D.GUST:D.AIR] = np.stack([amp, freq, phase], axis=-1).reshape(n, -1)
+        spec.dist[:, D.GUST:D.GUST + 9 * N_GUST_SINES] = np.stack([amp, freq, phase],
+                                                                 axis=-1).reshape(n, -1)
 
     # Their force is in ForceWind's (one channel, external_force_times).
 
 
-FORCE_WIND = ForceWind("force_wind", {"wind": Domain(-math.inf), "wind_magnitude": Domain(),
-                                      "wind_on": Domain(), "wind_duration": Domain(inf_ok=True)},
-                       WIND_PARAMS, WIND_VARIATES)
-"""The force wind (``wind_box`` is checked as a whole by the scenario)."""
-GUSTS = Gusts("gusts", {"gust_std": Domain(), "gust_frequency": Domain(strict=True)},
-              GUST_PARAMS, GUST_VARIATES)
+FORCE_WIND = ForceWind("force_wind", {
+    "wind": Setting(None, "Fixed world-frame wind force (N); None draws a random direction "
+                    "with ``wind_magnitude``.", "tuple[float, float, float] | None",
+                    Domain(-math.inf), listed=True),
+    "wind_magnitude": Setting((0.0, 0.0), "Random-direction wind force magnitude [N] "
+                              "(vertical part scaled by 0.5).", listed=True),
+    "wind_box": Setting(None, "Per-axis uniform wind force ranges (x, y, z) [N], added to the "
+                        "above when given.", "tuple[Range, Range, Range] | None", None,
+                        listed=True),
+    "wind_on": Setting((0.0, 0.0), "Wind start time [s]."),
+    "wind_duration": Setting((math.inf, math.inf), "How long the wind blows [s].",
+                             domain=Domain(inf_ok=True)),
+}, WIND_PARAMS, WIND_VARIATES, draw_wind)
+"""The force wind (``wind_box`` is checked as a whole, :meth:`ForceWind.check`)."""
+GUSTS = Gusts("gusts", {
+    "gust_std": Setting((0.0, 0.0), "Standard deviation of the gust force per axis [N] (sum "
+                        "of random sinusoids).", listed=True),
+    "gust_frequency": Setting((0.2, 3.0), "Gust sinusoid frequencies, drawn log-uniformly "
+                              "[rad/s].", domain=Domain(strict=True)),
+}, GUST_PARAMS, GUST_VARIATES, draw_gusts)

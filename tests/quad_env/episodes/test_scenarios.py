@@ -415,22 +415,19 @@ def test_rejected_rows_redraw_from_their_own_generator():
 
 
 def test_the_draw_order_is_the_declared_one():
-    """The compiled sampler draws in DRAWS order; toggling a draw shifts only the later ones."""
-    import inspect
-    import re
-
+    """The sampler draws in DRAWS order; toggling a draw shifts only the later ones."""
     from quad_env.episodes import draws as dr
     from quad_env.episodes import scenarios as sc
+    from quad_env.physics.disturbance import air, coefficients, payload, wind
+    from quad_env.physics.sensing import draw as sensing_draw
 
     names = [d.name for d in sc.DRAWS]
     assert names == ["trajectory", "coefficients", "force_wind", "gusts", "payload",
                      "start_offset", "moving_air", "sensing"]
-    calls = re.findall(r"\b(draw_trajectory|coefficients\.draw|wind\.draw_wind|"
-                       r"wind\.draw_gusts|payload\.draw|draw_start|air\.draw|sensing\.draw)\(",
-                       inspect.getsource(dr.draw_batch.py_func))
-    assert calls == ["draw_trajectory", "coefficients.draw", "wind.draw_wind",
-                     "wind.draw_gusts", "payload.draw", "draw_start", "air.draw",
-                     "sensing.draw"]
+    assert [d.draw for d in sc.DRAWS] == [
+        dr.draw_trajectory, coefficients.draw, wind.draw_wind, wind.draw_gusts, payload.draw,
+        dr.draw_start, air.draw, sensing_draw]
+    assert Scenario.DRAWS is sc.DRAWS
     base = Scenario("base", trajectories=("circle", "figure8"), gust_std=(0.5, 1.0),
                     mass_scale=(1.0, 1.2), mass_time=(1.0, 5.0), start_offset=0.2,
                     wind_magnitude=(1.0, 2.0))
@@ -462,9 +459,13 @@ def test_the_draw_order_is_the_declared_one():
 def test_every_scenario_field_is_owned_by_one_draw_or_the_scenario():
     from quad_env.episodes import scenarios as sc
 
-    owned = [k for d in sc.DRAWS for k in d.fields]
+    owned = [k for d in sc.DRAWS for k in d.settings]
     assert len(owned) == len(set(owned))
-    own = {"name", "duration", "trajectories", "wind_box", "start",
-           "max_error", "authority", "held_out", "version"}
-    fields = {f.name for f in dataclasses.fields(Scenario)}
-    assert fields - own == set(owned)
+    own = {"name", "duration", "max_error", "authority", "held_out", "version"}
+    fields = [f.name for f in dataclasses.fields(Scenario)]
+    assert fields == [*(f.name for f in dataclasses.fields(sc.ScenarioBase)), *owned]
+    assert set(fields) - set(owned) == own
+    for d in sc.DRAWS:  # each field's default and annotation are its kind's
+        for name, s in d.settings.items():
+            f = Scenario.__dataclass_fields__[name]
+            assert (f.default, f.type, f.metadata["kind"]) == (s.default, s.annotation, d.name)
