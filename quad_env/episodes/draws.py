@@ -12,9 +12,10 @@ The order is the scenario's draws, :data:`quad_env.episodes.scenarios.DRAWS` (th
 trajectory, the coefficient errors, the force wind, the gusts, the payload, the start offset,
 the moving air and the sensing, the last two only in families that have them, then any kind a
 derived ``Scenario`` adds). :func:`draw_all` runs each kind's compiled draw in that order, one
-kernel call per kind (:func:`run_draw`, compiled once per kind: numba takes the draw as an
-argument). Kind after kind over the rows is the per-generator order of row after row, since
-each row draws from a generator of its own.
+kernel call per kind (:func:`run_draw`, which numba compiles once per kind and process: it
+takes the draw as an argument, and numba's on-disk cache of such a function breaks across
+processes — the kinds' draws themselves are cached). Kind after kind over the rows is the
+per-generator order of row after row, since each row draws from a generator of its own.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numba as nb
 import numpy as np
 
 from quad_env.control.references import REF_SIZE, smooth_random_into
-from quad_env.jit import inline, kernel
+from quad_env.jit import inline
 from quad_env.layout import Field, Layout
 
 TRAJECTORIES = ("paper", "paper-steps", "hover", "circle", "helix", "figure8", "random")
@@ -118,7 +119,7 @@ def draw_start(rng, n, p, v):
             v[i, SV.OFFSET + a] = u[i, a]
 
 
-@kernel
+@nb.njit(error_model="numpy")
 def run_draw(draw, gens, rows, m, p, v):
     """``draw(rng, m, p, rows)`` for each generator ``gens[rows[k]]``, into ``v[k m:(k + 1) m]``.
 
@@ -127,17 +128,6 @@ def run_draw(draw, gens, rows, m, p, v):
     """
     for k in range(rows.shape[0]):
         draw(gens[rows[k]], m, p, v[k * m:(k + 1) * m])
-
-
-_run_draw_uncached = nb.njit(error_model="numpy")(run_draw.py_func)
-""":func:`run_draw` for a kind declared outside this package (a plug-in, a test): numba's
-cache index of a function taking functions keeps a key per function it was compiled for, and
-saving it again in a process that does not hold that function fails; the package's own kinds
-are always imported with it."""
-
-
-def _runner(draw):
-    return run_draw if draw.py_func.__module__.startswith("quad_env.") else _run_draw_uncached
 
 
 _PACKED: dict = {}
@@ -161,6 +151,6 @@ def draw_all(scenario, kinds, gens, rows: np.ndarray, m: int) -> list[np.ndarray
     for kind, (on, p) in zip(kinds, _PACKED[scenario], strict=True):
         v = np.zeros((rows.size * m, kind.variates.size))
         if on:
-            _runner(kind.draw)(kind.draw, gens, rows, m, p, v)
+            run_draw(kind.draw, gens, rows, m, p, v)
         out.append(v)
     return out
