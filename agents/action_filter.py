@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from quad_env.physics import ieee
+
 
 def filter_alpha(tau: float, dt: float) -> float:
     """Blend ``α`` of a filter with time constant ``tau`` [s] at control period ``dt`` [s].
@@ -28,7 +30,7 @@ def filter_alpha(tau: float, dt: float) -> float:
                          "(0: no filter)")
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"control period {dt!r} is invalid; valid: finite > 0 s")
-    return 1.0 if tau == 0 else 1.0 - math.exp(-dt / tau)
+    return 1.0 if tau == 0 else 1.0 - ieee.exp(-dt / tau)
 
 
 def filter_step(state: np.ndarray, action: np.ndarray, alpha: float) -> np.ndarray:

@@ -15,7 +15,6 @@ tested against torch); torch only trains.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from quad_env.envs.task import BASES, DEFAULT_ACTION_SCALE, ObserverBase, Tracki
 from quad_env.episodes.seeds import training_seeds
 from quad_env.io import atomic_write_json, atomic_write_npz, read_npz
 from quad_env.jit import kernel
+from quad_env.physics import ieee
 from quad_env.runs.rollout import fly
 
 FORMAT = "quadfibs-gru-student-2"
@@ -48,15 +48,14 @@ def _gru_gates(gi_t, gh_t, h_t, out_t):
     """Torch's GRU update from the gate pre-activations ``(3H, n)``: ``out_t (H, n)``.
 
     r = σ(i_r + h_r), z = σ(i_z + h_z), n = tanh(i_n + r·h_n), h' = (1 − z)·n + z·h, with
-    the C library's exp and tanh (the same bits on every x86-64 CPU that runs glibc's
-    FMA builds of them, :mod:`baselines.dense`).
+    :mod:`quad_env.physics.ieee`'s exp and tanh (the same bits on every CPU).
     """
     size = h_t.shape[0]
     for j in range(size):
         for c in range(h_t.shape[1]):
-            r = 1.0 / (1.0 + math.exp(-(gi_t[j, c] + gh_t[j, c])))
-            z = 1.0 / (1.0 + math.exp(-(gi_t[size + j, c] + gh_t[size + j, c])))
-            n = math.tanh(gi_t[2 * size + j, c] + r * gh_t[2 * size + j, c])
+            r = 1.0 / (1.0 + ieee.exp(-(gi_t[j, c] + gh_t[j, c])))
+            z = 1.0 / (1.0 + ieee.exp(-(gi_t[size + j, c] + gh_t[size + j, c])))
+            n = ieee.tanh(gi_t[2 * size + j, c] + r * gh_t[2 * size + j, c])
             out_t[j, c] = (1.0 - z) * n + z * h_t[j, c]
 
 

@@ -25,7 +25,6 @@ training-family episodes) is a learned one (``basis``).
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +43,7 @@ from quad_env.envs.observer import (
     accelerometer_force,
 )
 from quad_env.io import atomic_write_json, atomic_write_npz, read_npz
-from quad_env.physics import portable
+from quad_env.physics import ieee, portable
 
 FEATURES = ("ref_ddx", "ref_ddy", "ref_ddz")
 """The observation entries the shipped basis reads: the reference acceleration, which the
@@ -210,7 +209,7 @@ class AdaptiveCompensator:
             raise ValueError(f"gains must be a DOBGains; got {type(gains).__name__}")
         self.action_scale = resolve_action_scale(action_scale)
         self.model, self.basis, self.gains, self.name = model, basis, gains, name
-        self.alpha = np.array([-math.expm1(-model.control_period / tau)
+        self.alpha = np.array([-ieee.expm1(-model.control_period / tau)
                                for tau in gains.time_constants[:3]])
         """Steady gain on φ ≡ 1 per channel (x, y, z)."""
         self.q = random_walk_variance(self.alpha)

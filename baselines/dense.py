@@ -9,12 +9,11 @@ last bits; docs/reproducibility.md).
 
 from __future__ import annotations
 
-import math
-
 import numba as nb
 import numpy as np
 
 from quad_env.jit import inline, serial_and_parallel
+from quad_env.physics import ieee
 
 ACTIVATIONS = {"tanh": 1, "relu": 2}
 """Hidden-layer activations the forward pass knows, with their kernel codes."""
@@ -32,7 +31,7 @@ def _unit(h_t, w, b, act, out_t, j):
             out_t[j, r] += wjk * h_t[k, r]
     if act == 1:
         for r in range(n):
-            out_t[j, r] = math.tanh(out_t[j, r])
+            out_t[j, r] = ieee.tanh(out_t[j, r])
     elif act == 2:
         for r in range(n):
             out_t[j, r] = max(out_t[j, r], 0.0)

@@ -23,6 +23,7 @@ from quad_env.envs.observer import (
     NominalModel,
     ObserverState,
 )
+from quad_env.physics import ieee
 
 __all__ = ["DEFAULT_DOB_GAINS", "MODEL", "DOBGains", "DisturbanceObserver", "NominalModel",
            "default_observer"]
@@ -105,7 +106,7 @@ class DisturbanceObserver:
 
     def filter_weight(self, tau: float) -> float:
         """α = 1 − e^{−Δt/τ} of the first-order filter with time constant ``tau`` [s]."""
-        return -math.expm1(-self.model.control_period / tau)
+        return -ieee.expm1(-self.model.control_period / tau)
 
     def noise_gain(self, tau: float) -> float:
         """σ(d̂) / σ(ė) of a force estimate under white noise on ė [N per m/s].

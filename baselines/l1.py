@@ -22,7 +22,6 @@ off. The tuned observer's search (τ ∈ [0.04, 2] s, k ∈ [0, 1.5]) therefore 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -32,6 +31,7 @@ from baselines.compensator import ACTION_DIM, observation_rows, resolve_action_s
 from baselines.dob import DisturbanceObserver
 from quad_env.envs.observation import OBS_EXTENDED
 from quad_env.envs.observer import DOBGains, NominalModel
+from quad_env.physics import ieee, portable
 
 PASS_EVERY_SAMPLE = DOBGains(tau_xy=1e-5, tau_z=1e-5, tau_psi=1e-5, thrust_floor=0.0)
 """The observer as a raw-sample source: e^{−Δt/τ} underflows, so each estimate is the sample."""
@@ -67,9 +67,9 @@ class L1Augmentation:
         t = model.control_period
         per_axis = np.array([0, 0, 1])  # x, y from the xy group, z from the z group
         a3, w3 = self.a[per_axis], self.bandwidth[per_axis]
-        self._decay = np.exp(-a3 * t)
-        self._phi = -np.expm1(-a3 * t) / a3
-        self._beta = -np.expm1(-w3 * t)
+        self._decay = portable.exp(-a3 * t)
+        self._phi = -portable.expm1(-a3 * t) / a3
+        self._beta = -portable.expm1(-w3 * t)
         self._state: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @staticmethod
@@ -133,5 +133,5 @@ def equivalent_observer_gains(l1: L1Augmentation) -> DOBGains:
     """The observer gains that fly as ``l1`` does: τ = 1/ω_c, k = e^{−aT}, ψ off, no floor."""
     t = l1.model.control_period
     (axy, az), (wxy, wz) = l1.a, l1.bandwidth
-    return DOBGains(tau_xy=1.0 / wxy, tau_z=1.0 / wz, gain_xy=math.exp(-axy * t),
-                    gain_z=math.exp(-az * t), gain_psi=0.0, thrust_floor=0.0)
+    return DOBGains(tau_xy=1.0 / wxy, tau_z=1.0 / wz, gain_xy=ieee.exp(-axy * t),
+                    gain_z=ieee.exp(-az * t), gain_psi=0.0, thrust_floor=0.0)

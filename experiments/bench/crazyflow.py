@@ -13,7 +13,9 @@ default scenario, ``train``, lasts 30 s = 1500 steps), so every env's autoreset 
 the timing, and each run reports how many episodes ended in it. The figure is simulated
 seconds per wall second (num_envs × steps × 0.02 s / wall time). On a noisy host the ratio of
 each alternating pair says more than any single figure: the median of the pairs and best
-against best are printed.
+against best are printed. ``--scenario`` picks the QuadFIBS family (default ``train``, which
+senses: noise, bias and latency on every measured entry); ``--unsensed`` flies it with its
+sensing ranges zeroed (the true state measured exactly, as crazyflow's env does).
 """
 
 from __future__ import annotations
@@ -49,7 +51,21 @@ print(json.dumps({"seconds": time.perf_counter() - t0, "episodes": ends}))
 """
 
 
-def quadfibs_seconds(n: int, steps: int) -> tuple[float, int]:
+def bench_scenario(name: str, unsensed: bool):
+    """The family ``name``, with its sensing ranges zeroed if ``unsensed``."""
+    import dataclasses
+
+    from quad_env.episodes.scenarios import get_scenario
+    from quad_env.physics.sensing import FIELDS
+
+    scenario = get_scenario(name)
+    if unsensed:
+        scenario = dataclasses.replace(scenario, name=f"{name}-unsensed",
+                                       **{f: (0.0, 0.0) for f in FIELDS})
+    return scenario
+
+
+def quadfibs_seconds(n: int, steps: int, scenario="train") -> tuple[float, int]:
     """Wall time [s] of ``steps`` zero-action steps of ``gym.make_vec("QuadFIBS-v0", n)``.
 
     Also returns the number of episodes that ended (and were reset) inside the timing.
@@ -59,7 +75,7 @@ def quadfibs_seconds(n: int, steps: int) -> tuple[float, int]:
 
     import quad_env  # noqa: F401  (registers QuadFIBS-v0)
 
-    venv = gym.make_vec("QuadFIBS-v0", num_envs=n)
+    venv = gym.make_vec("QuadFIBS-v0", num_envs=n, scenario=scenario)
     venv.reset(seed=0)
     a = np.zeros((n, 4), dtype=np.float32)
     for _ in range(5):
@@ -90,14 +106,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steady", action="store_true",
                    help=f"steady state: at least {STEADY_STEPS} steps (one 30 s episode) per "
                    "run, autoresets inside the timing")
+    p.add_argument("--scenario", default="train", help="the QuadFIBS family (default train)")
+    p.add_argument("--unsensed", action="store_true",
+                   help="the family with its sensing ranges zeroed (true state measured)")
     args = p.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
         p.error(f"--steps {args.steps} / --repeats {args.repeats}: valid: integers >= 1")
     steps = max(args.steps, STEADY_STEPS) if args.steady else args.steps
+    try:
+        scenario = bench_scenario(args.scenario, args.unsensed)
+    except ValueError as exc:
+        p.error(str(exc))
     ours, theirs = [], []
     ends_ours, ends_theirs = [], []
     for _ in range(args.repeats):
-        seconds, ends = quadfibs_seconds(N_ENVS, steps)
+        seconds, ends = quadfibs_seconds(N_ENVS, steps, scenario)
         ours.append(N_ENVS * steps * CONTROL_DT / seconds)
         ends_ours.append(ends)
         seconds, ends = crazyflow_seconds(args.crazyflow_python, N_ENVS, steps)

@@ -25,7 +25,7 @@ import numpy as np
 from quad_env.control.references import reference_block
 from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
-from quad_env.physics import trig
+from quad_env.physics import ieee, trig
 from quad_env.physics.dynamics import SPIN, S, load_column, store_column, wrap_angle
 from quad_env.physics.mixer import mix_lane
 from quad_env.physics.params import N
@@ -91,7 +91,7 @@ class IBSGains:
         computed once here instead of at every IBS call.
         """
         return GAINS.pack(**{f.name: getattr(self, f.name) for f in fields(self)},
-                          tan_tilt=math.tan(self.max_tilt),
+                          tan_tilt=ieee.tan(self.max_tilt),
                           cos_tilt=float(trig.sincos_array(self.max_tilt)[1]))
 
     def loop(self, index: int) -> tuple[float, float, float]:
@@ -131,7 +131,7 @@ def force_attitude(fx: float, fy: float, fz: float, psi: float) -> tuple[float, 
     θ = atan2(n_x cψ + n_y sψ, n_z). ``fz`` must be > 0.
     """
     sin_phi, y, x = _attitude_args(fx, fy, fz, psi)
-    return math.asin(sin_phi), math.atan2(y, x)
+    return ieee.asin(sin_phi), ieee.atan2(y, x)
 
 
 @kernel
@@ -184,7 +184,8 @@ def ibs_block(s, t, ref, design, integ, comp, dt, active, out, n) -> None:
     """One IBS evaluation for the ``n`` vehicles in the first lanes of a block.
 
     Two loops over the lanes are arithmetic and selects only, so that they vectorise; the
-    asin, atan2 and the yaw error's wrap (C library calls) have a loop of their own.
+    asin, atan2 (quad_env.physics.ieee, with branches) and the yaw error's wrap have a loop
+    of their own.
 
     Args:
         s: plant states ``(20, lanes)`` (see :mod:`quad_env.physics.dynamics`).
@@ -255,8 +256,8 @@ def ibs_block(s, t, ref, design, integ, comp, dt, active, out, n) -> None:
         w[W.FLOOR, v] = 1.0 if floor_active else 0.0
         w[W.TILT, v] = 1.0 if tilt_active else 0.0
     for v in range(n):
-        w[W.PHI_D, v] = math.asin(w[W.SIN_PHI, v])
-        w[W.THETA_D, v] = math.atan2(w[W.ATAN_Y, v], w[W.ATAN_X, v])
+        w[W.PHI_D, v] = ieee.asin(w[W.SIN_PHI, v])
+        w[W.THETA_D, v] = ieee.atan2(w[W.ATAN_Y, v], w[W.ATAN_X, v])
         w[W.E5, v] = wrap_angle(rb[0, 3, v] - s[S.PSI, v])
     # Attitude loops (eqs. 16–18 corrected, erratum 3; desired rates are zero), the mixer and
     # conditional integration: nothing integrates while a rotor is clipped; the outer loops

@@ -51,6 +51,7 @@ from quad_env.physics.dynamics import (
     rk4_scratch,
     store_column,
 )
+from quad_env.physics.noise import gaussian_pairs_block
 from quad_env.physics.params import (
     DEFAULT_PARAMS,
     PLANT_SIZE,
@@ -62,6 +63,7 @@ from quad_env.physics.params import (
 )
 from quad_env.physics.sensing import (
     FLOWN,
+    GYRO_COMPONENT,
     HISTORY,
     MEAS,
     MEASURED_STATE,
@@ -103,21 +105,29 @@ define_record(LoopRecord, LoopRecordType, LOOP_FIELDS)
 
 
 @inline
-def _measured_block(s, rows, sense, hist, steps, running, sm, zs, sample, n):
+def _measured_block(s, rows, sense, hist, steps, running, sm, scratch, n):
     """The block's state as its IBS reads it, into ``sm (20, lanes)``: sensed lanes measured.
 
     A lane without sensing, and the rotor speeds of every lane (ESC telemetry), are copied
     exactly; a sensed lane's position, velocity, attitude and rates are its measurement at
-    its current physics step (:func:`quad_env.physics.sensing.measure_flown`), ``zs[v]``
-    holding its period's estimator noise.
+    its current physics step (:func:`quad_env.physics.sensing.measure_flown`). ``scratch`` is
+    ``(zs, sample, keys, gyro)``: ``zs[v]`` holding lane v's estimator noise of the period,
+    the lanes' noise keys ``(lanes,)`` and ``gyro (4, lanes)``, the step's gyro noise, drawn
+    for every lane at once — the same numbers as :func:`quad_env.physics.sensing.gyro_noise`,
+    in one vectorised loop a pair.
     """
+    zs, sample, keys, gyro = scratch
     for j in range(STATE_SIZE):
         for v in range(n):
             sm[j, v] = s[j, v]
+    gaussian_pairs_block(keys, steps, GYRO_COMPONENT, gyro[0], gyro[1], n)
+    gaussian_pairs_block(keys, steps, GYRO_COMPONENT + 2, gyro[2], gyro[3], n)
     for v in range(n):
         r = rows[v]
         if running[v] and sense[r, SE.ON] != 0.0:
-            measure_flown(sense[r], hist[r], steps[v], zs[v], sample)
+            for j in range(4):
+                zs[v, 9 + j] = gyro[j, v]
+            measure_flown(sense, hist, r, steps[v], zs, v, sample)
             for j in range(FLOWN):
                 sm[MEASURED_STATE[j], v] = sample[j]
 
@@ -184,8 +194,11 @@ def _advance_block(b, lp):
     sample = np.empty(MEAS_SIZE)
     truths = np.empty((MEAS_SIZE, LANES))
     zs = np.empty((LANES, MEAS_SIZE))
+    keys = np.zeros(LANES, dtype=np.int64)
+    gyro = np.empty((4, LANES))
     for v in range(lanes):
         r = rows[v]
+        keys[v] = np.int64(sense[r, SE.KEY])
         load_column(state[r], s, v)
         load_column(plant[r], p, v)
         load_column(integ[r], ig, v)
@@ -204,7 +217,7 @@ def _advance_block(b, lp):
         # The estimator's noise is held over the period (an episode starts at step 0 and a
         # period is n_sub steps, so every step below is of this one): drawn once here.
         if sense[r, SE.ON] != 0.0:
-            estimator_noise(sense[r], step[r] // n_sub, zs[v])
+            estimator_noise(sense, r, step[r] // n_sub, zs, v)
     n_running = lanes
     for _ in range(n_sub):
         if n_running == 0:
@@ -212,7 +225,8 @@ def _advance_block(b, lp):
         for v in range(lanes):
             t[v] = steps[v] * dt
         if sensed:
-            _measured_block(s, rows, sense, hist, steps, running, sm, zs, sample, lanes)
+            _measured_block(s, rows, sense, hist, steps, running, sm, (zs, sample, keys, gyro),
+                            lanes)
             ibs_block(sm, t, refs, design, ig, cp, dt, running, ibs_out, lanes)
         else:
             ibs_block(s, t, refs, design, ig, cp, dt, running, ibs_out, lanes)
@@ -249,7 +263,7 @@ def _advance_block(b, lp):
                 n_running -= 1
                 store_column(s, v, state[rows[v]])
             elif sense[rows[v], SE.ON] != 0.0:
-                record_truth(hist[rows[v]], steps[v], truths, v)
+                record_truth(hist, rows[v], steps[v], truths, v)
     if not sensed:  # the observation's true sample of the period's last physics step
         truths_into(s, vel_before, dt, p[P.G], truths, lanes)
     for v in range(lanes):
@@ -259,7 +273,7 @@ def _advance_block(b, lp):
             # What the observation reads: the measurement the IBS takes next (sensing), else
             # the true state and the specific force of the period's last physics step.
             if sense[r, SE.ON] != 0.0:
-                measure(sense[r], hist[r], steps[v], n_sub, meas[r], zs[v])
+                measure(sense, hist, r, steps[v], n_sub, meas, zs, v)
             else:
                 for j in range(MEAS_SIZE):
                     meas[r, j] = truths[j, v]
@@ -276,10 +290,10 @@ def _advance_block(b, lp):
 @kernel
 def _measure_rows(rows, lp):
     """The measurement of each of ``rows`` at its current step, into ``lp.meas`` (a reset)."""
-    z = np.empty(MEAS_SIZE)
+    z = np.empty((1, MEAS_SIZE))
     for k in range(rows.shape[0]):
         r = rows[k]
-        measure(lp.sense[r], lp.hist[r], lp.step[r], lp.n_sub, lp.meas[r], z)
+        measure(lp.sense, lp.hist, r, lp.step[r], lp.n_sub, lp.meas, z, 0)
 
 
 def _advance(lp):

@@ -51,6 +51,7 @@ import numpy as np
 from quad_env.envs.observation import OBS_EXTENDED, OBS_IMU, OBS_INDEX
 from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
+from quad_env.physics import ieee
 from quad_env.physics.dynamics import rotation_row
 
 
@@ -438,7 +439,7 @@ def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray,
     """
     if source not in SOURCES:
         raise ValueError(f"observer source {source!r} is unknown; valid: {', '.join(SOURCES)}")
-    alpha = [-math.expm1(-model.control_period / tau) for tau in gains.time_constants]
+    alpha = [-ieee.expm1(-model.control_period / tau) for tau in gains.time_constants]
     return MODEL.pack(
         mass=model.mass, gravity=model.gravity, ixx=model.inertia_xx,
         iyy=model.inertia_yy, izz=model.inertia_zz, dt=model.control_period,
@@ -449,7 +450,7 @@ def pack_model(model: NominalModel, gains: DOBGains, action_scale: np.ndarray,
         source=SOURCES[source].code,
         bound=gains.estimate_bound * model.weight if gains.estimate_bound > 0 else math.inf,
         noise_ref=gains.noise_reference if gains.noise_reference > 0 else math.inf,
-        noise_alpha=-math.expm1(-model.control_period / NOISE_WINDOW))
+        noise_alpha=-ieee.expm1(-model.control_period / NOISE_WINDOW))
 
 
 class ObserverState:

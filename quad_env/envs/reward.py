@@ -17,6 +17,7 @@ import numpy as np
 
 from quad_env.jit import inline
 from quad_env.layout import Field, Layout, enumeration
+from quad_env.physics import ieee
 
 
 @dataclass(frozen=True)
@@ -100,8 +101,8 @@ def step_reward(e, action, action_change, terminated, nonfinite, cfg, terms):
             a2 += action[j] * action[j]
             da2 += action_change[j] * action_change[j]
         w_fine = cfg[C.FINE_WEIGHT]
-        terms[TERM.TRACKING] = ((1.0 - w_fine) * math.exp(-dist / cfg[C.ERROR_SCALE])
-                             + w_fine * math.exp(-dist / cfg[C.FINE_ERROR_SCALE]))
+        terms[TERM.TRACKING] = ((1.0 - w_fine) * ieee.exp(-dist / cfg[C.ERROR_SCALE])
+                             + w_fine * ieee.exp(-dist / cfg[C.FINE_ERROR_SCALE]))
         terms[TERM.YAW] = -(cfg[C.YAW_WEIGHT] * abs(e[3]))
         terms[TERM.EFFORT] = -(cfg[C.EFFORT_WEIGHT] * a2)
         if cfg[C.ACTION_RATE_WEIGHT] != 0.0:

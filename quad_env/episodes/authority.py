@@ -40,7 +40,7 @@ from quad_env.control.references import N_SINES, REF_SIZE, R, reference_block
 from quad_env.control.simulator import EpisodeSpec
 from quad_env.jit import inline, kernel, serial_and_parallel
 from quad_env.layout import Field, Layout
-from quad_env.physics import dynamics, portable
+from quad_env.physics import dynamics, ieee, portable
 from quad_env.physics.disturbance import (
     KINDS,
     N_GUST_SINES,
@@ -208,7 +208,7 @@ def _surely_inside(r, horizon, ref, plant, dist, air, tilt_limit, thrust_limit, 
     h = math.sqrt(fx * fx + fy * fy)
     if not (math.isfinite(h) and math.isfinite(fz_hi) and math.isfinite(low) and fz_lo > 0.0):
         return False
-    return (math.atan2(h, fz_lo) <= tilt_limit * (1.0 - SLACK)
+    return (ieee.atan2(h, fz_lo) <= tilt_limit * (1.0 - SLACK)
             and math.sqrt(h * h + fz_hi * fz_hi) <= thrust_limit * (1.0 - SLACK)
             and low >= altitude * (1.0 + SLACK))
 
@@ -250,8 +250,8 @@ def _balance_row(r, t, ref, plant, dist, air, thrust_max, limits, out):
     thrusts = np.empty(LANES)
     # tan of the tilt limit with room for its own rounding and atan2's (< 1 ulp each): a point
     # clearly inside or outside needs no atan2; one near the limit is decided by it.
-    tan_lo = math.tan(tilt_limit) * (1.0 - SLACK)
-    tan_hi = math.tan(tilt_limit) * (1.0 + SLACK)
+    tan_lo = ieee.tan(tilt_limit) * (1.0 - SLACK)
+    tan_hi = ieee.tan(tilt_limit) * (1.0 + SLACK)
     for c0 in range(0, t.shape[0], LANES):
         lanes = min(LANES, t.shape[0] - c0)
         for v in range(lanes):
@@ -279,7 +279,7 @@ def _balance_row(r, t, ref, plant, dist, air, thrust_max, limits, out):
                 elif fz > 0.0 and h >= tan_hi * fz:
                     tilt_ok = False
                 else:
-                    tilt_ok = math.atan2(h, fz) <= tilt_limit
+                    tilt_ok = ieee.atan2(h, fz) <= tilt_limit
                 if not (tilt_ok and thrusts[v] <= thrust_limit
                         and rb[0, 2, v] >= limits[BL.ALTITUDE]):
                     out[r, BO.OUTSIDE] = 1.0
@@ -288,7 +288,7 @@ def _balance_row(r, t, ref, plant, dist, air, thrust_max, limits, out):
                 break
         else:
             for v in range(lanes):
-                tilt_worst = _track(tilt_worst, math.atan2(fh[v], fzs[v]), True)
+                tilt_worst = _track(tilt_worst, ieee.atan2(fh[v], fzs[v]), True)
                 thrust_worst = _track(thrust_worst, thrusts[v], True)
                 low = _track(low, rb[0, 2, v], False)
     # A stopped (inside-mode) row's worst values are not computed.

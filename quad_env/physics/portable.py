@@ -1,35 +1,28 @@
-"""Element-wise transcendental functions that give the same bits whatever numpy's SIMD width.
+"""Element-wise transcendental functions that give the same bits on every CPU.
 
 numpy dispatches its float64 ``sin``, ``cos``, ``exp``, ``log``, ``tan``, ``arctan2``,
 ``power``, ``tanh`` … to SIMD code chosen for the CPU it runs on (AVX-512 SVML kernels, AVX2
-kernels, or the C library's scalar functions), and those differ in the last bits. Anything on
-the path from a seed to an episode — the trajectory shapes, the authority check that accepts or
-redraws a draw, the start state, the turbulence filters — goes through the functions here
-instead: compiled loops that call the C library's scalar functions (the same ones Python's
-``math`` module calls), whatever the CPU's vector width, except for ``sin`` and ``cos``, which
-are the model's own (:mod:`quad_env.physics.trig`: the same bits with every C library too).
-Arithmetic
-(``+ − × ÷``, ``sqrt``) is IEEE-exact in numpy and needs no wrapper (a hypotenuse is written
-√(a² + b²), not ``hypot``, whose results differ between C libraries).
-
-The C library's functions are themselves built per CPU: glibc runs FMA builds of ``exp``,
-``log``, ``atan2``, ``tanh`` … on CPUs with FMA and AVX2 and others elsewhere, whose last bits
-differ (docs/reproducibility.md): the same bits on every x86-64 CPU with FMA and AVX2.
+kernels, or the C library's scalar functions), and those differ in the last bits; the C
+library's own functions are built per CPU too (glibc's FMA builds, docs/reproducibility.md).
+Anything on the path from a seed to an episode — the trajectory shapes, the authority check
+that accepts or redraws a draw, the start state, the turbulence filters — goes through the
+functions here instead: compiled loops over the model's own IEEE-only functions
+(:mod:`quad_env.physics.ieee`, :mod:`quad_env.physics.trig` for sine and cosine), whatever the
+CPU and its vector width. Arithmetic (``+ − × ÷``, ``sqrt``) is IEEE-exact in numpy and needs
+no wrapper (a hypotenuse is written √(a² + b²), not ``hypot``, whose results differ between C
+libraries).
 
 Every function takes array-likes (broadcast against each other) and returns a float64 array of
-the broadcast shape. The test suite checks each against ``math`` (sin and cos against
-:mod:`quad_env.physics.trig`) element for element, and that
-no numpy transcendental ufunc is called while an episode is drawn.
+the broadcast shape. The test suite checks each against :mod:`quad_env.physics.ieee` element
+for element, and that no numpy transcendental ufunc is called while an episode is drawn.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from quad_env.jit import kernel
-from quad_env.physics import trig
+from quad_env.physics import ieee, trig
 
 
 @kernel
@@ -37,26 +30,26 @@ def _unary(code, a, out):
     for i in range(a.shape[0]):
         v = a[i]
         if code == 0:
-            out[i] = math.exp(v)
+            out[i] = ieee.exp(v)
         elif code == 1:
-            out[i] = math.log(v)
+            out[i] = ieee.log(v)
         elif code == 4:
-            out[i] = math.tan(v)
+            out[i] = ieee.tan(v)
         elif code == 5:
-            out[i] = math.acos(v)
+            out[i] = ieee.acos(v)
         elif code == 6:
-            out[i] = math.expm1(v)
+            out[i] = ieee.expm1(v)
         else:
-            out[i] = math.tanh(v)
+            out[i] = ieee.tanh(v)
 
 
 @kernel
 def _binary(code, a, b, out):
     for i in range(a.shape[0]):
         if code == 0:
-            out[i] = math.atan2(a[i], b[i])
+            out[i] = ieee.atan2(a[i], b[i])
         else:
-            out[i] = a[i] ** b[i]
+            out[i] = ieee.pow(a[i], b[i])
 
 
 def _apply_unary(code: int, a) -> np.ndarray:
@@ -120,6 +113,23 @@ def arctan2(y, x) -> np.ndarray:
     return _apply_binary(0, y, x)
 
 
+@kernel
+def _gammainc(n, x, out):
+    for i in range(x.shape[0]):
+        out[i] = ieee.gammainc_int(n, x[i])
+
+
+def gammainc(n: int, x) -> np.ndarray:
+    """The regularised lower incomplete gamma P(n, x) for a whole n ≥ 1 and x ≥ 0."""
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"gammainc takes a whole n >= 1; got {n!r}")
+    arr = np.asarray(x, dtype=np.float64)
+    flat = np.ascontiguousarray(arr.reshape(-1))
+    out = np.empty(flat.size)
+    _gammainc(n, flat, out)
+    return out.reshape(arr.shape)
+
+
 def power(a, b) -> np.ndarray:
-    """a^b (the C library's ``pow``)."""
+    """a^b for a ≥ 0 (:func:`quad_env.physics.ieee.pow`)."""
     return _apply_binary(1, a, b)

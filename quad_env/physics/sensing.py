@@ -33,7 +33,9 @@ from quad_env.physics.dynamics import S, rotation_entries
 from quad_env.physics.noise import KEY_LIMIT, gaussian_pair
 
 HISTORY = 64
-"""Physics steps of true state a vehicle keeps for the latencies (the longest is one less)."""
+"""Physics steps of true state a vehicle keeps for the latencies (the longest is one less); a
+power of two, so that step k's slot is ``k & (HISTORY − 1)`` (k mod HISTORY, also for k < 0)."""
+SLOT_MASK = HISTORY - 1
 MAX_LATENCY = 0.12
 """Longest latency a scenario may draw [s] (at the 2 ms physics step, under HISTORY steps)."""
 GROUPS = ("position", "velocity", "attitude", "rate", "accel")
@@ -214,66 +216,86 @@ def truths_into(s, vel_before, h, g, out, n):
         out[MS.ACCEL + 2, v] = r02 * ax + r12 * ay + r22 * az
 
 
+# The loop-side functions take the batch arrays and a row index, not row views: a view's
+# reference count would cost an atomic pair per call, at every physics step of every vehicle.
+
+
 @inline
-def estimator_noise(sense, period, z):
-    """The estimator's standard-normal noise of control period ``period`` into ``z[:9]``.
+def estimator_noise(sense, r, period, zs, v):
+    """Row ``r``'s estimator noise (standard normal) of control period ``period``: zs[v, :9].
 
     Held over the period: the same for every physics step of it, so a loop draws it once.
     """
-    key = np.int64(sense[SE.KEY])
+    key = np.int64(sense[r, SE.KEY])
     for p in range(5):
-        z[2 * p], b = gaussian_pair(key, period, 2 * p)
+        zs[v, 2 * p], b = gaussian_pair(key, period, 2 * p)
         if p < 4:
-            z[2 * p + 1] = b
+            zs[v, 2 * p + 1] = b
+
+
+GYRO_COMPONENT = 10
+"""The noise counter component of the first of the gyro's two normal pairs of a physics step
+(the second's is 2 more): its three normals in ``z[9:12]``, the spare ``z[12]`` the
+accelerometer's x."""
 
 
 @inline
-def measure_flown(sense, hist, step, z, out):
-    """What the IBS reads at physics step ``step``: the first :data:`FLOWN` entries of ``out``.
+def gyro_noise(sense, r, step, zs, v):
+    """Row ``r``'s gyro standard-normal noise of physics step ``step``, into ``zs[v, 9:13]``."""
+    key = np.int64(sense[r, SE.KEY])
+    for p in range(2):
+        zs[v, 9 + 2 * p], zs[v, 10 + 2 * p] = gaussian_pair(key, step, GYRO_COMPONENT + 2 * p)
+
+
+@inline
+def measure_flown(sense, hist, r, step, zs, v, out):
+    """What row ``r``'s IBS reads at physics step ``step``: the first :data:`FLOWN` of ``out``.
 
     :func:`measure` is this plus the accelerometer's entries, so the two agree by construction.
 
-    ``z (15,)``: scratch holding its period's :func:`estimator_noise` in ``z[:9]``.
+    ``sense (n, SENSE_SIZE)``, ``hist (n, HISTORY, 15)``: the batch's; ``zs[v]`` holds the
+    period's :func:`estimator_noise` in ``[:9]`` and the step's :func:`gyro_noise` in
+    ``[9:13]`` (the closed loop draws the latter for a block of lanes at once,
+    :func:`quad_env.physics.noise.gaussian_pairs_block`).
     """
-    key = np.int64(sense[SE.KEY])
-    pv = (step - np.int64(sense[SE.ESTIMATOR_DELAY])) % HISTORY
-    imu = (step - np.int64(sense[SE.IMU_DELAY])) % HISTORY
-    for p in range(2):  # the gyro's three of measure's IMU normals (and one spare)
-        z[9 + 2 * p], z[10 + 2 * p] = gaussian_pair(key, step, 10 + 2 * p)
+    pv = (step - np.int64(sense[r, SE.ESTIMATOR_DELAY])) & SLOT_MASK
+    imu = (step - np.int64(sense[r, SE.IMU_DELAY])) & SLOT_MASK
     for j in range(FLOWN):
         group = j // 3
         slot = pv if group < 2 else imu
-        out[j] = (hist[slot, j] + sense[SE.POSITION_BIAS + j]
-                  + sense[SE.POSITION_NOISE + group] * z[j])
+        out[j] = (hist[r, slot, j] + sense[r, SE.POSITION_BIAS + j]
+                  + sense[r, SE.POSITION_NOISE + group] * zs[v, j])
 
 
 @inline
-def measure(sense, hist, step, n_sub, out, z):
-    """The measurement of physics step ``step`` from a vehicle's history, into ``out (15,)``.
+def measure(sense, hist, r, step, n_sub, meas, zs, v):
+    """Row ``r``'s measurement of physics step ``step`` from its history, into ``meas[r]``.
 
-    ``sense``: its :data:`SENSE` row (latencies in steps); ``hist (HISTORY, 15)``: its true
-    samples, step k in slot k mod HISTORY; ``z (15,)``: scratch. Estimator noise is held over
-    each control period of ``n_sub`` physics steps; the IMU's changes every step.
+    ``sense (n, SENSE_SIZE)``: the rows' :data:`SENSE` (latencies in steps); ``hist (n,
+    HISTORY, 15)``: their true samples, step k in slot k mod HISTORY; ``zs[v]`` scratch (15).
+    Estimator noise is held over each control period of ``n_sub`` physics steps; the IMU's
+    changes every step.
     """
     # Counter components: the estimator's 0–9 of its control period, the IMU's 10–15 of its
     # physics step (period · 16 + c never meets step · 16 + c', c ≠ c'). The first FLOWN
     # entries are what the IBS reads; the accelerometer's pair 14 (with z[12], the second of
     # the gyro's pair 12) completes the row.
-    estimator_noise(sense, step // n_sub, z)
-    measure_flown(sense, hist, step, z, out)
-    imu = (step - np.int64(sense[SE.IMU_DELAY])) % HISTORY
-    z[13], z[14] = gaussian_pair(np.int64(sense[SE.KEY]), step, 14)
+    estimator_noise(sense, r, step // n_sub, zs, v)
+    gyro_noise(sense, r, step, zs, v)
+    measure_flown(sense, hist, r, step, zs, v, meas[r])
+    imu = (step - np.int64(sense[r, SE.IMU_DELAY])) & SLOT_MASK
+    zs[v, 13], zs[v, 14] = gaussian_pair(np.int64(sense[r, SE.KEY]), step, 14)
     for j in range(FLOWN, MEAS_SIZE):
-        out[j] = (hist[imu, j] + sense[SE.POSITION_BIAS + j]
-                  + sense[SE.POSITION_NOISE + j // 3] * z[j])
+        meas[r, j] = (hist[r, imu, j] + sense[r, SE.POSITION_BIAS + j]
+                      + sense[r, SE.POSITION_NOISE + j // 3] * zs[v, j])
 
 
 @inline
-def record_truth(hist, step, truths, v):
-    """Keep column ``v`` of ``truths (15, lanes)`` as step ``step`` of ``hist (HISTORY, 15)``."""
-    slot = step % HISTORY
+def record_truth(hist, r, step, truths, v):
+    """Keep column ``v`` of ``truths (15, lanes)`` as step ``step`` of row ``r``'s history."""
+    slot = step & SLOT_MASK
     for j in range(MEAS_SIZE):
-        hist[slot, j] = truths[j, v]
+        hist[r, slot, j] = truths[j, v]
 
 
 @inline

@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import gammainc
 
 from quad_env.jit import inline, kernel
 from quad_env.layout import Field, Layout
@@ -160,9 +159,9 @@ def _second_order(sigma, length, speed, dt, out):
     # gamma, accurate for any aΔt (P − ΦPΦᵀ would cancel catastrophically when aΔt is small).
     b = 2 * a
     x = b * dt
-    i0 = gammainc(1, x) / b
-    i1 = gammainc(2, x) / b**2
-    i2 = 2 * gammainc(3, x) / portable.power(b, 3.0)
+    i0 = portable.gammainc(1, x) / b
+    i1 = portable.gammainc(2, x) / b**2
+    i2 = 2 * portable.gammainc(3, x) / portable.power(b, 3.0)
     q11 = q * i2
     q12 = q * (i1 - a * i2)
     q22 = q * (i0 - 2 * a * i1 + a * a * i2)

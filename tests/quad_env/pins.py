@@ -20,20 +20,19 @@ Regenerate on purpose, after a change meant to move them, and say why in the com
     python -m tests.quad_env.pins --check            # compare, print the differences
     python -m tests.quad_env.pins --check --exact    # bit for bit whatever the platform
 
-Bit for bit on Linux x86-64 with glibc on a CPU with FMA and AVX2 (any SIMD width for
-numpy and numba: the path from a seed to an episode uses no CPU-dispatched numpy function, see
-quad_env.physics.portable, and the kernels do not fuse or reorder floating-point operations;
-but glibc itself dispatches its transcendental functions per CPU, :func:`glibc_fma_variants`).
-Elsewhere (a CPU without FMA, macOS, Windows, ARM) the C library's transcendental functions
-differ in the last bits: there the comparison uses :data:`PORTABLE_RTOL`.
+Bit for bit on Linux x86-64, whatever the CPU: the path from a seed to an episode uses no
+CPU-dispatched numpy function (quad_env.physics.portable), the kernels do not fuse or reorder
+floating-point operations, and no transcendental function of the C library is left on it
+(quad_env.physics.ieee, quad_env.physics.trig), so glibc's per-CPU builds of exp, log, atan2 …
+change nothing (the regression tier checks it with glibc's FMA builds masked, and with numpy
+and numba held to baseline x86-64 code). Elsewhere (macOS, Windows, ARM) it is not verified:
+there the comparison uses :data:`PORTABLE_RTOL`.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import platform
-import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -49,30 +48,14 @@ PORTABLE_RTOL = 1e-6
 would still show)."""
 
 
-def glibc_fma_variants() -> bool:
-    """True where glibc runs the FMA builds of its ``exp``, ``log``, ``atan2``, ``tanh`` …
-
-    glibc picks a build of each of these per CPU (its x86-64 ifuncs: FMA where the CPU has
-    FMA and AVX2, else FMA4 or SSE2), and the builds differ in the last bits: with the FMA
-    ones masked (``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA``) a closed-loop pin differs by
-    up to 1.7e-13 and an episode's trim by 1.1e-16 (``--check --exact``). The references
-    were made with the FMA builds (an AMD EPYC, Zen 3).
-    """
-    try:
-        with open("/proc/cpuinfo") as f:
-            flags = next((line.split(":", 1)[1].split() for line in f
-                          if line.startswith("flags")), [])
-    except OSError:
-        return False
-    masked = set(re.findall(r"-([A-Za-z0-9]+?)(?:_Usable)?(?=[,:]|$)",
-                            os.environ.get("GLIBC_TUNABLES", "")))
-    return "fma" in flags and "avx2" in flags and not {"FMA", "AVX2"} & masked
+GLIBC_FMA_MASKED = "glibc.cpu.hwcaps=-AVX2,-FMA,-AVX2_Usable,-FMA_Usable"
+"""``GLIBC_TUNABLES`` masking glibc's FMA builds of its transcendental functions, as on a CPU
+without FMA (both spellings: glibc >= 2.33 and older)."""
 
 
 def exact_platform() -> bool:
-    """True where the references reproduce bit for bit: Linux x86-64 with glibc, FMA builds."""
-    return (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
-            and platform.libc_ver()[0] == "glibc" and glibc_fma_variants())
+    """True where the references reproduce bit for bit, as verified: Linux on x86-64."""
+    return sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
 
 
 def plant_cases(n=256, seed=2026):
@@ -268,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--check", action="store_true", help="compare against the references")
     parser.add_argument("--exact", action="store_true",
                         help="with --check: bit for bit, even where this platform is compared "
-                        "at PORTABLE_RTOL (to see how far another C library's builds land)")
+                        "at PORTABLE_RTOL (to see how far another platform lands)")
     parser.add_argument("cases", nargs="*", help=f"default: every case ({', '.join(CASES)})")
     args = parser.parse_args(argv)
     unknown = [c for c in args.cases if c not in CASES]

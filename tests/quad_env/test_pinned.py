@@ -47,18 +47,15 @@ def test_every_pinned_output_is_finite_and_the_cases_cover_what_they_claim():
     assert np.abs(pins.load("closed-loop-air-turbulent")["turb"]).max() > 0
 
 
-@pytest.mark.parametrize(("tunables", "fma"), [
-    ("", True), ("glibc.malloc.check=3", True),
-    ("glibc.cpu.hwcaps=-AVX2_Usable,-FMA_Usable", False), ("glibc.cpu.hwcaps=-FMA", False),
-    ("glibc.cpu.hwcaps=-AVX512F:glibc.malloc.check=3", True)])
-def test_glibcs_fma_builds_masked_in_its_tunables_make_the_comparison_approximate(
-        monkeypatch, tunables, fma):
-    """glibc picks its exp/log/atan2/tanh builds by CPU; with the FMA ones masked (as on a CPU
-    without FMA) the pins are compared at PORTABLE_RTOL (``.ci/run`` runs the tier so)."""
-    if not pins.glibc_fma_variants():
-        pytest.skip("glibc's FMA builds are not in use here (no FMA or AVX2, or masked)")
-    monkeypatch.setenv("GLIBC_TUNABLES", tunables)
-    assert pins.glibc_fma_variants() is fma
+@pytest.mark.skipif(not pins.exact_platform(), reason="bit for bit is verified on x86-64 Linux")
+def test_every_pin_is_bit_for_bit_with_glibcs_fma_builds_masked():
+    """glibc picks its builds of exp, log, atan2, tanh … by CPU (FMA and AVX2, else others) and
+    they differ in the last bits; the model calls none of them (quad_env.physics.ieee), so with
+    the FMA ones masked, as on a CPU without FMA, every pin is still the same bits."""
+    env = {**os.environ, "GLIBC_TUNABLES": pins.GLIBC_FMA_MASKED}
+    out = subprocess.run([sys.executable, "-m", "tests.quad_env.pins", "--check", "--exact"],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=1800)
+    assert out.returncode == 0, out.stdout + out.stderr
 
 
 def cpu_features_to_disable() -> list[str]:

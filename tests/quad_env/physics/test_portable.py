@@ -1,5 +1,5 @@
-"""quad_env.physics.portable against Python's math module, and the sampling path against numpy's
-CPU-dispatched ufuncs."""
+"""quad_env.physics.portable against the scalar IEEE-only functions (and through them mpmath,
+test_ieee), and the sampling path against numpy's CPU-dispatched ufuncs."""
 
 from __future__ import annotations
 
@@ -10,30 +10,44 @@ import pytest
 from gymnasium.utils import seeding
 
 from quad_env.episodes.scenarios import SCENARIOS
-from quad_env.physics import portable, trig
+from quad_env.physics import ieee, portable, trig
 
 X = np.random.default_rng(0).uniform(-10.0, 10.0, 4001)
-UNARY = [(portable.exp, math.exp, X), (portable.log, math.log, np.abs(X) + 1e-3),
-         (portable.sin, trig.sin, X), (portable.cos, trig.cos, X), (portable.tan, math.tan, X),
-         (portable.arccos, math.acos, X / 10.001), (portable.expm1, math.expm1, X),
-         (portable.tanh, math.tanh, X)]
+UNARY = [(portable.exp, ieee.exp, X), (portable.log, ieee.log, np.abs(X) + 1e-3),
+         (portable.sin, trig.sin, X), (portable.cos, trig.cos, X), (portable.tan, ieee.tan, X),
+         (portable.arccos, ieee.acos, X / 10.001), (portable.expm1, ieee.expm1, X),
+         (portable.tanh, ieee.tanh, X)]
 
 
 @pytest.mark.parametrize(("fn", "ref", "x"), UNARY, ids=lambda v: getattr(v, "__name__", ""))
-def test_unary_functions_equal_math_bit_for_bit(fn, ref, x):
+def test_unary_functions_equal_the_scalar_ieee_ones_bit_for_bit(fn, ref, x):
     got = fn(x.reshape(-1, 1))
     assert got.shape == (x.size, 1)
     want = np.array([ref(v) for v in x])
     assert np.array_equal(got.ravel().view(np.uint64), want.view(np.uint64))
 
 
-def test_binary_functions_broadcast_and_equal_math():
+def test_binary_functions_broadcast_and_equal_the_scalar_ieee_ones():
     y = X[::-1].copy()
-    want = [math.atan2(a, b) for a, b in zip(X, y, strict=True)]
+    want = [ieee.atan2(a, b) for a, b in zip(X, y, strict=True)]
     assert np.array_equal(portable.arctan2(X, y), want)
     base = np.abs(X) + 0.1
-    assert np.array_equal(portable.power(base, 1.2), [math.pow(a, 1.2) for a in base])
+    assert np.array_equal(portable.power(base, 1.2), [ieee.pow(a, 1.2) for a in base])
     assert portable.power(base[:3, None], np.array([0.4, 3.0])).shape == (3, 2)
+
+
+def test_gammainc_against_mpmath_and_its_bad_input():
+    import mpmath
+
+    mpmath.mp.prec = 120
+    x = np.concatenate([np.logspace(-9, 2, 300), [0.0]])
+    for n in (1, 2, 3):
+        got = portable.gammainc(n, x)
+        exact = np.array([float(mpmath.gammainc(n, 0, float(v), regularized=True)) for v in x])
+        assert np.all(np.abs(got - exact) <= 4 * np.spacing(np.maximum(exact, 1e-300)))
+    assert math.isnan(float(portable.gammainc(2, -1.0)))
+    with pytest.raises(ValueError, match="whole n >= 1"):
+        portable.gammainc(0, 1.0)
 
 
 def test_out_of_domain_inputs_give_nan_or_inf_not_an_exception():
