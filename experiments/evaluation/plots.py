@@ -330,7 +330,8 @@ def bar_chart(summary: Sequence[dict], out: Path) -> Path:
         if group[0] in BEYOND_SCENARIOS:
             ax.set_title("beyond authority\n(reported apart)", fontsize=9)
     axes[0, 0].set_ylabel("failure-aware 3-D RMSE,\nmean over all episodes [m]")
-    fig.suptitle("Tracking score by scenario (lower is better; 95 % bootstrap CI)", fontsize=10)
+    fig.suptitle("Failure-aware score by scenario (a summary of both parts of the verdict; "
+                 "lower is better; 95 % bootstrap CI)", fontsize=10)
     fig.tight_layout()
     _bar_legend(fig, comps, any(r["unreliable"] for r in summary))
     return save(fig, out / "bars_score_3d.png")
