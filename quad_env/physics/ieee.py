@@ -84,6 +84,21 @@ def _scale(y: float, k: int) -> float:
     return _float(_bits(y) + (k << 52))
 
 
+@kernel
+def _reduce(x: float, hx: int, negative: bool):
+    """The reduction of |x| > ln2/2 (fdlibm's, for exp and expm1): x = k ln2 + (hi − lo).
+
+    ``hx`` is the high word of |x|. Returns (hi, lo, k); k·ln2's high part is exact.
+    """
+    if hx < 0x3FF0A2B2:  # |x| < 1.5 ln2
+        if negative:
+            return x + _LN2_HI, -_LN2_LO, -1
+        return x - _LN2_HI, _LN2_LO, 1
+    k = int(_INV_LN2 * x + (-0.5 if negative else 0.5))
+    t = float(k)
+    return x - t * _LN2_HI, t * _LN2_LO, k
+
+
 _P1, _P2 = 1.66666666666666019037e-01, -2.77777777770155933842e-03
 _P3, _P4 = 6.61375632143793436117e-05, -1.65339022054652515390e-06
 _P5 = 4.13813679705723846039e-08
@@ -108,16 +123,7 @@ def exp(x: float) -> float:
     hi = x
     lo = 0.0
     if hx > 0x3FD62E42:  # |x| > ln2 / 2: reduce by k·ln2
-        if hx < 0x3FF0A2B2:  # and |x| < 1.5 ln2
-            if negative:
-                hi, lo, k = x + _LN2_HI, -_LN2_LO, -1
-            else:
-                hi, lo, k = x - _LN2_HI, _LN2_LO, 1
-        else:
-            k = int(_INV_LN2 * x + (-0.5 if negative else 0.5))
-            t = float(k)
-            hi = x - t * _LN2_HI  # exact
-            lo = t * _LN2_LO
+        hi, lo, k = _reduce(x, hx, negative)
         x = hi - lo
     elif hx < 0x3E300000:  # |x| < 2⁻²⁸
         return 1.0 + x
@@ -250,16 +256,7 @@ def expm1(x: float) -> float:
     c = 0.0
     k = 0
     if hx > 0x3FD62E42:  # |x| > ln2 / 2
-        if hx < 0x3FF0A2B2:  # and |x| < 1.5 ln2
-            if negative:
-                hi, lo, k = x + _LN2_HI, -_LN2_LO, -1
-            else:
-                hi, lo, k = x - _LN2_HI, _LN2_LO, 1
-        else:
-            k = int(_INV_LN2 * x + (-0.5 if negative else 0.5))
-            t = float(k)
-            hi = x - t * _LN2_HI  # exact
-            lo = t * _LN2_LO
+        hi, lo, k = _reduce(x, hx, negative)
         x = hi - lo
         c = (hi - x) - lo
     elif hx < 0x3C900000:  # |x| < 2⁻⁵⁴

@@ -72,6 +72,9 @@ def test_drawing_an_episode_calls_no_cpu_dispatched_numpy_function(name, monkeyp
     from quad_env.episodes import authority
 
     authority.trim_table()  # measured once per process: its own path is checked below
+    # Compiled first (numba's typing reads the ufuncs the trap replaces); a compiled kernel
+    # calls no Python-level numpy function, so this hides none of the path's calls.
+    SCENARIOS[name].sample(seeding.np_random(7)[0], 1)
     calls = []
     for fn in DISPATCHED:
         def trap(*args, _fn=fn, **kwargs):
