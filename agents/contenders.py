@@ -23,6 +23,7 @@ from agents.student import shipped_student
 from baselines import PAPER_FUZZY_GAINS, FuzzyCompensator, ZeroCompensator
 from baselines.dob import default_observer
 from baselines.l1 import default_l1
+from baselines.oracle import OracleCompensator
 from baselines.tuned_gains import DOB_TUNABLE, FUZZY_TUNABLE, Tunable, load_tuned
 
 SHIPPED = Path(__file__).resolve().parent / "shipped"
@@ -83,6 +84,9 @@ class Contender:
     """A reference line of every training run's validation curve (``eval.csv``)."""
     tunable: Tunable | None = None
     """How ``quadfibs tune --compensator NAME`` tunes it (hand-designed contenders only)."""
+    privileged: bool = False
+    """It reads what no contender may (the true disturbance): a bound the report states beside
+    the others, never the best of a family, never one side of a learned/hand-designed claim."""
 
 
 REGISTRY: dict[str, Contender] = {c.name: c for c in (
@@ -122,6 +126,10 @@ REGISTRY: dict[str, Contender] = {c.name: c for c in (
     Contender("l1", lambda s: default_l1(s), "L1", "salmon", False, ("dob", "zero"),
               "the L1 adaptive augmentation of the translational dynamics (baselines.l1): the "
               "observer with τ = 1/ω_c and share e^{−aT}, no thrust floor, yaw off; untuned"),
+    Contender("oracle", lambda s: OracleCompensator(s), "oracle (privileged)", "black", False,
+              ("zero",), "the true disturbance at each control period's start, cancelled "
+              "within the slot's bounds (baselines.oracle): the limit of compensation, "
+              "privileged", privileged=True),
     Contender("basis", shipped_basis, "learned basis", "C9", True,
               (("dob-imu", 1), "dob", "zero"), "the shipped learned basis with online "
               "adaptation (agents.basis, issue 34)", default=True),
@@ -152,6 +160,8 @@ class Lists:
     """The default contenders that are not learned (a sweep's references on the test stream)."""
     tunables: tuple[str, ...]
     """The contenders ``quadfibs tune`` knows."""
+    privileged: tuple[str, ...]
+    """The privileged ones (bounds, never candidates)."""
 
 
 def lists(registry: dict[str, Contender] | None = None) -> Lists:
@@ -169,8 +179,10 @@ def lists(registry: dict[str, Contender] | None = None) -> Lists:
         report_order=tuple(pair for pair, _ in ranked) + tuple(pair for pair, rank in pairs
                                                               if rank is None),
         references=tuple(n for n, c in registry.items() if c.reference),
-        hand_designed_defaults=tuple(n for n in default if not registry[n].learned),
-        tunables=tuple(c.tunable.name for c in registry.values() if c.tunable is not None))
+        hand_designed_defaults=tuple(n for n in default if not registry[n].learned
+                                     and not registry[n].privileged),
+        tunables=tuple(c.tunable.name for c in registry.values() if c.tunable is not None),
+        privileged=tuple(n for n, c in registry.items() if c.privileged))
 
 
 _LISTS = lists()
@@ -184,6 +196,12 @@ def label(name: str) -> str:
     """How the report's sentences name contender ``name`` (its own name if not built in)."""
     entry = REGISTRY.get(name)
     return entry.label if entry else name
+
+
+def is_privileged(name: str) -> bool:
+    """A bound that reads what no contender may (built in as such): never a family's best."""
+    entry = REGISTRY.get(name)
+    return bool(entry and entry.privileged)
 
 
 def is_learned(name: str) -> bool:

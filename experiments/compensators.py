@@ -27,6 +27,7 @@ from agents.contenders import (  # noqa: F401  (re-exported: the registry's publ
     SHIPPED_POLICIES,
     Contender,
     is_learned,
+    is_privileged,
     label,
     lists,
     load_policy,

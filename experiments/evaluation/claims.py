@@ -58,16 +58,23 @@ def _m(x: float | None) -> str:
 
 
 def scores_table(summary: Sequence[dict[str, Any]], families: Sequence[str] = FAMILIES) -> str:
-    """Markdown: families × contenders, ``score (success %)``, the lowest score in bold."""
+    """Markdown: families × contenders, ``score (success %)``, the lowest score in bold.
+
+    A privileged contender (the oracle) is marked † and is never the bold one.
+    """
+    from experiments.compensators import is_privileged
+
     names = list(dict.fromkeys(r["compensator"] for r in summary))
     by = {(r["scenario"], r["compensator"]): r for r in summary}
-    lines = ["| family | " + " | ".join(f"`{n}`" for n in names) + " |",
+    lines = ["| family | " + " | ".join(f"`{n}`" + (" †" if is_privileged(n) else "")
+                                        for n in names) + " |",
              "|---" * (len(names) + 1) + "|"]
     for fam in families:
         rows = [by.get((fam, n)) for n in names]
         if not any(rows):
             continue
-        best = min(r["score_3d_mean"] for r in rows if r)
+        best = min((r["score_3d_mean"] for r, n in zip(rows, names, strict=True)
+                    if r and not is_privileged(n)), default=None)
         cells = []
         for r in rows:
             if r is None:

@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from experiments.compensators import is_learned, label, report_pairs
+from experiments.compensators import is_learned, is_privileged, label, report_pairs
 from experiments.evaluation.harm import harm_verdict
 from experiments.evaluation.records import MIN_RELIABLE, T_SKIP
 from experiments.evaluation.verdict import MARGIN, WORDS, mirror
@@ -187,7 +187,7 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     more = "".join(f", {k} on {s}" for s, k in counts.items() if k != n)
     wins: dict[str, list[str]] = {}
     for s in families:
-        best = min(by[s].values(), key=lambda r: r["score_3d_mean"])["compensator"]
+        best = min(_candidates(by[s].values()), key=lambda r: r["score_3d_mean"])["compensator"]
         wins.setdefault(best, []).append(s)
     ranked = sorted(wins.items(), key=lambda kv: -len(kv[1]))
     out = [f"On the {len(families)} randomised families inside the IBS's authority ({n} "
@@ -198,7 +198,7 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     for learned in [c for c in names if is_learned(c)]:
         verdicts: dict[str, list[str]] = {}
         for s in families:
-            hand = [r for c, r in by[s].items() if not is_learned(c)]
+            hand = [r for c, r in by[s].items() if not is_learned(c) and not is_privileged(c)]
             if not hand:
                 continue
             best = min(hand, key=lambda r: r["score_3d_mean"])["compensator"]
@@ -240,6 +240,12 @@ def headline(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     return [" ".join(out)]
 
 
+def _candidates(records):
+    """The records of contenders that may be a family's best: every one but the privileged."""
+    out = [r for r in records if not is_privileged(r["compensator"])]
+    return out or list(records)
+
+
 def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
     """Plain-language findings, one bullet per scenario, generated from the numbers."""
     lines = []
@@ -248,7 +254,7 @@ def conclusion(records: Sequence[dict], paired: Sequence[dict]) -> list[str]:
         pairs = {(p["compensator"], p["against"]): p for p in paired if p["scenario"] == scen}
         first = next(iter(recs.values()))
         n = first["episodes"]
-        best = min(recs.values(), key=lambda r: r["score_3d_mean"])
+        best = min(_candidates(recs.values()), key=lambda r: r["score_3d_mean"])
         succ = ", ".join(f"{label(c)} {_pct(r['success_rate'])}" for c, r in recs.items())
         text = f"**{scen}** ({n} episode{'s' if n > 1 else ''}"
         text += ", deterministic)" if first.get("deterministic") else ")"
@@ -413,7 +419,7 @@ def overview_rows(records: Sequence[dict]) -> tuple[list[str], list[list[str]]]:
     rows = []
     for scen in dict.fromkeys(r["scenario"] for r in records):
         recs = {r["compensator"]: r for r in records if r["scenario"] == scen}
-        scores = [r["score_3d_mean"] for r in recs.values()]
+        scores = [r["score_3d_mean"] for r in _candidates(recs.values())]
         best = min((x for x in scores if x is not None and math.isfinite(x)), default=None)
         n = next(iter(recs.values()))["episodes"]
         rows.append([scen, *(num(recs[c]["score_3d_mean"], 4)

@@ -55,6 +55,9 @@ OBS = Layout("OB", (
     Field("true_scales", "-", "the mass and inertia scales now, the thrust and torque "
           "coefficient scales (privileged)", 4,
           ("true_mass_scale", "true_inertia_scale", "true_thrust_scale", "true_torque_scale")),
+    Field("true_disturbance", "N, N, N, N·m", "the force and yaw moment the plant applies "
+          "beyond the IBS's nominal model now, in the slot's frame (oracle)", 4,
+          tuple(f"true_disturbance_{a}" for a in AXES)),
 ))
 """Every observation entry, in order (the modes are prefixes)."""
 OB = OBS.index
@@ -67,18 +70,21 @@ OBS_FULL = OBS.slice("prev_action").stop
 OBS_EXTENDED = OBS.slice("rotor_force").stop
 OBS_IMU = OBS.slice("accel").stop
 OBS_BASE = OBS.slice("base_action").stop
-OBS_PRIVILEGED = OBS.size
+OBS_PRIVILEGED = OBS.slice("true_scales").stop
+OBS_ORACLE = OBS.size
 OBSERVATION_MODES = {"full": OBS_FULL, "errors": OBS_ERRORS, "extended": OBS_EXTENDED,
-                     "imu": OBS_IMU, "base": OBS_BASE, "privileged": OBS_PRIVILEGED}
+                     "imu": OBS_IMU, "base": OBS_BASE, "privileged": OBS_PRIVILEGED,
+                     "oracle": OBS_ORACLE}
 """``full``: the entries up to the previous action (24); ``errors``: only e and ė (8) — the
 fuzzy compensator's inputs; ``extended``: ``full`` plus ψ and the world-frame rotor force
 (28) — what a disturbance observer needs, offered to every contender; ``imu``: ``extended``
 plus the accelerometer's specific force (31), what an INDI-style observer reads; ``base``:
 ``imu`` plus the base observer's estimate and action (39), what a residual on the observer
 reads (zeros where the task runs no base); ``privileged``: ``base`` plus what the episode drew
-and the true state (57), a teacher's input (never a contender's in the slot's comparisons).
-Every entry up to ``base`` is measured (quad_env.physics.sensing) where the episode has
-sensing."""
+and the true state (57), a teacher's input (never a contender's in the slot's comparisons);
+``oracle``: ``privileged`` plus the true disturbance the slot would cancel (61), the oracle's
+input (quad_env.envs.privileged, baselines.oracle). Every entry up to ``base`` is measured
+(quad_env.physics.sensing) where the episode has sensing."""
 
 
 def modes_with(entries: int) -> list[str]:
@@ -92,8 +98,8 @@ class ObservationConfig:
     """What the observation holds: its mode (a prefix of :data:`OBS`)."""
 
     mode: str = "full"
-    """``errors`` (8), ``full`` (24), ``extended`` (28), ``imu`` (31), ``base`` (39) or
-    ``privileged`` (57)."""
+    """``errors`` (8), ``full`` (24), ``extended`` (28), ``imu`` (31), ``base`` (39),
+    ``privileged`` (57) or ``oracle`` (61)."""
 
     def __post_init__(self) -> None:
         if self.mode not in OBSERVATION_MODES:

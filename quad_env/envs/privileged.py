@@ -4,7 +4,8 @@ A teacher (issue 34) reads them; no contender of the slot's comparisons does. Th
 ``base`` entries (quad_env.envs.observation, ``privileged`` mode) and are filled after each
 step and reset from the closed loop's own arrays: the true tracking error, the wind and gust
 force and the air velocity over the coming control period, the payload's mass and inertia
-scales now, and the plant's thrust and torque coefficient scales.
+scales now, and the plant's thrust and torque coefficient scales. The ``oracle`` mode adds the
+true disturbance itself, what a compensation would cancel (:func:`fill_true_disturbance`).
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from quad_env.envs.observation import OB
 from quad_env.envs.termination import END
 from quad_env.jit import kernel
 from quad_env.physics.disturbance import air_velocity_row, external_force_times, payload_scales
-from quad_env.physics.params import P
+from quad_env.physics.dynamics import S, derivative_row, rotation_entries
+from quad_env.physics.mixer import rotor_map
+from quad_env.physics.params import N, P
 
 
 @kernel
@@ -48,3 +51,56 @@ def fill_privileged(rows, obs, error, code, dist, turb_coef, turb, plant, step, 
         obs[r, OB.TRUE_SCALES + 1] = js
         obs[r, OB.TRUE_SCALES + 2] = plant[r, P.THRUST_SCALE]
         obs[r, OB.TRUE_SCALES + 3] = plant[r, P.TORQUE_SCALE]
+
+
+@kernel
+def fill_true_disturbance(rows, obs, state, code, world, plant, nominal, u_applied, step,
+                          dt) -> None:
+    """Write the true disturbance of ``rows`` into ``obs (n, 61)`` (the ``oracle`` entries).
+
+    The force and yaw moment the plant applies now beyond the IBS's nominal model, in the
+    slot's frame: d = m (a + g e_z) − U₁ R e_z [N, world] and d_ψ = I_zz (ψ̈ − a₅ θ̇ φ̇) − U₄
+    [N·m], where a and ψ̈ are the true plant's accelerations at the current state (its
+    derivative, with the wind, the air, the payload and the coefficient errors), and m, I_zz,
+    a₅ = (I_xx − I_yy)/I_zz the nominal model's and U = (U₁ … U₄) the IBS's last applied
+    command (after the rotors' clipping: a rotor at its limit is the IBS's saturation, not a
+    disturbance — as the observer differences the applied force), or at an episode's start,
+    before any command, the rotors' speeds through the nominal rotor map. A compensation of
+    −(d, d_ψ) makes the nominal model exact at this instant. ``world`` is the loop's
+    ``(dist, turb_coef, turb)``; ``state``, ``plant``, ``nominal``, ``u_applied (n, 4)`` and
+    ``step`` the loop's arrays; ``dt`` the physics step [s].
+    """
+    dist, turb_coef, turb = world
+    t1 = np.empty(1)
+    f = np.empty((3, 1))
+    force = np.empty(3)
+    w = np.empty(3)
+    dx = np.empty(state.shape[1])
+    omega = np.empty(4)
+    m, g, izz = nominal[N.MASS], nominal[N.G], nominal[N.IZZ]
+    a5 = (nominal[N.IXX] - nominal[N.IYY]) / izz
+    for k in range(rows.shape[0]):
+        r = rows[k]
+        if code[r] == END.NONFINITE:
+            continue
+        t = step[r] * dt
+        t1[0] = t
+        external_force_times(dist[r], t1, f, 1)
+        air_velocity_row(dist[r], turb_coef[r], turb[r], t, w)
+        ms, js = payload_scales(dist, r, t, 1.0, 1.0)
+        for j in range(3):
+            force[j] = f[j, 0]
+        for i in range(4):
+            omega[i] = state[r, S.OMEGA + i]
+        derivative_row(state[r], omega, plant[r], force, w, ms, js, dx)
+        u1, u4 = u_applied[r, 0], u_applied[r, 3]
+        if step[r] == 0:
+            u1, _, _, u4 = rotor_map(omega[0] ** 2, omega[1] ** 2, omega[2] ** 2,
+                                     omega[3] ** 2, nominal[N.B], nominal[N.ARM], nominal[N.D])
+        _, _, r02, _, _, r12, _, _, r22 = rotation_entries(state[r, S.PHI], state[r, S.THETA],
+                                                           state[r, S.PSI])
+        obs[r, OB.TRUE_DISTURBANCE] = m * dx[S.DX] - u1 * r02
+        obs[r, OB.TRUE_DISTURBANCE + 1] = m * dx[S.DY] - u1 * r12
+        obs[r, OB.TRUE_DISTURBANCE + 2] = m * (dx[S.DZ] + g) - u1 * r22
+        obs[r, OB.TRUE_DISTURBANCE + 3] = izz * (dx[S.DPSI] - a5 * state[r, S.DTHETA]
+                                                 * state[r, S.DPHI]) - u4

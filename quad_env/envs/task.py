@@ -28,6 +28,7 @@ from quad_env.envs.observation import (
     OBS_FULL,
     OBS_INDEX,
     OBS_NAMES,
+    OBS_PRIVILEGED,
     OBS_UNITS,
     OBSERVATION_MODES,
     ObservationConfig,
@@ -44,7 +45,7 @@ from quad_env.envs.observer import (
     ObserverState,
 )
 from quad_env.envs.observer import _observe as observer_step
-from quad_env.envs.privileged import fill_privileged
+from quad_env.envs.privileged import fill_privileged, fill_true_disturbance
 from quad_env.envs.reward import TERMS, RewardConfig, pack_config, step_reward
 from quad_env.envs.termination import (
     END,
@@ -507,6 +508,10 @@ class TrackingTask:
         lp = self.loop
         fill_privileged(rows, self.obs, self.error, self.code, lp.dist, lp.turb_coef, lp.turb,
                         lp.plant, lp.step_count, self.rates.physics_dt)
+        if self.obs_dim > OBS_PRIVILEGED:
+            fill_true_disturbance(rows, self.obs, lp.state, self.code,
+                                  (lp.dist, lp.turb_coef, lp.turb), lp.plant, lp.nominal,
+                                  lp.u_applied, lp.step_count, self.rates.physics_dt)
 
     def _evaluate(self) -> None:
         evaluate = _evaluate_serial if self._serial else _evaluate_parallel

@@ -74,10 +74,10 @@ def _expected_reward(err: np.ndarray, action: np.ndarray, scale=3.0, w_psi=0.1, 
 
 
 def test_observation_tables_are_consistent():
-    assert len(OBS_NAMES) == len(OBS_UNITS) == 57
+    assert len(OBS_NAMES) == len(OBS_UNITS) == 61
     assert OBS_UNITS[16:20] == ("N", "N·m", "N·m", "N·m")
     assert OBSERVATION_MODES == {"full": 24, "errors": 8, "extended": 28, "imu": 31, "base": 39,
-                                 "privileged": 57}
+                                 "privileged": 57, "oracle": 61}
     assert OBS_NAMES[:8] == ("e_x", "e_y", "e_z", "e_psi", "de_x", "de_y", "de_z", "de_psi")
     assert TrackingTask(1, observation="errors").obs_dim == 8
     assert TrackingTask(1, observation="full").obs_dim == 24
