@@ -154,7 +154,7 @@ def cmd_evaluate(args) -> int:
 
 def add_compare(sub) -> None:
     from experiments.compensators import DEFAULT_CONTENDERS, REGISTRY
-    from experiments.evaluation.protocol import DEFAULT_PROTOCOL, PROTOCOLS
+    from experiments.evaluation.protocol import CLI_PROTOCOL, EPISODES, PROTOCOLS
 
     p = sub.add_parser("compare", help="every compensator × a scenario suite × seeds")
     p.add_argument("--policy", default=None,
@@ -165,18 +165,22 @@ def add_compare(sub) -> None:
     p.add_argument("--scenario-file", type=Path, nargs="+", default=[],
                    help="scenarios of your own from TOML files (Scenario's field names), "
                         "added to the suite (alone unless --scenarios is given)")
-    p.add_argument("--episodes", type=positive_int, default=256,
+    p.add_argument("--episodes", type=positive_int, default=None,
                    help="episodes per randomised scenario (deterministic ones run once), "
-                        "times the protocol's multiple where it asks for more")
-    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=DEFAULT_PROTOCOL,
-                   help="full (the published protocol: 2x the episodes on air-breeze, 4x on "
-                        "air-turbulent, where the verdict's power needs them) or flat (the "
-                        "same on every family)")
+                        "times the protocol's multiple where it asks for more (default: the "
+                        "protocol's, " + ", ".join(f"{k} {v}" for k, v in EPISODES.items())
+                        + ")")
+    p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=CLI_PROTOCOL,
+                   help="quick (the default: 64 episodes a family, no robustness map, into "
+                        "results/compare-quick, about two minutes), full (the published "
+                        "protocol, into results/compare: 256 a family, 2x on air-breeze, 4x on "
+                        "air-turbulent, where the verdict's power needs them) or flat (256 on "
+                        "every family)")
     p.add_argument("--seed", type=int, default=TEST_SEED,
                    help="first episode seed (default: the test seeds, apart from training's)")
     p.add_argument("--out", type=Path, default=None,
-                   help="output directory (default results/compare, with --checkpoints "
-                        "results/learning-curve)")
+                   help="output directory (default: the protocol's, results/compare-quick or "
+                        "results/compare; with --checkpoints results/learning-curve)")
     p.add_argument("--no-map", action="store_true", help="skip the wind × mass robustness map")
     p.add_argument("--compensators", nargs="+", default=list(DEFAULT_CONTENDERS),
                    help="contenders in order, each paired against those before it "
@@ -193,6 +197,7 @@ def add_compare(sub) -> None:
 
 
 def cmd_compare(args) -> int:
+    from experiments.evaluation.protocol import EPISODES, MAP, OUT
     from experiments.evaluation.report import (
         make_console,
         print_compare,
@@ -207,19 +212,21 @@ def cmd_compare(args) -> int:
     )
 
     console = make_console()
+    episodes = args.episodes or EPISODES[args.protocol]
     if args.checkpoints:
         out = args.out or Path("results/learning-curve")
         result = learning_curve(LearningCurveConfig(
             runs=tuple(args.checkpoints), scenario=(args.scenarios or ["train"])[0],
-            episodes=args.episodes, seed=args.seed, out=out), console)
+            episodes=args.episodes or EPISODES["full"], seed=args.seed, out=out), console)
         print_learning_curve(result, console)
         console.print(f"wrote {out}/checkpoints.json and learning_curve.png")
         return 0
-    out = args.out or Path("results/compare")
+    out = args.out or Path(OUT[args.protocol])
     result = compare(CompareConfig(policy=args.policy, compensators=tuple(args.compensators),
                                    scenarios=_suite(args),
-                                   episodes=args.episodes, seed=args.seed, out=out,
-                                   protocol=args.protocol, robustness_map=not args.no_map,
+                                   episodes=episodes, seed=args.seed, out=out,
+                                   protocol=args.protocol,
+                                   robustness_map=MAP[args.protocol] and not args.no_map,
                                    sweep=args.sweep), console)
     if args.tables:
         print_compare(result, console)

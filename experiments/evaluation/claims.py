@@ -49,7 +49,8 @@ BLOCK = re.compile(r"<!-- claims:(?P<name>[\w-]+) -->\n(?P<body>.*?)<!-- /claims
 def _load(folder: Path, name: str) -> list[dict[str, Any]]:
     path = Path(folder) / name
     if not path.exists():
-        raise ValueError(f"{path} not found: run `quadfibs compare --out {folder}` first")
+        raise ValueError(f"{path} not found: run `quadfibs compare --protocol full --out "
+                         f"{folder}` first")
     return json.loads(path.read_text())
 
 

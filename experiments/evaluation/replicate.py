@@ -4,7 +4,8 @@ Usage: ``python -m experiments.evaluation.replicate TEST REPLICATION``.
 
 Two ``quadfibs compare`` result sets of the same contenders and scenarios on disjoint seed
 streams of the same size — the test stream (``results/compare``, seeds 1,000,000 on) and a
-replication stream (``quadfibs compare --seed 7800000 --out results/compare-replication``).
+replication stream (``quadfibs compare --protocol full --seed 7800000 --out
+results/compare-replication``).
 Each part of the two-part verdict (safety, tracking) and the pair's word are compared across
 the streams: a **finding** where both streams give the same ``better``, ``worse`` or
 ``trade-off``; ``contradicts`` where they give opposite ones; else **not distinguishable**

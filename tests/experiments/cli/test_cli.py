@@ -554,7 +554,7 @@ def test_every_result_file_is_strict_json(tiny_run, paper_out, tmp_path, monkeyp
 
     monkeypatch.setattr(runner, "ROBUSTNESS_EPISODES", 1)
     out = tmp_path / "cmp"
-    assert main(["compare", "--scenarios", "hover", "--episodes", "1",
+    assert main(["compare", "--protocol", "full", "--scenarios", "hover", "--episodes", "1",
                  "--policy", str(tiny_run / "policy.pt"), "--out", str(out)]) == 0
     assert _evaluate(tmp_path / "ev") == 0
     files = [*out.rglob("*.json"), *paper_out.rglob("*.json"),
@@ -876,3 +876,26 @@ def test_compare_says_how_long_is_left_after_each_family(tmp_path, capsys):
     lines = [x for x in capsys.readouterr().out.splitlines() if " contenders × " in x]
     assert lines[0].startswith("1 contenders × hover: 2/2 (") and lines[0].endswith(" s left")
     assert lines[1].startswith("1 contenders × train: 2/2 (") and "left" not in lines[1]
+
+
+@pytest.mark.parametrize(("argv", "episodes", "out", "mapped"), [
+    ([], 64, "results/compare-quick", False),
+    (["--protocol", "full"], 256, "results/compare", True),
+    (["--protocol", "flat", "--episodes", "8", "--out", "x"], 8, "x", True),
+    (["--protocol", "full", "--no-map"], 256, "results/compare", False)])
+def test_compare_runs_the_quick_protocol_by_default_and_the_published_one_on_request(
+        monkeypatch, argv, episodes, out, mapped):
+    from experiments.evaluation import runner
+
+    seen = {}
+
+    def fake(cfg, console):
+        seen["cfg"] = cfg
+        raise SystemExit(0)
+
+    monkeypatch.setattr(runner, "compare", fake)
+    with pytest.raises(SystemExit):
+        main(["compare", *argv])
+    cfg = seen["cfg"]
+    assert (cfg.episodes, str(cfg.out), cfg.robustness_map) == (episodes, out, mapped)
+    assert cfg.protocol == (argv[1] if argv else "quick")
