@@ -93,9 +93,12 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
              (seeds if k == len(seeds) else _seeds(seeds[0], k)))
             for scen, k in zip(scens, counts, strict=True)]
     out = {}
-    # Time left is estimated from the contender-steps flown so far (episodes × duration).
-    work = [len(s) * len(comps) * scen.duration for scen, s in runs]
-    t0 = time.perf_counter()
+    # Time left is estimated from the contender-steps flown so far (episodes × duration) in
+    # the batched families alone, timed from the first of them: a deterministic family's one
+    # episode (and the compile before it) says nothing of the rate of a 256-row batch.
+    work = [0.0 if scen.deterministic else len(s) * len(comps) * scen.duration
+            for scen, s in runs]
+    started: list[float] = []
     with progress_display(console, step=None) as progress:
         whole = None if label is None else progress.add_task(
             label, total=len(comps) * sum(len(s) for _, s in runs))
@@ -104,7 +107,10 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
             total = len(run_seeds) * len(comps)
             task = whole if whole is not None else progress.add_task(
                 f"{len(comps)} contenders × {scen.name}", total=total,
-                suffix=lambda i=i: _time_left(time.perf_counter() - t0, work, i))
+                suffix=lambda i=i: _time_left(
+                    time.perf_counter() - started[0] if started else 0.0, work, i))
+            if work[i] > 0 and not started:
+                started.append(time.perf_counter())
             # Every contender on the same episodes in one batch (each equals its own rollout).
             rolls = rollout_many(comps, scen, run_seeds, record=record and scen.deterministic,
                                  progress=lambda k, task=task: progress.advance(task, k))
@@ -115,9 +121,12 @@ def run_suite(comps: dict, scenarios: Iterable[str | Scenario], seeds: Sequence[
 
 
 def _time_left(elapsed: float, work: Sequence[float], finished: int) -> str:
-    """``; about N left`` after ``finished + 1`` of the ``work`` items, at the rate so far."""
+    """``; about N left`` after ``finished + 1`` of the ``work`` items, at the rate so far.
+
+    Nothing until some work is done (``elapsed`` is timed from where the counted work began).
+    """
     rest = sum(work[finished + 1:])
-    if rest <= 0 or elapsed <= 0:
+    if rest <= 0 or elapsed <= 0 or sum(work[:finished + 1]) <= 0:
         return ""
     left = elapsed * rest / max(sum(work[:finished + 1]), 1e-9)
     return f"; about {left / 60:.0f} min left" if left >= 90 else f"; about {left:.0f} s left"

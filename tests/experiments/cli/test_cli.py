@@ -899,3 +899,14 @@ def test_compare_runs_the_quick_protocol_by_default_and_the_published_one_on_req
     cfg = seen["cfg"]
     assert (cfg.episodes, str(cfg.out), cfg.robustness_map) == (episodes, out, mapped)
     assert cfg.protocol == (argv[1] if argv else "quick")
+
+
+def test_time_left_counts_only_the_batched_families():
+    """A deterministic family's one episode (and the compile before it) sets no rate."""
+    from experiments.evaluation.runner import _time_left
+
+    work = [0.0, 0.0, 100.0, 300.0]  # two paper runs, then two batched families
+    assert _time_left(50.0, work, 0) == "" and _time_left(50.0, work, 1) == ""
+    assert _time_left(10.0, work, 2) == "; about 30 s left"
+    assert _time_left(60.0, work, 2) == "; about 3 min left"
+    assert _time_left(10.0, work, 3) == ""  # nothing left
