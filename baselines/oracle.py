@@ -16,12 +16,14 @@ contender to choose.
 it (0.687 against 0.832 m; the oracle completes 98.4 %), and on single trajectory types of both
 families it fails 1.6–2.4 % of episodes (tilt) that ``dob-imu`` completes. The z channel is
 the cause: the same oracle with its z and yaw actions zeroed completes every ``train`` hover
-episode, and low-pass filtering
-the disturbance (the observer's own time constants) does not close the gap. The disturbance
-as defined holds the plant's own fast responses to the command (the full model's rotor and
-inflow transients against the nominal model's instant thrust); cancelling them at each period
-start, held for the period, feeds them back. A bound has to cancel the exogenous part alone —
-the wind, the payload, the coefficient errors, the air — which is the next step.
+episode. The disturbance as defined holds the plant's own fast responses to the command (the
+full model's rotor and inflow transients against the nominal model's instant thrust), and
+cancelling them at each period start, held for the period, feeds them back. Neither variant
+tried in scratch runs (128 validation episodes) does better on ``train-air``: the exogenous
+part alone (the true plant's acceleration with against without wind, air, payload and
+coefficient errors) fails 4–5 % of episodes, and either form low-pass filtered with the
+observer's time constants scores 0.712–0.765 m against ``dob-imu``'s 0.681. A bound has to be
+optimised over a stated class on validation episodes, not assumed.
 """
 
 from __future__ import annotations

@@ -54,9 +54,10 @@ def fill_privileged(rows, obs, error, code, dist, turb_coef, turb, plant, step, 
 
 
 @kernel
-def fill_true_disturbance(rows, obs, state, code, world, plant, nominal, u_applied, step,
-                          dt) -> None:
+def fill_true_disturbance(rows, obs, state, code, plant, nominal, u_applied, step) -> None:
     """Write the true disturbance of ``rows`` into ``obs (n, 61)`` (the ``oracle`` entries).
+
+    After :func:`fill_privileged` of the same rows, whose entries it reads.
 
     The force and yaw moment the plant applies now beyond the IBS's nominal model, in the
     slot's frame: d = m (a + g e_z) − U₁ R e_z [N, world] and d_ψ = I_zz (ψ̈ − a₅ θ̇ φ̇) − U₄
@@ -66,15 +67,11 @@ def fill_true_disturbance(rows, obs, state, code, world, plant, nominal, u_appli
     command (after the rotors' clipping: a rotor at its limit is the IBS's saturation, not a
     disturbance — as the observer differences the applied force), or at an episode's start,
     before any command, the rotors' speeds through the nominal rotor map. A compensation of
-    −(d, d_ψ) makes the nominal model exact at this instant. ``world`` is the loop's
-    ``(dist, turb_coef, turb)``; ``state``, ``plant``, ``nominal``, ``u_applied (n, 4)`` and
-    ``step`` the loop's arrays; ``dt`` the physics step [s].
+    −(d, d_ψ) makes the nominal model exact at this instant. The wind and gust force, the air
+    velocity and the payload's scales are the privileged entries :func:`fill_privileged`
+    wrote for these rows just before; ``state``, ``plant``, ``nominal``, ``u_applied (n, 4)``
+    and ``step`` are the loop's arrays.
     """
-    dist, turb_coef, turb = world
-    t1 = np.empty(1)
-    f = np.empty((3, 1))
-    force = np.empty(3)
-    w = np.empty(3)
     dx = np.empty(state.shape[1])
     omega = np.empty(4)
     m, g, izz = nominal[N.MASS], nominal[N.G], nominal[N.IZZ]
@@ -83,16 +80,11 @@ def fill_true_disturbance(rows, obs, state, code, world, plant, nominal, u_appli
         r = rows[k]
         if code[r] == END.NONFINITE:
             continue
-        t = step[r] * dt
-        t1[0] = t
-        external_force_times(dist[r], t1, f, 1)
-        air_velocity_row(dist[r], turb_coef[r], turb[r], t, w)
-        ms, js = payload_scales(dist, r, t, 1.0, 1.0)
-        for j in range(3):
-            force[j] = f[j, 0]
         for i in range(4):
             omega[i] = state[r, S.OMEGA + i]
-        derivative_row(state[r], omega, plant[r], force, w, ms, js, dx)
+        derivative_row(state[r], omega, plant[r], obs[r, OB.TRUE_FORCE:OB.TRUE_FORCE + 3],
+                       obs[r, OB.TRUE_AIR:OB.TRUE_AIR + 3], obs[r, OB.TRUE_SCALES],
+                       obs[r, OB.TRUE_SCALES + 1], dx)
         u1, u4 = u_applied[r, 0], u_applied[r, 3]
         if step[r] == 0:
             u1, _, _, u4 = rotor_map(omega[0] ** 2, omega[1] ** 2, omega[2] ** 2,

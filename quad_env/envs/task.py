@@ -509,9 +509,8 @@ class TrackingTask:
         fill_privileged(rows, self.obs, self.error, self.code, lp.dist, lp.turb_coef, lp.turb,
                         lp.plant, lp.step_count, self.rates.physics_dt)
         if self.obs_dim > OBS_PRIVILEGED:
-            fill_true_disturbance(rows, self.obs, lp.state, self.code,
-                                  (lp.dist, lp.turb_coef, lp.turb), lp.plant, lp.nominal,
-                                  lp.u_applied, lp.step_count, self.rates.physics_dt)
+            fill_true_disturbance(rows, self.obs, lp.state, self.code, lp.plant, lp.nominal,
+                                  lp.u_applied, lp.step_count)
 
     def _evaluate(self) -> None:
         evaluate = _evaluate_serial if self._serial else _evaluate_parallel

@@ -14,7 +14,7 @@ from baselines.oracle import OracleCompensator
 from experiments.compensators import is_privileged
 from experiments.evaluation import report
 from quad_env.envs.observation import OB, OBS_ORACLE, OBSERVATION_MODES
-from quad_env.envs.privileged import fill_true_disturbance
+from quad_env.envs.privileged import fill_privileged, fill_true_disturbance
 from quad_env.envs.task import DEFAULT_ACTION_SCALE
 from quad_env.episodes.scenarios import Scenario
 from quad_env.physics import turbulence
@@ -39,13 +39,12 @@ def _disturbance(state, plant, wind, mass_scale=1.0, u_applied=None):
                             mass_time=np.zeros(n), mass_scale=np.full(n, mass_scale),
                             inertia_scale=np.ones(n))
     obs = np.zeros((n, OBS_ORACLE))
-    fill_true_disturbance(np.arange(n, dtype=np.int64), obs, state, np.zeros(n, np.int64),
-                          (dist, turbulence_coef(dist, 0.02),
-                           np.zeros((n, turbulence.STATE_SIZE))),
-                          plant, pack_nominal(DESIGN_PARAMS),
-                          np.zeros((n, 4)) if u_applied is None else u_applied,
-                          np.zeros(n, np.int64) if u_applied is None else np.ones(n, np.int64),
-                          0.002)
+    rows, code = np.arange(n, dtype=np.int64), np.zeros(n, np.int64)
+    step = np.zeros(n, np.int64) if u_applied is None else np.ones(n, np.int64)
+    fill_privileged(rows, obs, np.zeros((n, 8)), code, dist, turbulence_coef(dist, 0.02),
+                    np.zeros((n, turbulence.STATE_SIZE)), plant, step, 0.002)
+    fill_true_disturbance(rows, obs, state, code, plant, pack_nominal(DESIGN_PARAMS),
+                          np.zeros((n, 4)) if u_applied is None else u_applied, step)
     return obs[:, OB.TRUE_DISTURBANCE:OB.TRUE_DISTURBANCE + 4]
 
 
