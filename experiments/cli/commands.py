@@ -154,7 +154,7 @@ def cmd_evaluate(args) -> int:
 
 def add_compare(sub) -> None:
     from experiments.compensators import DEFAULT_CONTENDERS, REGISTRY
-    from experiments.evaluation.protocol import CLI_PROTOCOL, EPISODES, PROTOCOLS
+    from experiments.evaluation.protocol import CLI_PROTOCOL, PROTOCOLS
 
     p = sub.add_parser("compare", help="every compensator × a scenario suite × seeds")
     p.add_argument("--policy", default=None,
@@ -168,8 +168,8 @@ def add_compare(sub) -> None:
     p.add_argument("--episodes", type=positive_int, default=None,
                    help="episodes per randomised scenario (deterministic ones run once), "
                         "times the protocol's multiple where it asks for more (default: the "
-                        "protocol's, " + ", ".join(f"{k} {v}" for k, v in EPISODES.items())
-                        + ")")
+                        "protocol's, " + ", ".join(f"{k} {v.episodes}"
+                                                   for k, v in PROTOCOLS.items()) + ")")
     p.add_argument("--protocol", choices=tuple(PROTOCOLS), default=CLI_PROTOCOL,
                    help="quick (the default: 64 episodes a family, no robustness map, into "
                         "results/compare-quick, about two minutes), full (the published "
@@ -197,7 +197,7 @@ def add_compare(sub) -> None:
 
 
 def cmd_compare(args) -> int:
-    from experiments.evaluation.protocol import EPISODES, MAP, OUT
+    from experiments.evaluation.protocol import PROTOCOLS
     from experiments.evaluation.report import (
         make_console,
         print_compare,
@@ -212,21 +212,22 @@ def cmd_compare(args) -> int:
     )
 
     console = make_console()
-    episodes = args.episodes or EPISODES[args.protocol]
     if args.checkpoints:
         out = args.out or Path("results/learning-curve")
         result = learning_curve(LearningCurveConfig(
             runs=tuple(args.checkpoints), scenario=(args.scenarios or ["train"])[0],
-            episodes=args.episodes or EPISODES["full"], seed=args.seed, out=out), console)
+            episodes=args.episodes or PROTOCOLS["full"].episodes, seed=args.seed, out=out),
+            console)
         print_learning_curve(result, console)
         console.print(f"wrote {out}/checkpoints.json and learning_curve.png")
         return 0
-    out = args.out or Path(OUT[args.protocol])
+    protocol = PROTOCOLS[args.protocol]
+    out = args.out or Path(protocol.out)
     result = compare(CompareConfig(policy=args.policy, compensators=tuple(args.compensators),
                                    scenarios=_suite(args),
-                                   episodes=episodes, seed=args.seed, out=out,
-                                   protocol=args.protocol,
-                                   robustness_map=MAP[args.protocol] and not args.no_map,
+                                   episodes=args.episodes or protocol.episodes, seed=args.seed,
+                                   out=out, protocol=args.protocol,
+                                   robustness_map=protocol.robustness_map and not args.no_map,
                                    sweep=args.sweep), console)
     if args.tables:
         print_compare(result, console)

@@ -14,21 +14,31 @@ published numbers, which ``quadfibs compare --protocol full`` makes (``results/c
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from types import MappingProxyType
 
-PROTOCOLS: Mapping[str, Mapping[str, int]] = MappingProxyType({
-    "full": MappingProxyType({"air-breeze": 2, "air-turbulent": 4}),
-    "flat": MappingProxyType({}),
-    "quick": MappingProxyType({}),
+
+@dataclass(frozen=True)
+class Protocol:
+    """One head-to-head protocol: its episodes, where they go, and what else it runs."""
+
+    episodes: int
+    """``--episodes``'s default: the episodes of every randomised family."""
+    out: str
+    """``--out``'s default."""
+    robustness_map: bool
+    """Whether the wind × mass robustness map runs."""
+    multiples: Mapping[str, int] = field(default_factory=lambda: MappingProxyType({}))
+    """The families that fly a multiple of ``--episodes`` (the rest fly it once)."""
+
+
+PROTOCOLS: Mapping[str, Protocol] = MappingProxyType({
+    "full": Protocol(256, "results/compare", True,
+                     MappingProxyType({"air-breeze": 2, "air-turbulent": 4})),
+    "flat": Protocol(256, "results/compare", True),
+    "quick": Protocol(64, "results/compare-quick", False),
 })
-"""Per protocol, the families that fly a multiple of ``--episodes`` (the rest fly it once)."""
-EPISODES: Mapping[str, int] = MappingProxyType({"full": 256, "flat": 256, "quick": 64})
-"""Per protocol, ``--episodes``'s default."""
-OUT: Mapping[str, str] = MappingProxyType({"full": "results/compare", "flat": "results/compare",
-                                          "quick": "results/compare-quick"})
-"""Per protocol, ``--out``'s default."""
-MAP: Mapping[str, bool] = MappingProxyType({"full": True, "flat": True, "quick": False})
-"""Per protocol, whether the wind × mass robustness map runs."""
+"""The protocols by name, each declared once."""
 DEFAULT_PROTOCOL = "full"
 """The Python API's default (``CompareConfig``): the published protocol."""
 CLI_PROTOCOL = "quick"
@@ -43,4 +53,4 @@ def check_protocol(name: str) -> str:
 
 def episodes_for(protocol: str, scenario: str, episodes: int) -> int:
     """Episodes ``scenario`` flies under ``protocol`` with ``episodes`` as the base count."""
-    return episodes * PROTOCOLS[check_protocol(protocol)].get(scenario, 1)
+    return episodes * PROTOCOLS[check_protocol(protocol)].multiples.get(scenario, 1)

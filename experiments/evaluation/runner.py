@@ -156,7 +156,7 @@ def _seeds(first: int, episodes: int) -> list[int]:
 
 def _more(protocol: str) -> str:
     """A caption's note of the families the protocol flies more often."""
-    scaled = PROTOCOLS[protocol]
+    scaled = PROTOCOLS[protocol].multiples
     return "".join(f"; {k}× on {s}" for s, k in scaled.items())
 
 
