@@ -56,12 +56,11 @@ def bench_scenario(name: str, unsensed: bool):
     import dataclasses
 
     from quad_env.episodes.scenarios import get_scenario
-    from quad_env.physics.sensing import FIELDS
+    from quad_env.physics.sensing import SENSING
 
     scenario = get_scenario(name)
     if unsensed:
-        scenario = dataclasses.replace(scenario, name=f"{name}-unsensed",
-                                       **{f: (0.0, 0.0) for f in FIELDS})
+        scenario = dataclasses.replace(scenario, name=f"{name}-unsensed", **SENSING.off())
     return scenario
 
 

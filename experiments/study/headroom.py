@@ -37,9 +37,9 @@ WINDOW = ("wind_on", "wind_duration")
 kind alone acts when it did in the family."""
 
 
-def _off(scenario: ScenarioBase, kinds) -> dict[str, Any]:
-    return {name: s.default for k in kinds for name, s in k.settings.items()
-            if name not in WINDOW}
+def _off(kinds) -> dict[str, Any]:
+    """``kinds`` switched off (:meth:`~quad_env.physics.disturbance.Kind.off`), the window kept."""
+    return {name: v for k in kinds for name, v in k.off().items() if name not in WINDOW}
 
 
 def variants(scenario: ScenarioBase) -> dict[str, ScenarioBase]:
@@ -48,8 +48,8 @@ def variants(scenario: ScenarioBase) -> dict[str, ScenarioBase]:
     kinds = [k for k in scenario.DRAWS if k.name not in KEPT and k.active(scenario)]
     for k in kinds:
         out[f"{k.name} only"] = dataclasses.replace(
-            scenario, **_off(scenario, [o for o in kinds if o is not k]))
-    out["no disturbance"] = dataclasses.replace(scenario, **_off(scenario, kinds))
+            scenario, **_off([o for o in kinds if o is not k]))
+    out["no disturbance"] = dataclasses.replace(scenario, **_off(kinds))
     for kind in dict.fromkeys(scenario.trajectories):
         out[f"{kind} trajectories"] = dataclasses.replace(scenario, trajectories=(kind,))
     return out
@@ -68,9 +68,9 @@ def headroom(scenarios=SCENARIOS, contenders=CONTENDERS, episodes: int = 256,
             seeds = list(range(seed, seed + n))
             rolls = rollout_many({c: make_compensator(c) for c in contenders}, scen, seeds)
             zero, oracle = rolls["zero"].mean_score(2.0), rolls["oracle"].mean_score(2.0)
+            gap = zero - oracle
             for name, roll in rolls.items():
                 score = roll.mean_score(2.0)
-                gap = zero - oracle
                 records.append({"scenario": fam, "variant": label, "compensator": name,
                                 "episodes": n, "score_3d_mean": score,
                                 "success_rate": roll.success_rate,

@@ -121,7 +121,7 @@ def draw_start(rng, n, p, v):
 
 @nb.njit(error_model="numpy")
 def run_draw(draw, gens, rows, m, p, v):
-    """``draw(rng, m, p, rows)`` for each generator ``gens[rows[k]]``, into ``v[k m:(k + 1) m]``.
+    """``draw(rng, m, p, out)`` for each generator ``gens[rows[k]]``, out ``v[k m:(k + 1) m]``.
 
     ``gens`` a numba typed list of ``np.random.Generator``; ``rows (R,)`` int64; ``p`` what the
     kind packed of the scenario; ``v (R m, variates)``.
@@ -134,8 +134,8 @@ _PACKED: dict = {}
 """What each scenario's draws read, packed once (scenarios are frozen: it never goes stale)."""
 
 
-def draw_all(scenario, kinds, gens, rows: np.ndarray, m: int) -> list[np.ndarray]:
-    """Every kind's variates ``(rows.size m, kind.variates.size)``, drawn in ``kinds``' order.
+def draw_all(scenario, gens, rows: np.ndarray, m: int) -> list[np.ndarray]:
+    """Each of ``scenario.DRAWS``' variates ``(rows.size m, kind.variates.size)``, in order.
 
     ``m`` episodes from each of the generators ``gens[rows]`` (a numba typed list), which must
     be distinct: kind after kind over the rows is then each generator's own order. A kind the
@@ -146,9 +146,9 @@ def draw_all(scenario, kinds, gens, rows: np.ndarray, m: int) -> list[np.ndarray
             _PACKED.clear()
         _PACKED[scenario] = tuple((bool(k.active(scenario)) and k.draw is not None,
                                    np.ascontiguousarray(k.pack(scenario), dtype=np.float64))
-                                  for k in kinds)
+                                  for k in scenario.DRAWS)
     out = []
-    for kind, (on, p) in zip(kinds, _PACKED[scenario], strict=True):
+    for kind, (on, p) in zip(scenario.DRAWS, _PACKED[scenario], strict=True):
         v = np.zeros((rows.size * m, kind.variates.size))
         if on:
             run_draw(kind.draw, gens, rows, m, p, v)

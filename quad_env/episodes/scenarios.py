@@ -124,10 +124,7 @@ class ScenarioBase:
             raise ValueError(
                 f"Scenario.duration = {self.duration!r} is invalid; valid: {DURATION_VALID}"
             )
-        if self.authority not in AUTHORITY_MODES:
-            raise ValueError(
-                f"Scenario.authority = {self.authority!r} is invalid; valid: {AUTHORITY_MODES}"
-            )
+        _check_choices("authority", self.authority, AUTHORITY_MODES)
         for k in self.DRAWS:
             for name, setting in k.settings.items():
                 if setting.choices:
@@ -249,7 +246,7 @@ class ScenarioBase:
 
     def _draw(self, gens, rows: np.ndarray, m: int, params: QuadParams) -> EpisodeSpec:
         """``m`` episodes from each generator ``gens[rows]``: drawn, then applied in order."""
-        variates = draws.draw_all(self, self.DRAWS, gens, rows, m)
+        variates = draws.draw_all(self, gens, rows, m)
         n = rows.size * m
         nominal = pack_plant(params)
         spec = EpisodeSpec(ref=references.empty(n), plant=np.tile(nominal, (n, 1)),
@@ -275,18 +272,14 @@ class ScenarioBase:
 
 
 def _check_choices(name: str, value, choices: tuple[str, ...]) -> None:
+    """A name (or each of a tuple of names, non-empty by its shape check) among ``choices``."""
     names = (value,) if isinstance(value, str) else value
-    if not names or any(v not in choices for v in names):
+    if any(v not in choices for v in names):
         raise ValueError(f"Scenario.{name} = {value!r} is invalid; valid: {choices}")
 
 
 class Trajectory(Kind):
     """The reference: a family drawn from ``trajectories``, its parameters, a yaw offset."""
-
-    def check(self, s) -> None:
-        if not s.trajectories:
-            raise ValueError(f"Scenario.trajectories {s.trajectories!r} invalid; valid: "
-                             f"{TRAJECTORIES}")
 
     def random(self, s) -> bool:
         return set(s.trajectories) != {"paper"} or super().random(s)

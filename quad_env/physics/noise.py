@@ -70,6 +70,8 @@ def gaussian_pairs_block(keys, steps, component, first, second, n):
     For the lanes ``v < n`` at once (int64 ``keys``, ``steps``): one loop with no call and no
     branch in it, which the compiler vectorises. The same bits as the scalar pair.
     """
+    # Written out, not a call of gaussian_pair per lane: the call costs the sensed kernel about
+    # 50 ns a vehicle-step more (profile_kernel, alternating runs, 2026-12-25).
     for v in range(n):
         u1, u2 = _uniforms(keys[v], steps[v], component)
         r = math.sqrt(-2.0 * ieee.log_unit(u1))

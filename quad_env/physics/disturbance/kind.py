@@ -127,14 +127,18 @@ class Kind:
         """Whether the family draws this kind at all (else it draws nothing, not even zeros)."""
         return True
 
+    def off(self) -> dict[str, Any]:
+        """Its settings at their defaults: ``dataclasses.replace(s, **kind.off())`` lacks it."""
+        return {name: s.default for name, s in self.settings.items()}
+
     def check(self, scenario) -> None:
         """Raise a one-line ValueError for a value of its fields that the domains let pass."""
 
     def random(self, scenario) -> bool:
         """Whether its draws differ between seeds: by default, a range of its with low < high."""
-        return any(getattr(scenario, name) is not None and getattr(scenario, name)[0]
-                   != getattr(scenario, name)[1]
-                   for name, s in self.settings.items() if s.annotation in RANGES)
+        ranges = (getattr(scenario, name) for name, s in self.settings.items()
+                  if s.annotation in RANGES)
+        return any(r is not None and r[0] != r[1] for r in ranges)
 
     def pack(self, scenario) -> np.ndarray:
         """:attr:`params` of ``scenario``."""
